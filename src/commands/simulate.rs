@@ -1,0 +1,119 @@
+//! `frictiond simulate`: a drive on the truth model, written as sensor samples.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use frictiond::sim::scenario::{Overrides, Steering};
+use frictiond::sim::vehicle::TruthParams;
+use frictiond::sim::{Scenario, ScenarioKind, SensorModel, simulate};
+use frictiond::trace::write_rows;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Which of the paper's tests to drive.
+    #[arg(long, value_enum)]
+    scenario: ScenarioKind,
+    /// Peak front-wheel (road-wheel) steering angle, degrees.
+    #[arg(long)]
+    steer_deg: Option<f64>,
+    #[arg(long)]
+    speed_kph: Option<f64>,
+    /// Uniform road friction (replaces the scenario's road).
+    #[arg(long)]
+    mu: Option<f64>,
+    /// Seconds.
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Seed of the sensor noise.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Ideal sensors: no noise, bias or quantization.
+    #[arg(long)]
+    no_noise: bool,
+    /// A CSV of `t,steer_deg` points (front-wheel angle) replacing the scenario's steering.
+    #[arg(long)]
+    steer_profile: Option<PathBuf>,
+    /// TOML with [vehicle] and [tire] tables, used for the truth vehicle.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Where to write the samples.
+    #[arg(long)]
+    csv: PathBuf,
+}
+
+#[derive(serde::Deserialize)]
+struct ProfilePoint {
+    t: f64,
+    steer_deg: f64,
+}
+
+fn read_profile(path: &std::path::Path) -> anyhow::Result<Steering> {
+    let mut reader =
+        csv::Reader::from_path(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut points = Vec::new();
+    for (i, row) in reader.deserialize::<ProfilePoint>().enumerate() {
+        let p = row.with_context(|| format!("{}:{}", path.display(), i + 2))?;
+        anyhow::ensure!(
+            p.t.is_finite() && p.steer_deg.is_finite(),
+            "{}:{}: values must be finite",
+            path.display(),
+            i + 2
+        );
+        if let Some(&(last, _)) = points.last() {
+            anyhow::ensure!(p.t > last, "{}:{}: t must increase", path.display(), i + 2);
+        }
+        points.push((p.t, p.steer_deg.to_radians()));
+    }
+    anyhow::ensure!(!points.is_empty(), "{}: no points", path.display());
+    Ok(Steering::Scripted(points))
+}
+
+pub fn run(a: &Args) -> anyhow::Result<()> {
+    let config = super::load_config(a.config.as_deref())?;
+    let overrides = Overrides {
+        steer_deg: a.steer_deg,
+        speed_kph: a.speed_kph,
+        mu: a.mu,
+        duration: a.duration,
+        steering: a.steer_profile.as_deref().map(read_profile).transpose()?,
+    };
+    if let Some(d) = a.duration {
+        anyhow::ensure!(
+            d.is_finite() && d > 0.0 && d <= 36_000.0,
+            "--duration must be in (0, 36000] s"
+        );
+    }
+    if let Some(v) = a.speed_kph {
+        anyhow::ensure!(
+            v.is_finite() && v > 0.0 && v < 300.0,
+            "--speed-kph must be in (0, 300)"
+        );
+    }
+    if let Some(mu) = a.mu {
+        anyhow::ensure!(
+            mu.is_finite() && mu > 0.0 && mu <= 2.0,
+            "--mu must be in (0, 2]"
+        );
+    }
+    let scenario = Scenario::new(a.scenario, &overrides);
+    let truth = TruthParams {
+        vehicle: config.vehicle.clone(),
+        tires: std::array::from_fn(|_| config.tire.clone()),
+        ..Default::default()
+    };
+    let sensors = SensorModel {
+        enabled: !a.no_noise,
+        seed: a.seed,
+        ..Default::default()
+    };
+    let samples = simulate(&scenario, &truth, &sensors);
+    write_rows(&a.csv, super::create(&a.csv)?, &samples)?;
+    eprintln!(
+        "frictiond: simulated {} ({:.1} s, {} samples) into {}",
+        scenario.kind,
+        scenario.duration,
+        samples.len(),
+        a.csv.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,273 @@
+//! Lower layer: friction per axle from the inverse tire model (Eq. 28–31), a per-axle filter
+//! that weighs each sample by the information it carries, and the load fusion of Eq. 32.
+//!
+//! Each step and axle, the ITM gives the μ at which the tire model reproduces the S-MHE force
+//! at the current slip angle. How much that sample says about μ is the sensitivity
+//! `∂F/∂μ`: zero in the linear range (`F ≈ K_y α` does not depend on μ), largest at and past
+//! the peak. Two numbers follow from it:
+//! - the sample's **weight** `(∂F/∂μ / σ_F)²`, its information in the least-squares sense;
+//! - the **excitation** `ρ = μ ∂F/∂μ / |F|`, the share of the force that friction explains,
+//!   from 0 (linear range) to 1 (saturated). It drives the confidence.
+//!
+//! The filter is a recursive weighted mean with exponential forgetting. A CUSUM test on the
+//! normalised innovations detects a change of road friction; it then restarts the mean from the
+//! new samples, and the estimate is not valid until enough information has built up again.
+//! While the tires are not excited nothing updates: the last good value is held, not valid.
+
+use super::tire::TireParams;
+
+/// Tuning of the lower layer.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrictionTuning {
+    /// Bounds of μ searched by the inverse model.
+    pub mu_min: f64,
+    pub mu_max: f64,
+    /// Value reported before anything has been observed.
+    pub mu_initial: f64,
+    /// Force noise of one S-MHE sample, per axle, N.
+    pub force_noise: f64,
+    /// Excitation below which a sample is ignored.
+    pub excitation_min: f64,
+    /// Memory of the mean, s.
+    pub memory: f64,
+    /// Information (in units of a fully informative sample's) at which confidence reaches half.
+    pub information_half: f64,
+    /// Time constant of the smoothed excitation, s.
+    pub excitation_smoothing: f64,
+    /// Confidence at or above which the estimate is valid.
+    pub valid_confidence: f64,
+    /// CUSUM drift and threshold, in standard deviations.
+    pub change_drift: f64,
+    pub change_threshold: f64,
+}
+
+impl Default for FrictionTuning {
+    fn default() -> Self {
+        FrictionTuning {
+            mu_min: 0.05,
+            mu_max: 1.2,
+            mu_initial: 0.5,
+            force_noise: 250.0,
+            excitation_min: 0.2,
+            memory: 0.5,
+            information_half: 5.0,
+            excitation_smoothing: 0.2,
+            valid_confidence: 0.5,
+            change_drift: 1.0,
+            change_threshold: 12.0,
+        }
+    }
+}
+
+/// One axle's view of a step.
+#[derive(Debug, Clone, Copy)]
+pub struct AxleSample {
+    pub slip_angle: f64,
+    pub force: f64,
+    pub load: f64,
+}
+
+/// Smoothed excitation and information with forgetting: the two ingredients of a confidence.
+/// Shared by both methods so that their confidences mean the same thing.
+#[derive(Debug, Clone, Default)]
+pub struct Observability {
+    excitation: f64,
+    information: f64,
+}
+
+impl Observability {
+    /// Ages the information by `dt` and smooths in this step's excitation.
+    pub fn advance(&mut self, t: &FrictionTuning, dt: f64, excitation: f64) {
+        self.information *= (-dt / t.memory).exp();
+        let smoothing = 1.0 - (-dt / t.excitation_smoothing).exp();
+        self.excitation += smoothing * (excitation.clamp(0.0, 1.0) - self.excitation);
+    }
+
+    pub fn information(&self) -> f64 {
+        self.information
+    }
+
+    pub fn add_information(&mut self, weight: f64) {
+        self.information += weight;
+    }
+
+    /// Confidence in [0, 1]: the smoothed excitation times a saturation of the information,
+    /// which reaches half at `information_half` fully informative samples of an axle with
+    /// this `load` (one such sample has `|∂F/∂μ| ≈ 0.9·load`).
+    pub fn confidence(&self, t: &FrictionTuning, load: f64) -> f64 {
+        let unit = (0.9 * load / t.force_noise).powi(2);
+        let info = self.information / (unit * t.information_half).max(f64::MIN_POSITIVE);
+        let c = self.excitation * info / (1.0 + info);
+        if c.is_finite() {
+            c.clamp(0.0, 1.0)
+        } else {
+            0.0
+        }
+    }
+}
+
+/// The filter of one axle.
+#[derive(Debug, Clone)]
+pub struct AxleFriction {
+    mu: f64,
+    observability: Observability,
+    cusum_up: f64,
+    cusum_down: f64,
+}
+
+impl AxleFriction {
+    pub fn new(tuning: &FrictionTuning) -> Self {
+        AxleFriction {
+            mu: tuning.mu_initial,
+            observability: Observability::default(),
+            cusum_up: 0.0,
+            cusum_down: 0.0,
+        }
+    }
+
+    pub fn mu(&self) -> f64 {
+        self.mu
+    }
+
+    /// Standard deviation of the estimate, from its information (infinite before any).
+    pub fn sigma(&self) -> f64 {
+        let i = self.observability.information;
+        if i > 0.0 {
+            1.0 / i.sqrt()
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    pub fn confidence(&self, t: &FrictionTuning, load: f64) -> f64 {
+        self.observability.confidence(t, load)
+    }
+
+    pub fn step(&mut self, tire: &TireParams, t: &FrictionTuning, s: &AxleSample, dt: f64) {
+        let mut excitation = 0.0;
+        let usable = s.load > 0.0 && s.force.is_finite() && s.slip_angle.is_finite();
+        if usable {
+            // Axle = two tires at half the load, so the per-tire force is half the axle's.
+            let lt = tire.load_terms(0.5 * s.load);
+            let sol = lt.solve_mu(s.slip_angle, 0.5 * s.force, self.mu, t.mu_min, t.mu_max);
+            let sensitivity = 2.0 * sol.point.dfy_dmu;
+            if s.force.abs() > 1e-9 && sol.bracketed {
+                excitation = (sol.mu * sensitivity / s.force.abs()).clamp(0.0, 1.0);
+            }
+            self.observability.advance(t, dt, excitation);
+            if excitation >= t.excitation_min {
+                self.absorb(t, sol.mu, (sensitivity / t.force_noise).powi(2));
+            }
+        } else {
+            self.observability.advance(t, dt, 0.0);
+        }
+    }
+
+    fn absorb(&mut self, t: &FrictionTuning, sample: f64, weight: f64) {
+        let info = &mut self.observability.information;
+        if *info > 0.0 {
+            let variance = 1.0 / weight + 1.0 / *info;
+            let z = (sample - self.mu) / variance.sqrt();
+            self.cusum_up = (self.cusum_up + z - t.change_drift).max(0.0);
+            self.cusum_down = (self.cusum_down - z - t.change_drift).max(0.0);
+            if self.cusum_up > t.change_threshold || self.cusum_down > t.change_threshold {
+                // The road changed: forget the old mean.
+                *info = 0.0;
+                self.cusum_up = 0.0;
+                self.cusum_down = 0.0;
+            }
+        }
+        *info += weight;
+        self.mu += weight / *info * (sample - self.mu);
+    }
+}
+
+/// Load fusion (Eq. 32), with each axle's load weighted by its confidence so that an axle that
+/// is not excited does not drag the fused value. With both axles fully confident it is Eq. 32.
+pub fn fuse(mu: [f64; 2], load: [f64; 2], confidence: [f64; 2], held: f64) -> f64 {
+    let w = [load[0] * confidence[0], load[1] * confidence[1]];
+    let total = w[0] + w[1];
+    if total > 1e-9 && total.is_finite() {
+        (w[0] * mu[0] + w[1] * mu[1]) / total
+    } else {
+        held
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::estimator::tire::axle_force;
+
+    const DEG: f64 = std::f64::consts::PI / 180.0;
+
+    fn run(alpha_deg: f64, mu: f64, steps: usize) -> (AxleFriction, f64) {
+        let tire = TireParams::default();
+        let t = FrictionTuning::default();
+        let mut f = AxleFriction::new(&t);
+        let load = 6000.0;
+        let force = axle_force(&tire, alpha_deg * DEG, mu, load).fy;
+        for _ in 0..steps {
+            f.step(
+                &tire,
+                &t,
+                &AxleSample {
+                    slip_angle: alpha_deg * DEG,
+                    force,
+                    load,
+                },
+                0.01,
+            );
+        }
+        let c = f.confidence(&t, load);
+        (f, c)
+    }
+
+    #[test]
+    fn saturated_axle_converges_and_is_confident() {
+        let (f, c) = run(-3.0, 0.4, 200);
+        assert!((f.mu() - 0.4).abs() < 1e-6, "{}", f.mu());
+        assert!(c > 0.8, "{c}");
+    }
+
+    #[test]
+    fn linear_range_holds_and_is_not_confident() {
+        let (f, c) = run(-0.05, 0.4, 200);
+        assert_eq!(f.mu(), FrictionTuning::default().mu_initial);
+        assert!(c < 0.1, "{c}");
+    }
+
+    #[test]
+    fn garbage_input_never_gives_nan() {
+        let tire = TireParams::default();
+        let t = FrictionTuning::default();
+        let mut f = AxleFriction::new(&t);
+        for (a, fy, fz) in [
+            (f64::NAN, 1.0, 1.0),
+            (0.1, f64::INFINITY, 5000.0),
+            (0.0, 0.0, 0.0),
+            (1e9, -1e9, 5000.0),
+            (-0.05, 1e5, -3.0),
+        ] {
+            f.step(
+                &tire,
+                &t,
+                &AxleSample {
+                    slip_angle: a,
+                    force: fy,
+                    load: fz,
+                },
+                0.01,
+            );
+            assert!(f.mu().is_finite());
+            assert!(f.confidence(&t, 5000.0).is_finite());
+        }
+    }
+
+    #[test]
+    fn fusion_is_eq32_when_both_confident() {
+        let m = fuse([0.3, 0.5], [6000.0, 4000.0], [1.0, 1.0], 0.0);
+        assert!((m - (0.6 * 0.3 + 0.4 * 0.5)).abs() < 1e-12);
+        assert_eq!(fuse([0.3, 0.5], [6000.0, 4000.0], [0.0, 0.0], 0.7), 0.7);
+    }
+}

@@ -1,0 +1,484 @@
+//! The paper's baseline: a traditional moving-horizon estimator with state `ζ = μ` (Eq. 19–24).
+//!
+//! Over the last `N` samples the decision variables are the friction at the window's start
+//! `μ_0` and the disturbances `v_0 … v_{N-2}`, with `μ_{k+1} = μ_k + v_k` (`ζ̇ = 0` plus noise).
+//! The model outputs are, per sample, `a_y,k = (F_f(α_f,k, μ_k) cos δ_k + F_r(α_r,k, μ_k))/m` and
+//! the yaw rate integrated over the window from the measured yaw rate at its start. The cost
+//! (Eq. 23) is
+//!
+//! ```text
+//! Σ_k ‖ξ̃_k − ξ_k‖²_Γξ + Σ_k ‖v_k‖²_Γv + ‖μ_0 − μ̄‖²_Γζ
+//! ```
+//!
+//! with `0 ≤ μ_k ≤ 1`, `|a_y,k| ≤ μ_max g` and `|ω_k| ≤ μ_max g / V_x,k`. Table 5's weights read
+//! sensibly in SI here and are the defaults. `μ̄` is the previous solution's second element,
+//! which is the new window's first; at start it is 0.1.
+//!
+//! The problem is nonlinear in μ, so it is solved by sequential quadratic programming: each
+//! iteration linearises the outputs (Gauss–Newton), solves the QP with all the constraints by
+//! clarabel, and takes the longest step of 1, ½, ¼, … that lowers the cost. It stops when no
+//! μ in the window moves by more than `tolerance` (default 1e-6), or after `max_iterations`
+//! (default 30), counted in [`TraditionalMhe::iterations`] so that a benchmark can show the
+//! solves are converged, not cut short.
+//!
+//! The slip angles need `V_y`; both methods use the same observer (fed by the same S-MHE
+//! forces), so that they differ only in how they get μ.
+
+use std::collections::VecDeque;
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
+};
+
+use super::friction::Observability;
+use super::lateral_velocity::{CorrectionInput, LateralVelocityObserver};
+use super::smhe::{SmheInput, SmheProblem, solve_fast};
+use super::tire::axle_force;
+use super::vehicle::{Axles, GRAVITY};
+use super::{Estimate, EstimatorParams, FrictionEstimator, Measurement};
+
+/// Settings of the baseline; defaults are Table 5.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MheTuning {
+    pub horizon: usize,
+    /// `Γξ`: [lateral acceleration, yaw rate].
+    pub output_weight: [f64; 2],
+    /// `Γv`.
+    pub disturbance_weight: f64,
+    /// `Γζ`.
+    pub arrival_weight: f64,
+    /// `ζ̄(0)`.
+    pub prior: f64,
+    pub mu_min: f64,
+    pub mu_max: f64,
+    pub tolerance: f64,
+    pub max_iterations: usize,
+}
+
+impl Default for MheTuning {
+    fn default() -> Self {
+        MheTuning {
+            horizon: 10,
+            output_weight: [1400.0, 1400.0],
+            disturbance_weight: 1.0,
+            arrival_weight: 500.0,
+            prior: 0.1,
+            mu_min: 0.0,
+            mu_max: 1.0,
+            tolerance: 1e-6,
+            max_iterations: 30,
+        }
+    }
+}
+
+/// What the window keeps of one sample.
+#[derive(Debug, Clone, Copy)]
+struct WindowSample {
+    ay: f64,
+    yaw_rate: f64,
+    steer_cos: f64,
+    speed: f64,
+    alpha: Axles,
+    loads: Axles,
+    /// Time to the next sample (0 for the newest).
+    dt: f64,
+}
+
+pub struct TraditionalMhe {
+    p: EstimatorParams,
+    window: VecDeque<WindowSample>,
+    previous: Option<Measurement>,
+    /// μ over the window from the last solve (same length as the window).
+    trajectory: Vec<f64>,
+    arrival: f64,
+    vy: LateralVelocityObserver,
+    forces: Axles,
+    observability: Observability,
+    iterations: u64,
+    solves: u64,
+    unconverged: u64,
+}
+
+/// The model along the window at a given μ trajectory: outputs and their sensitivities.
+struct Evaluation {
+    ay: Vec<f64>,
+    yaw: Vec<f64>,
+    /// ∂a_y,k/∂μ_k
+    day: Vec<f64>,
+    /// ∂(yaw acceleration)_k/∂μ_k, times dt_k
+    dyaw_step: Vec<f64>,
+    cost: f64,
+}
+
+impl TraditionalMhe {
+    pub fn new(p: EstimatorParams) -> Self {
+        let n = p.mhe.horizon.max(2);
+        TraditionalMhe {
+            window: VecDeque::with_capacity(n),
+            trajectory: Vec::with_capacity(n),
+            arrival: p.mhe.prior,
+            vy: LateralVelocityObserver::new(p.lateral_velocity),
+            forces: Axles::default(),
+            observability: Observability::default(),
+            previous: None,
+            iterations: 0,
+            solves: 0,
+            unconverged: 0,
+            p,
+        }
+    }
+
+    /// SQP iterations so far, solves so far, and solves that hit `max_iterations`.
+    pub fn iterations(&self) -> (u64, u64, u64) {
+        (self.iterations, self.solves, self.unconverged)
+    }
+
+    fn mu(&self) -> f64 {
+        self.trajectory.last().copied().unwrap_or(self.p.mhe.prior)
+    }
+
+    fn held(&self, t: f64) -> Estimate {
+        let mu = self.mu();
+        Estimate {
+            t,
+            mu,
+            mu_front: mu,
+            mu_rear: mu,
+            valid: false,
+            confidence: 0.0,
+            fy_front: self.forces.front,
+            fy_rear: self.forces.rear,
+            vy: self.vy.vy(),
+        }
+    }
+
+    fn evaluate(&self, mu: &[f64]) -> Evaluation {
+        let v = &self.p.vehicle;
+        let t = &self.p.mhe;
+        let n = self.window.len();
+        let mut e = Evaluation {
+            ay: Vec::with_capacity(n),
+            yaw: Vec::with_capacity(n),
+            day: Vec::with_capacity(n),
+            dyaw_step: Vec::with_capacity(n),
+            cost: 0.0,
+        };
+        let mut yaw = self.window[0].yaw_rate;
+        for (k, s) in self.window.iter().enumerate() {
+            let f = axle_force(&self.p.tire, s.alpha.front, mu[k], s.loads.front);
+            let r = axle_force(&self.p.tire, s.alpha.rear, mu[k], s.loads.rear);
+            e.ay.push((f.fy * s.steer_cos + r.fy) / v.mass);
+            e.day.push((f.dfy_dmu * s.steer_cos + r.dfy_dmu) / v.mass);
+            e.yaw.push(yaw);
+            let yaw_acc = (v.lf * f.fy * s.steer_cos - v.lr * r.fy) / v.yaw_inertia;
+            let dyaw = (v.lf * f.dfy_dmu * s.steer_cos - v.lr * r.dfy_dmu) / v.yaw_inertia;
+            e.dyaw_step.push(dyaw * s.dt);
+            yaw += yaw_acc * s.dt;
+            e.cost += t.output_weight[0] * (s.ay - e.ay[k]).powi(2)
+                + t.output_weight[1] * (s.yaw_rate - e.yaw[k]).powi(2);
+            if k > 0 {
+                e.cost += t.disturbance_weight * (mu[k] - mu[k - 1]).powi(2);
+            }
+        }
+        e.cost += t.arrival_weight * (mu[0] - self.arrival).powi(2);
+        e
+    }
+
+    /// One SQP step: the QP in `Δμ` (by trajectory, the change of variables `μ_k = μ_0 + Σ v`
+    /// is linear so it can be stated directly in the μ's) with every constraint.
+    fn qp_step(&self, mu: &[f64], e: &Evaluation) -> Option<Vec<f64>> {
+        let t = &self.p.mhe;
+        let n = mu.len();
+        // Decision variables: z = [μ_0, v_0 … v_{n-2}], μ_k = Σ_{j≤k} z_j. Let T be that map.
+        // Gradients of the residuals with respect to the μ's, then chained through T.
+        let mut h = vec![0.0; n * n];
+        let mut g = vec![0.0; n];
+        // a_y,k depends on μ_k only: gradient in z is day_k for z_0..z_k.
+        // yaw_k depends on μ_j, j < k: ∂yaw_k/∂μ_j = dyaw_step_j.
+        let mut grad = vec![0.0; n];
+        let mut add = |grad: &[f64], weight: f64, residual: f64| {
+            for r in 0..n {
+                if grad[r] == 0.0 {
+                    continue;
+                }
+                g[r] += weight * residual * grad[r];
+                for c in 0..n {
+                    h[r * n + c] += weight * grad[r] * grad[c];
+                }
+            }
+        };
+        for k in 0..n {
+            let s = &self.window[k];
+            grad.iter_mut().for_each(|x| *x = 0.0);
+            for z in grad.iter_mut().take(k + 1) {
+                *z = e.day[k];
+            }
+            add(&grad, t.output_weight[0], e.ay[k] - s.ay);
+            // ∂yaw_k/∂z_i = Σ_{i ≤ j < k} dyaw_step_j
+            grad.iter_mut().for_each(|x| *x = 0.0);
+            let mut acc = 0.0;
+            for i in (0..k).rev() {
+                acc += e.dyaw_step[i];
+                grad[i] = acc;
+            }
+            add(&grad, t.output_weight[1], e.yaw[k] - s.yaw_rate);
+        }
+        for k in 1..n {
+            grad.iter_mut().for_each(|x| *x = 0.0);
+            grad[k] = 1.0;
+            add(&grad, t.disturbance_weight, mu[k] - mu[k - 1]);
+        }
+        grad.iter_mut().for_each(|x| *x = 0.0);
+        grad[0] = 1.0;
+        add(&grad, t.arrival_weight, mu[0] - self.arrival);
+
+        // P = 2H (upper triangle), q = 2g.
+        let (mut rows, mut cols, mut vals) = (Vec::new(), Vec::new(), Vec::new());
+        for c in 0..n {
+            for r in 0..=c {
+                rows.push(r);
+                cols.push(c);
+                vals.push(2.0 * h[r * n + c]);
+            }
+        }
+        let pm = CscMatrix::new_from_triplets(n, n, rows, cols, vals);
+        let q: Vec<f64> = g.iter().map(|x| 2.0 * x).collect();
+
+        // Constraints G Δz ≤ b. Row blocks: μ_k ≤ max, −μ_k ≤ −min, a_y,k ≤ lim, −a_y,k ≤ lim,
+        // yaw_k ≤ lim_k, −yaw_k ≤ lim_k, all linearised.
+        let (mut rows, mut cols, mut vals) = (Vec::new(), Vec::new(), Vec::new());
+        let mut b = Vec::with_capacity(6 * n);
+        let ay_limit = t.mu_max * GRAVITY;
+        let mut row = 0;
+        let mut push_row = |entries: &mut dyn Iterator<Item = (usize, f64)>, rhs: f64| {
+            for (c, v) in entries {
+                if v != 0.0 {
+                    rows.push(row);
+                    cols.push(c);
+                    vals.push(v);
+                }
+            }
+            b.push(rhs);
+            row += 1;
+        };
+        for k in 0..n {
+            let s = &self.window[k];
+            push_row(&mut (0..=k).map(|c| (c, 1.0)), t.mu_max - mu[k]);
+            push_row(&mut (0..=k).map(|c| (c, -1.0)), mu[k] - t.mu_min);
+            push_row(&mut (0..=k).map(|c| (c, e.day[k])), ay_limit - e.ay[k]);
+            push_row(&mut (0..=k).map(|c| (c, -e.day[k])), ay_limit + e.ay[k]);
+            let yaw_limit = ay_limit / s.speed.max(1.0);
+            let mut yaw_grad = vec![0.0; n];
+            let mut acc = 0.0;
+            for i in (0..k).rev() {
+                acc += e.dyaw_step[i];
+                yaw_grad[i] = acc;
+            }
+            if k == 0 {
+                continue; // the window's first yaw rate is the measurement itself
+            }
+            push_row(
+                &mut yaw_grad.iter().copied().enumerate(),
+                yaw_limit - e.yaw[k],
+            );
+            push_row(
+                &mut yaw_grad.iter().map(|x| -x).enumerate(),
+                yaw_limit + e.yaw[k],
+            );
+        }
+        let am = CscMatrix::new_from_triplets(b.len(), n, rows, cols, vals);
+        let settings = DefaultSettingsBuilder::default()
+            .verbose(false)
+            .build()
+            .ok()?;
+        let cones = [NonnegativeConeT(b.len())];
+        let mut solver = DefaultSolver::new(&pm, &q, &am, &b, &cones, settings).ok()?;
+        solver.solve();
+        match solver.solution.status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => {}
+            _ => return None,
+        }
+        // Back from z to a step in μ.
+        let mut step = Vec::with_capacity(n);
+        let mut acc = 0.0;
+        for dz in &solver.solution.x {
+            acc += dz;
+            step.push(acc);
+        }
+        Some(step)
+    }
+
+    fn solve(&mut self) {
+        let t = self.p.mhe;
+        let n = self.window.len();
+        // Warm start: the previous trajectory shifted by one, its last value repeated.
+        let mut mu: Vec<f64> = self.trajectory.iter().copied().skip(1).collect();
+        while mu.len() < n {
+            mu.push(mu.last().copied().unwrap_or(self.arrival));
+        }
+        mu.truncate(n);
+        let mut e = self.evaluate(&mu);
+        let mut converged = false;
+        for _ in 0..t.max_iterations {
+            self.iterations += 1;
+            let Some(step) = self.qp_step(&mu, &e) else {
+                break;
+            };
+            let mut scale = 1.0;
+            let mut accepted = false;
+            while scale > 1e-4 {
+                let trial: Vec<f64> = mu
+                    .iter()
+                    .zip(&step)
+                    .map(|(m, d)| (m + scale * d).clamp(t.mu_min, t.mu_max))
+                    .collect();
+                let te = self.evaluate(&trial);
+                if te.cost <= e.cost {
+                    let moved = step.iter().fold(0.0f64, |a, d| a.max((scale * d).abs()));
+                    mu = trial;
+                    e = te;
+                    accepted = true;
+                    converged = moved < t.tolerance;
+                    break;
+                }
+                scale *= 0.5;
+            }
+            // No descent from a full QP step means we are at the optimum to within round-off.
+            if !accepted || converged {
+                converged = true;
+                break;
+            }
+        }
+        self.solves += 1;
+        if !converged {
+            self.unconverged += 1;
+        }
+        self.trajectory = mu;
+    }
+}
+
+impl FrictionEstimator for TraditionalMhe {
+    fn step(&mut self, m: &Measurement) -> Estimate {
+        if !m.is_finite() {
+            return self.held(m.t);
+        }
+        let Some(prev) = self.previous.replace(*m) else {
+            return self.held(m.t);
+        };
+        let dt = m.t - prev.t;
+        if !(dt > 0.0 && dt <= self.p.max_gap) || m.speed < self.p.min_speed {
+            self.vy.reset();
+            self.window.clear();
+            self.forces = Axles::default();
+            return self.held(m.t);
+        }
+        let p = &self.p;
+        let loads = p.vehicle.axle_loads(m.ax);
+        self.vy.predict(m.ay, m.yaw_rate, m.speed, dt);
+        let limit_scale = 1.1 * p.friction.mu_max;
+        let problem = SmheProblem::new(
+            &p.vehicle,
+            p.smhe.weights(dt),
+            &SmheInput {
+                ay: m.ay,
+                yaw_rate: m.yaw_rate,
+                yaw_rate_prev: prev.yaw_rate,
+                steer: m.steer,
+                dt,
+                speed: m.speed,
+            },
+            self.forces,
+            Axles {
+                front: limit_scale * loads.front,
+                rear: limit_scale * loads.rear,
+            },
+            p.friction.mu_max,
+        );
+        if let Ok(s) = solve_fast(&problem) {
+            self.forces = Axles {
+                front: s.forces[0],
+                rear: s.forces[1],
+            };
+        }
+        let mu_now = self.mu();
+        let sigma = 1.0 / self.observability.information().sqrt();
+        let sigma = sigma.min(p.lateral_velocity.mu_uncertainty_unknown);
+        self.vy.correct(
+            &p.vehicle,
+            &p.tire,
+            &CorrectionInput {
+                speed: m.speed,
+                yaw_rate: m.yaw_rate,
+                steer: m.steer,
+                forces: self.forces,
+                loads,
+                mu: Axles {
+                    front: mu_now,
+                    rear: mu_now,
+                },
+                mu_uncertainty: Axles {
+                    front: sigma,
+                    rear: sigma,
+                },
+            },
+        );
+        let alpha = p
+            .vehicle
+            .slip_angles(m.speed, self.vy.vy(), m.yaw_rate, m.steer);
+        if let Some(last) = self.window.back_mut() {
+            last.dt = dt;
+        }
+        if self.window.len() == p.mhe.horizon.max(2) {
+            self.window.pop_front();
+            // The window moved on: the arrival prior is the old solution's second element.
+            if self.trajectory.len() > 1 {
+                self.arrival = self.trajectory[1];
+            }
+        }
+        self.window.push_back(WindowSample {
+            ay: m.ay,
+            yaw_rate: m.yaw_rate,
+            steer_cos: m.steer.cos(),
+            speed: m.speed,
+            alpha,
+            loads,
+            dt: 0.0,
+        });
+        if self.window.len() < 2 {
+            return self.held(m.t);
+        }
+        self.solve();
+        let p = &self.p;
+
+        // Validity as for the hierarchical method: excitation of the total lateral force.
+        let mu = self.mu();
+        let f = axle_force(&p.tire, alpha.front, mu, loads.front);
+        let r = axle_force(&p.tire, alpha.rear, mu, loads.rear);
+        let total = f.fy.abs() + r.fy.abs();
+        let excitation = if total > 1e-9 {
+            mu * (f.dfy_dmu.abs() + r.dfy_dmu.abs()) / total
+        } else {
+            0.0
+        };
+        self.observability.advance(&p.friction, dt, excitation);
+        if excitation >= p.friction.excitation_min {
+            let weight = (f.dfy_dmu.powi(2) + r.dfy_dmu.powi(2)) / p.friction.force_noise.powi(2);
+            self.observability.add_information(weight);
+        }
+        let confidence = self
+            .observability
+            .confidence(&p.friction, loads.front.max(loads.rear));
+        Estimate {
+            t: m.t,
+            mu,
+            mu_front: mu,
+            mu_rear: mu,
+            valid: confidence >= p.friction.valid_confidence,
+            confidence,
+            fy_front: f.fy,
+            fy_rear: r.fy,
+            vy: self.vy.vy(),
+        }
+    }
+}

@@ -1,0 +1,176 @@
+//! The friction estimator core: pure, deterministic, no I/O and no clock.
+//!
+//! Time enters only through the timestamps of the [`Measurement`]s, so the same samples give
+//! the same estimates whether they come from the simulator, a CSV, a candump log or the bus.
+//!
+//! Layout follows the paper's hierarchy:
+//! - [`tire`]: Pacejka MF 5.2 lateral force and its inverse in μ;
+//! - [`vehicle`]: the single-track model, axle loads and slip angles;
+//! - [`smhe`]: upper layer, the single-step MHE of the axle forces (a QP per step);
+//! - [`lateral_velocity`]: the `V_y` observer the paper leaves out;
+//! - [`friction`]: lower layer, the inverse tire model per axle, its filter and the fusion;
+//! - [`hierarchical`]: the paper's method, the layers put together;
+//! - [`mhe`]: the paper's baseline, a traditional MHE on μ with horizon 10.
+//!
+//! Signs are ISO 8855 throughout (x forward, y left, z up; left turn positive) and units SI.
+
+pub mod friction;
+pub mod hierarchical;
+pub mod lateral_velocity;
+pub mod mhe;
+pub mod smhe;
+pub mod tire;
+pub mod vehicle;
+
+pub use hierarchical::Hierarchical;
+pub use mhe::TraditionalMhe;
+pub use tire::TireParams;
+pub use vehicle::VehicleParams;
+
+/// One sample of the estimator's inputs.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Measurement {
+    /// Time, s (any origin; only differences matter).
+    pub t: f64,
+    /// Longitudinal speed, m/s.
+    pub speed: f64,
+    /// Road-wheel steering angle, rad.
+    pub steer: f64,
+    /// Yaw rate, rad/s.
+    pub yaw_rate: f64,
+    /// Lateral acceleration, m/s².
+    pub ay: f64,
+    /// Longitudinal acceleration, m/s².
+    pub ax: f64,
+}
+
+impl Measurement {
+    fn is_finite(&self) -> bool {
+        [
+            self.t,
+            self.speed,
+            self.steer,
+            self.yaw_rate,
+            self.ay,
+            self.ax,
+        ]
+        .iter()
+        .all(|x| x.is_finite())
+    }
+}
+
+/// One step's output; the same for both methods.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Estimate {
+    pub t: f64,
+    /// Fused friction coefficient (held while not valid).
+    pub mu: f64,
+    pub mu_front: f64,
+    pub mu_rear: f64,
+    /// True when μ is observable and the estimate has converged.
+    pub valid: bool,
+    /// In [0, 1]; driven by how much of its friction the tires use.
+    pub confidence: f64,
+    /// Estimated axle lateral forces, N.
+    pub fy_front: f64,
+    pub fy_rear: f64,
+    /// Estimated lateral velocity, m/s.
+    pub vy: f64,
+}
+
+/// Which estimator to run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// The paper's method: S-MHE + inverse tire model.
+    #[default]
+    Hierarchical,
+    /// The paper's baseline: traditional MHE on μ, horizon 10.
+    Mhe,
+}
+
+/// Everything that parameterises an estimator.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct EstimatorParams {
+    pub vehicle: VehicleParams,
+    pub tire: TireParams,
+    pub smhe: SmheTuning,
+    pub friction: friction::FrictionTuning,
+    pub lateral_velocity: lateral_velocity::LateralVelocityTuning,
+    pub mhe: mhe::MheTuning,
+    /// Below this speed (m/s) slip angles are meaningless; the estimate is held.
+    pub min_speed: f64,
+    /// A gap between samples longer than this (s) restarts the dynamic states.
+    pub max_gap: f64,
+}
+
+impl EstimatorParams {
+    pub fn new(vehicle: VehicleParams, tire: TireParams) -> Self {
+        EstimatorParams {
+            vehicle,
+            tire,
+            min_speed: 5.0,
+            max_gap: 0.5,
+            ..Default::default()
+        }
+    }
+}
+
+/// The physical noise levels from which the S-MHE weights are derived (see
+/// [`smhe::SmheWeights`] for why not Table 5's raw numbers).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SmheTuning {
+    /// Sensor noise of `a_y` (m/s²) and of the yaw-rate difference (rad/s).
+    pub ay_noise: f64,
+    pub yaw_rate_noise: f64,
+    /// Model error of the single-track outputs (roll, load transfer, …).
+    pub ay_model_error: f64,
+    pub yaw_rate_model_error: f64,
+    /// Expected rate of change of an axle force, N/s.
+    pub force_rate: f64,
+}
+
+impl Default for SmheTuning {
+    fn default() -> Self {
+        SmheTuning {
+            ay_noise: 0.05,
+            yaw_rate_noise: 0.0025,
+            ay_model_error: 0.1,
+            yaw_rate_model_error: 0.005,
+            force_rate: 20_000.0,
+        }
+    }
+}
+
+impl SmheTuning {
+    pub fn weights(&self, dt: f64) -> smhe::SmheWeights {
+        let step = (self.force_rate * dt).max(1e-3);
+        smhe::SmheWeights {
+            output: [self.ay_noise.powi(-2), self.yaw_rate_noise.powi(-2)],
+            disturbance: [
+                self.ay_model_error.powi(-2),
+                self.yaw_rate_model_error.powi(-2),
+            ],
+            force_change: [step.powi(-2); 2],
+        }
+    }
+}
+
+/// The S-MHE weights of the default tuning at step `dt`.
+pub fn default_smhe_weights(dt: f64) -> smhe::SmheWeights {
+    SmheTuning::default().weights(dt)
+}
+
+/// The interface both methods share.
+pub trait FrictionEstimator {
+    /// Consumes one sample and returns the estimate at its time.
+    fn step(&mut self, m: &Measurement) -> Estimate;
+}
+
+/// Builds the estimator for `method`.
+pub fn build(method: Method, params: EstimatorParams) -> Box<dyn FrictionEstimator + Send> {
+    match method {
+        Method::Hierarchical => Box::new(Hierarchical::new(params)),
+        Method::Mhe => Box::new(TraditionalMhe::new(params)),
+    }
+}

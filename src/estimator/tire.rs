@@ -1,0 +1,403 @@
+//! Pacejka Magic Formula 5.2, lateral force in pure slip (paper Eq. 2–16), and its inverse with
+//! respect to the friction coefficient (Eq. 28–31).
+//!
+//! Signs follow the paper: `p_dy1 < 0` and `p_ky1 < 0`, so with the slip angle of Eq. 18
+//! (`α = v_y/v_x` of the wheel, negative for a wheel pointing left of its motion) the force is
+//! positive to the left, as in ISO 8855. Everything here is per tire; [`axle_force`] gives the
+//! single-track reading, two tires at half the axle load.
+//!
+//! With the default `λ_Cy = 2` (`C_y = 2.58`) the printed curve peaks near 2.7–2.8° of slip at
+//! μ = 0.4 and then falls steeply, changing sign near 8°. That is the paper's model and stays the
+//! default; the inverse below is written to stay defined past the peak.
+
+use serde::Deserialize;
+
+/// Coefficients of the lateral MF 5.2 model. The defaults are Table 4 of the paper, read as in
+/// `paper-notes.md` (`F_0` is `F_z0`, `p_Dx3` is `p_Dy3`, `ζ_1` = 1).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TireParams {
+    pub fz0: f64,
+    pub p_cy1: f64,
+    pub p_dy1: f64,
+    pub p_dy2: f64,
+    pub p_dy3: f64,
+    pub p_ey1: f64,
+    pub p_ey2: f64,
+    pub p_ey3: f64,
+    pub p_ey4: f64,
+    pub p_ky1: f64,
+    pub p_ky2: f64,
+    pub p_ky3: f64,
+    pub p_hy1: f64,
+    pub p_hy2: f64,
+    pub p_hy3: f64,
+    pub p_vy1: f64,
+    pub p_vy2: f64,
+    pub p_vy3: f64,
+    pub p_vy4: f64,
+    pub lambda_cy: f64,
+    pub lambda_ey: f64,
+    pub lambda_fz0: f64,
+    pub lambda_ky: f64,
+    pub lambda_hy: f64,
+    pub lambda_vy: f64,
+    pub lambda_gamma_y: f64,
+    pub zeta_0: f64,
+    pub zeta_1: f64,
+    pub zeta_2: f64,
+    pub zeta_3: f64,
+    pub zeta_4: f64,
+    /// Inclination (camber) angle γ in rad; the paper takes it as zero.
+    pub inclination: f64,
+}
+
+impl Default for TireParams {
+    fn default() -> Self {
+        TireParams {
+            fz0: 4100.0,
+            p_cy1: 1.29,
+            p_dy1: -0.9,
+            p_dy2: 0.18,
+            p_dy3: -4.5,
+            p_ey1: -1.07,
+            p_ey2: 0.68,
+            p_ey3: -0.63,
+            p_ey4: -12.35,
+            p_ky1: -12.95,
+            p_ky2: 1.72,
+            p_ky3: 0.22,
+            p_hy1: 0.0035,
+            p_hy2: -0.003,
+            p_hy3: 0.045,
+            p_vy1: 0.045,
+            p_vy2: -0.03,
+            p_vy3: -0.174,
+            p_vy4: -0.45,
+            lambda_cy: 2.0,
+            lambda_ey: 1.0,
+            lambda_fz0: 1.0,
+            lambda_ky: 1.0,
+            lambda_hy: 0.0,
+            lambda_vy: 0.0,
+            lambda_gamma_y: 1.0,
+            zeta_0: 1.0,
+            zeta_1: 1.0,
+            zeta_2: 1.0,
+            zeta_3: 1.0,
+            zeta_4: 1.0,
+            inclination: 0.0,
+        }
+    }
+}
+
+/// Everything of Eq. 4–16 that depends on the load but not on μ or on the slip angle.
+/// Computing it once per step keeps the inner loops of the inverse cheap.
+#[derive(Debug, Clone, Copy)]
+pub struct LoadTerms {
+    pub fz: f64,
+    /// `C_y` (Eq. 6).
+    c: f64,
+    /// `μ_y⁰` (Eq. 31): `μ_y / μ`.
+    mu_y0: f64,
+    /// `D_y⁰` (Eq. 30): `F_z ζ_2`.
+    d0: f64,
+    /// `K_y` (Eq. 10–11), independent of μ: this is why the linear range carries no friction
+    /// information.
+    ky: f64,
+    /// `S_Hy` (Eq. 13).
+    shy: f64,
+    /// `S_Vy / μ` (Eq. 14).
+    svy_per_mu: f64,
+    /// `E_y` for positive and for negative `α_y` (Eq. 9), before the `E_y ≤ 1` clamp.
+    ey_pos: f64,
+    ey_neg: f64,
+}
+
+/// The MF force and its partial derivatives at one operating point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ForcePoint {
+    pub fy: f64,
+    /// `∂F_y/∂α`, N/rad.
+    pub dfy_dalpha: f64,
+    /// `∂F_y/∂μ`, N per unit μ.
+    pub dfy_dmu: f64,
+}
+
+impl TireParams {
+    /// The load-dependent terms of the model for one tire at load `fz` (N, clamped to be
+    /// non-negative).
+    pub fn load_terms(&self, fz: f64) -> LoadTerms {
+        let fz = fz.max(0.0);
+        let fz0 = self.fz0 * self.lambda_fz0;
+        let dfz = (fz - fz0) / fz0;
+        let gamma_y = self.inclination * self.lambda_gamma_y;
+        let shy = (self.p_hy1 + self.p_hy2 * dfz) * self.lambda_hy
+            + self.p_hy3 * gamma_y * self.zeta_0
+            + self.zeta_4
+            - 1.0;
+        let svy_per_mu = fz
+            * ((self.p_vy1 + self.p_vy2 * dfz) * self.lambda_vy
+                + (self.p_vy3 + self.p_vy4 * dfz) * gamma_y)
+            * self.zeta_4;
+        let ey_base = (self.p_ey1 + self.p_ey2 * dfz) * self.lambda_ey;
+        let ey_sign_term = self.p_ey3 + self.p_ey4 * gamma_y;
+        let ky0 = self.p_ky1
+            * self.fz0
+            * (2.0 * (fz / (self.p_ky2 * self.fz0 * self.lambda_fz0)).atan()).sin()
+            * self.lambda_fz0
+            * self.lambda_ky;
+        LoadTerms {
+            fz,
+            c: self.p_cy1 * self.lambda_cy,
+            mu_y0: (self.p_dy1 + self.p_dy2 * dfz) * (1.0 - self.p_dy3 * gamma_y * gamma_y),
+            d0: fz * self.zeta_2,
+            ky: ky0 * (1.0 - self.p_ky3 * gamma_y.abs()) * self.zeta_3,
+            shy,
+            svy_per_mu,
+            ey_pos: ey_base * (1.0 - ey_sign_term),
+            ey_neg: ey_base * (1.0 + ey_sign_term),
+        }
+    }
+
+    /// Lateral force (N) of one tire at slip angle `alpha` (rad), friction `mu` and load `fz`.
+    pub fn force(&self, alpha: f64, mu: f64, fz: f64) -> f64 {
+        self.load_terms(fz).force(alpha, mu).fy
+    }
+}
+
+impl LoadTerms {
+    /// Cornering stiffness `K_y` (N/rad, negative with the paper's signs).
+    pub fn cornering_stiffness(&self) -> f64 {
+        self.ky
+    }
+
+    /// `sin[C arctan{Bα − E(Bα − arctan Bα)}]` and its derivative with respect to `Bα`.
+    fn shape(&self, b_alpha: f64, alpha_y: f64) -> (f64, f64) {
+        let e = if alpha_y >= 0.0 {
+            self.ey_pos
+        } else {
+            self.ey_neg
+        }
+        .min(1.0);
+        let atan_ba = b_alpha.atan();
+        let inner = b_alpha - e * (b_alpha - atan_ba);
+        let d_inner = 1.0 - e + e / (1.0 + b_alpha * b_alpha);
+        let phase = self.c * inner.atan();
+        let d_phase = self.c * d_inner / (1.0 + inner * inner);
+        (phase.sin(), phase.cos() * d_phase)
+    }
+
+    /// Eq. 3 with its partial derivatives. A friction of zero (or a zero load) gives zero force.
+    pub fn force(&self, alpha: f64, mu: f64) -> ForcePoint {
+        let dy = self.mu_y0 * mu * self.d0;
+        let alpha_y = alpha + self.shy;
+        if dy == 0.0 || !dy.is_finite() {
+            return ForcePoint {
+                fy: self.svy_per_mu * mu,
+                dfy_dalpha: 0.0,
+                dfy_dmu: self.svy_per_mu,
+            };
+        }
+        let by = self.ky / (self.c * dy);
+        let u = by * alpha_y;
+        let (s, ds_du) = self.shape(u, alpha_y);
+        // F = μ·(μ_y0 D0)·g(B0 α/μ) + μ·S_Vy/μ, with B = B0/μ, so ∂u/∂μ = −u/μ.
+        ForcePoint {
+            fy: dy * s + self.svy_per_mu * mu,
+            dfy_dalpha: dy * ds_du * by,
+            dfy_dmu: self.mu_y0 * self.d0 * (s - u * ds_du) + self.svy_per_mu,
+        }
+    }
+
+    /// The paper's inverse tire model (Eq. 29): one evaluation, with the previous estimate
+    /// `mu_prev` inside `B_y` and `S_Vy`. Returns `None` where its denominator vanishes.
+    pub fn itm_eq29(&self, alpha: f64, fy: f64, mu_prev: f64) -> Option<f64> {
+        let dy_prev = self.mu_y0 * mu_prev * self.d0;
+        if dy_prev == 0.0 {
+            return None;
+        }
+        let alpha_y = alpha + self.shy;
+        let by = self.ky / (self.c * dy_prev);
+        let (s, _) = self.shape(by * alpha_y, alpha_y);
+        let denom = s * self.d0 * self.mu_y0;
+        let mu = (fy - self.svy_per_mu * mu_prev) / denom;
+        (denom.abs() > f64::EPSILON * self.d0.max(1.0) && mu.is_finite()).then_some(mu)
+    }
+
+    /// Solves `F_y(α, μ) = fy` for μ in `[lo, hi]`: the fixed point that Eq. 29 iterates
+    /// towards, found to convergence in one step.
+    ///
+    /// Iterating Eq. 29 across time steps contracts by `u g'(u)/g(u)` per step, which is 1 in the
+    /// linear range (no progress at all) and exceeds 1 in magnitude on the steep fall past the
+    /// peak of the default curve (it diverges there). A bracketed Newton iteration on the same
+    /// equation converges in a few evaluations everywhere the force depends on μ. The result
+    /// is clamped to the bracket when the force is out of reach at every μ in it.
+    pub fn solve_mu(&self, alpha: f64, fy: f64, mu_start: f64, lo: f64, hi: f64) -> MuSolution {
+        let residual = |mu: f64| {
+            let p = self.force(alpha, mu);
+            (p.fy - fy, p.dfy_dmu)
+        };
+        let (mut a, mut b) = (lo, hi);
+        let (ra, _) = residual(a);
+        let (rb, _) = residual(b);
+        if ra.signum() == rb.signum() {
+            // Unreachable force: the closest end of the bracket.
+            let mu = if ra.abs() < rb.abs() { a } else { b };
+            return MuSolution {
+                mu,
+                point: self.force(alpha, mu),
+                bracketed: false,
+            };
+        }
+        let increasing = rb > ra;
+        let mut mu = mu_start.clamp(lo, hi);
+        for _ in 0..40 {
+            let (r, dr) = residual(mu);
+            if (r > 0.0) == increasing {
+                b = mu;
+            } else {
+                a = mu;
+            }
+            let newton = mu - r / dr;
+            let next = if dr != 0.0 && newton > a && newton < b {
+                newton
+            } else {
+                0.5 * (a + b)
+            };
+            let converged = (next - mu).abs() < 1e-10 || (b - a) < 1e-10;
+            mu = next;
+            if converged {
+                break;
+            }
+        }
+        MuSolution {
+            mu,
+            point: self.force(alpha, mu),
+            bracketed: true,
+        }
+    }
+}
+
+/// Result of [`LoadTerms::solve_mu`].
+#[derive(Debug, Clone, Copy)]
+pub struct MuSolution {
+    pub mu: f64,
+    /// The forward model at the solution: its `dfy_dmu` is the information the sample carries.
+    pub point: ForcePoint,
+    /// False when no μ in the bracket reproduces the force.
+    pub bracketed: bool,
+}
+
+/// The single-track reading of the model: the axle's force is that of two tires, each at half
+/// the axle load (paper-notes "Axle versus tire").
+pub fn axle_force(tire: &TireParams, alpha: f64, mu: f64, axle_fz: f64) -> ForcePoint {
+    let p = tire.load_terms(0.5 * axle_fz).force(alpha, mu);
+    ForcePoint {
+        fy: 2.0 * p.fy,
+        dfy_dalpha: 2.0 * p.dfy_dalpha,
+        dfy_dmu: 2.0 * p.dfy_dmu,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const DEG: f64 = std::f64::consts::PI / 180.0;
+
+    #[test]
+    fn force_is_odd_free_at_zero_slip_and_opposes_slip() {
+        let t = TireParams::default();
+        assert!(t.force(0.0, 0.4, 3000.0).abs() < 1e-9);
+        assert!(t.force(-2.0 * DEG, 0.4, 3000.0) > 0.0);
+        assert!(t.force(2.0 * DEG, 0.4, 3000.0) < 0.0);
+    }
+
+    #[test]
+    fn peak_of_default_curve_is_where_the_notes_say() {
+        // paper-notes: at μ = 0.4 the force peaks near 2.7–2.8° at 0.92–0.97 of μ F_z.
+        let t = TireParams::default();
+        let fz = 3623.0;
+        let (peak_alpha, peak) = (1..2000)
+            .map(|i| -(i as f64) * 0.005 * DEG)
+            .map(|a| (a, t.force(a, 0.4, fz)))
+            .fold((0.0, 0.0), |best, x| if x.1 > best.1 { x } else { best });
+        assert!(
+            (-2.9 * DEG..-2.6 * DEG).contains(&peak_alpha),
+            "{}",
+            peak_alpha / DEG
+        );
+        let ratio = peak / (0.4 * fz);
+        assert!((0.92..0.97).contains(&ratio), "{ratio}");
+        assert!(t.force(-8.5 * DEG, 0.4, fz) < 0.0);
+    }
+
+    #[test]
+    fn derivatives_match_finite_differences() {
+        let t = TireParams::default().load_terms(2800.0);
+        for &(a, mu) in &[(-0.01, 0.4), (-0.05, 0.8), (0.03, 0.3), (-0.12, 0.5)] {
+            let p = t.force(a, mu);
+            let h = 1e-6;
+            let da = (t.force(a + h, mu).fy - t.force(a - h, mu).fy) / (2.0 * h);
+            let dm = (t.force(a, mu + h).fy - t.force(a, mu - h).fy) / (2.0 * h);
+            assert!(
+                (p.dfy_dalpha - da).abs() < 1e-4 * da.abs().max(1.0),
+                "{p:?} {da}"
+            );
+            assert!(
+                (p.dfy_dmu - dm).abs() < 1e-4 * dm.abs().max(1.0),
+                "{p:?} {dm}"
+            );
+        }
+    }
+
+    #[test]
+    fn solve_mu_inverts_the_forward_model_where_force_depends_on_mu() {
+        let t = TireParams::default();
+        for fz in [2000.0, 3000.0, 4500.0] {
+            let lt = t.load_terms(fz);
+            for mu in [0.2, 0.4, 0.7, 1.0] {
+                for deg in [-9.0, -6.0, -4.0, -2.5, -1.5, 1.5, 3.0, 5.0] {
+                    let p = lt.force(deg * DEG, mu);
+                    if p.dfy_dmu.abs() < 0.2 * fz {
+                        continue; // too little information for an accurate inverse
+                    }
+                    let s = lt.solve_mu(deg * DEG, p.fy, 0.5, 0.05, 1.5);
+                    assert!(s.bracketed);
+                    assert!(
+                        (s.mu - mu).abs() < 1e-6,
+                        "fz {fz} mu {mu} deg {deg}: {}",
+                        s.mu
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn eq29_has_the_same_fixed_point() {
+        let lt = TireParams::default().load_terms(3000.0);
+        let (alpha, mu) = (-3.0 * DEG, 0.4);
+        let fy = lt.force(alpha, mu).fy;
+        let back = lt.itm_eq29(alpha, fy, mu).unwrap();
+        assert!((back - mu).abs() < 1e-12);
+        // And it moves towards it from a nearby start, near the peak where it contracts.
+        let next = lt.itm_eq29(alpha, fy, 0.45).unwrap();
+        assert!((next - mu).abs() < 0.05);
+    }
+
+    #[test]
+    fn eq29_reports_a_vanishing_denominator() {
+        let lt = TireParams::default().load_terms(3000.0);
+        assert!(lt.itm_eq29(0.0, 10.0, 0.4).is_none());
+    }
+
+    #[test]
+    fn unreachable_force_is_clamped_not_nan() {
+        let lt = TireParams::default().load_terms(3000.0);
+        let s = lt.solve_mu(-3.0 * DEG, 1e6, 0.5, 0.05, 1.5);
+        assert!(!s.bracketed);
+        assert_eq!(s.mu, 1.5);
+    }
+}

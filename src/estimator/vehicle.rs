@@ -1,0 +1,153 @@
+//! The single-track (bicycle) model of the paper: Eq. 1 (lateral and yaw motion), Eq. 17 (axle
+//! loads with longitudinal load transfer) and Eq. 18 (slip angles).
+
+use serde::Deserialize;
+
+/// Standard gravity, as the paper uses it.
+pub const GRAVITY: f64 = 9.81;
+
+/// Vehicle parameters. Defaults are Table 5 of the paper; `cg_height` and `track_width` are not
+/// in the paper (values for a compact car), and `steering_ratio` only matters for CAN input,
+/// where the bus carries the steering-wheel angle.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct VehicleParams {
+    /// kg
+    pub mass: f64,
+    /// kg·m²
+    pub yaw_inertia: f64,
+    /// CG to front axle, m
+    pub lf: f64,
+    /// CG to rear axle, m
+    pub lr: f64,
+    /// CG height above ground, m (`h_g` of Eq. 17)
+    pub cg_height: f64,
+    /// m
+    pub track_width: f64,
+    /// steering-wheel angle / road-wheel angle
+    pub steering_ratio: f64,
+}
+
+impl Default for VehicleParams {
+    fn default() -> Self {
+        VehicleParams {
+            mass: 1231.0,
+            yaw_inertia: 2031.4,
+            lf: 1.04,
+            lr: 1.56,
+            cg_height: 0.54,
+            track_width: 1.48,
+            steering_ratio: 16.0,
+        }
+    }
+}
+
+/// Front and rear quantities.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Axles {
+    pub front: f64,
+    pub rear: f64,
+}
+
+impl VehicleParams {
+    pub fn wheelbase(&self) -> f64 {
+        self.lf + self.lr
+    }
+
+    /// Axle loads (N) for a longitudinal acceleration `ax` (m/s²), Eq. 17.
+    pub fn axle_loads(&self, ax: f64) -> Axles {
+        let k = self.mass * GRAVITY / self.wheelbase();
+        let shift = self.cg_height * ax / GRAVITY;
+        Axles {
+            front: k * (self.lr - shift),
+            rear: k * (self.lf + shift),
+        }
+    }
+
+    /// Slip angles (rad) from Eq. 18, for speed `vx`, lateral velocity `vy` (m/s), yaw rate
+    /// `yaw_rate` (rad/s) and road-wheel angle `steer` (rad).
+    pub fn slip_angles(&self, vx: f64, vy: f64, yaw_rate: f64, steer: f64) -> Axles {
+        Axles {
+            front: (vy + yaw_rate * self.lf) / vx - steer,
+            rear: (vy - yaw_rate * self.lr) / vx,
+        }
+    }
+
+    /// Lateral acceleration and yaw acceleration produced by axle forces (Eq. 1).
+    pub fn accelerations(&self, forces: Axles, steer: f64) -> (f64, f64) {
+        let front = forces.front * steer.cos();
+        (
+            (front + forces.rear) / self.mass,
+            (self.lf * front - self.lr * forces.rear) / self.yaw_inertia,
+        )
+    }
+
+    /// Rejects parameters that make the model meaningless, naming the key.
+    pub fn validate(&self) -> Result<(), String> {
+        let positive = [
+            ("mass", self.mass),
+            ("yaw_inertia", self.yaw_inertia),
+            ("lf", self.lf),
+            ("lr", self.lr),
+            ("track_width", self.track_width),
+            ("steering_ratio", self.steering_ratio),
+        ];
+        for (key, value) in positive {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(format!(
+                    "vehicle.{key} must be a positive number, got {value}"
+                ));
+            }
+        }
+        if !(self.cg_height.is_finite() && self.cg_height >= 0.0) {
+            return Err(format!(
+                "vehicle.cg_height must be a non-negative number, got {}",
+                self.cg_height
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn static_loads_sum_to_weight_and_follow_cg() {
+        let v = VehicleParams::default();
+        let l = v.axle_loads(0.0);
+        assert!((l.front + l.rear - v.mass * GRAVITY).abs() < 1e-9);
+        assert!((l.front / l.rear - v.lr / v.lf).abs() < 1e-12);
+    }
+
+    #[test]
+    fn braking_moves_load_forward() {
+        let v = VehicleParams::default();
+        let (b, s) = (v.axle_loads(-3.0), v.axle_loads(0.0));
+        assert!(b.front > s.front && b.rear < s.rear);
+        assert!((b.front + b.rear - v.mass * GRAVITY).abs() < 1e-9);
+    }
+
+    #[test]
+    fn slip_angles_of_kinematic_turn_are_zero() {
+        // A car turning without slip on radius R with v_y from the rear axle's kinematics.
+        let v = VehicleParams::default();
+        let (vx, r) = (10.0, 50.0);
+        let yaw = vx / r;
+        let vy = yaw * v.lr;
+        let steer = (v.wheelbase() / r).atan();
+        let a = v.slip_angles(vx, vy, yaw, steer);
+        assert!(a.rear.abs() < 1e-12);
+        assert!(a.front.abs() < 2e-3);
+    }
+
+    #[test]
+    fn validation_names_the_key() {
+        let v = VehicleParams {
+            mass: 0.0,
+            ..Default::default()
+        };
+        assert!(v.validate().unwrap_err().contains("vehicle.mass"));
+    }
+}

@@ -1,0 +1,14 @@
+//! frictiond: a CAN bus gateway that estimates the road friction coefficient μ in real time.
+//!
+//! - [`estimator`]: the pure core (the paper's hierarchical S-MHE + inverse tire model, and its
+//!   traditional-MHE baseline). No I/O, no clock.
+//! - [`sim`]: a truth simulator richer than the estimator's model, and the paper's scenarios.
+//! - [`config`]: the TOML configuration.
+//! - [`trace`]: the CSV formats of sensor samples and estimates.
+//! - [`reproduce`]: the paper's tests, run with both methods.
+
+pub mod config;
+pub mod estimator;
+pub mod reproduce;
+pub mod sim;
+pub mod trace;

@@ -1,0 +1,74 @@
+//! The `frictiond` command line. Each subcommand lives in its own file under `commands/`.
+
+mod commands;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use frictiond::estimator::Method;
+use frictiond::sim::ScenarioKind;
+
+/// Road friction estimation on the CAN bus: the hierarchical S-MHE + inverse tire model method.
+#[derive(Parser)]
+#[command(version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Simulate a drive on the truth model and write its sensor samples (and truth) as CSV.
+    Simulate(commands::simulate::Args),
+    /// Run an estimator over a CSV of sensor samples.
+    Estimate {
+        /// CSV with columns t,speed,steer,yaw_rate,ay,ax (truth columns optional).
+        input: PathBuf,
+        #[arg(long, value_enum, default_value_t = Method::Hierarchical)]
+        method: Method,
+        /// TOML with [vehicle] and [tire] tables.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Where to write t,mu,mu_front,mu_rear,valid,confidence,fy_front,fy_rear.
+        #[arg(long)]
+        csv: PathBuf,
+        /// Print one JSON object with the step count and per-step compute time.
+        #[arg(long)]
+        stats: bool,
+    },
+    /// Run the paper's tests with both methods and print the results beside the paper's.
+    Reproduce {
+        /// Seed of the sensor noise.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Turn sensor noise, bias and quantization off.
+        #[arg(long)]
+        no_noise: bool,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Simulate(args) => commands::simulate::run(&args),
+        Command::Estimate {
+            input,
+            method,
+            config,
+            csv,
+            stats,
+        } => commands::estimate::run(&input, method, config.as_deref(), &csv, stats),
+        Command::Reproduce { seed, no_noise } => commands::reproduce::run(seed, !no_noise),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("frictiond: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+#[allow(dead_code)]
+fn _scenario_kind_is_used(_: ScenarioKind) {}

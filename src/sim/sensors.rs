@@ -1,0 +1,123 @@
+//! Sensors as a production car has them: sampled at a fixed rate, with white noise, a constant
+//! bias and the quantization of the CAN signal that carries them.
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+use super::vehicle::{Outputs, State};
+use crate::trace::SensorSample;
+
+/// Noise, bias and quantization of one channel.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Channel {
+    pub noise: f64,
+    pub bias: f64,
+    pub resolution: f64,
+}
+
+impl Channel {
+    const fn new(noise: f64, bias: f64, resolution: f64) -> Self {
+        Channel {
+            noise,
+            bias,
+            resolution,
+        }
+    }
+}
+
+/// The sensor set. Defaults are those of a typical ESC cluster and steering-angle sensor.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SensorModel {
+    /// Samples per second.
+    pub rate: f64,
+    pub speed: Channel,
+    /// The steering-wheel angle sensor; its noise, bias and resolution are at the steering
+    /// wheel and divided by the steering ratio.
+    pub steering_wheel: Channel,
+    pub yaw_rate: Channel,
+    pub ay: Channel,
+    pub ax: Channel,
+    /// False turns off noise, bias and quantization: ideal sensors.
+    pub enabled: bool,
+    pub seed: u64,
+}
+
+impl Default for SensorModel {
+    fn default() -> Self {
+        const DEG: f64 = std::f64::consts::PI / 180.0;
+        SensorModel {
+            rate: 100.0,
+            speed: Channel::new(0.03, 0.0, 0.01 / 3.6),
+            steering_wheel: Channel::new(0.3 * DEG, 0.2 * DEG, 0.1 * DEG),
+            yaw_rate: Channel::new(0.1 * DEG, 0.05 * DEG, 0.01 * DEG),
+            ay: Channel::new(0.05, 0.02, 0.01),
+            ax: Channel::new(0.05, 0.02, 0.01),
+            enabled: true,
+            seed: 1,
+        }
+    }
+}
+
+impl SensorModel {
+    pub fn ideal() -> Self {
+        SensorModel {
+            enabled: false,
+            ..Default::default()
+        }
+    }
+
+    pub fn reader(&self) -> SensorReader {
+        SensorReader {
+            model: self.clone(),
+            rng: ChaCha8Rng::seed_from_u64(self.seed),
+            unit: Normal::new(0.0, 1.0).expect("unit normal is valid"),
+        }
+    }
+}
+
+/// A sensor set with its random state.
+pub struct SensorReader {
+    model: SensorModel,
+    rng: ChaCha8Rng,
+    unit: Normal<f64>,
+}
+
+impl SensorReader {
+    fn measure(&mut self, c: Channel, truth: f64) -> f64 {
+        if !self.model.enabled {
+            return truth;
+        }
+        let noisy = truth + c.bias + c.noise * self.unit.sample(&mut self.rng);
+        if c.resolution > 0.0 {
+            (noisy / c.resolution).round() * c.resolution
+        } else {
+            noisy
+        }
+    }
+
+    /// One sample at time `t`. `steer` is the true road-wheel angle.
+    pub fn read(
+        &mut self,
+        t: f64,
+        s: &State,
+        o: &Outputs,
+        steer: f64,
+        steering_ratio: f64,
+    ) -> SensorSample {
+        let m = self.model.clone();
+        let steering_wheel = self.measure(m.steering_wheel, steer * steering_ratio);
+        SensorSample {
+            t,
+            speed: self.measure(m.speed, s.vx),
+            steer: steering_wheel / steering_ratio,
+            yaw_rate: self.measure(m.yaw_rate, s.yaw_rate),
+            ay: self.measure(m.ay, o.ay),
+            ax: self.measure(m.ax, o.ax),
+            mu_true: Some(o.mu),
+            fy_front_true: Some(o.fy_front),
+            fy_rear_true: Some(o.fy_rear),
+            vy_true: Some(s.vy),
+        }
+    }
+}

@@ -1,0 +1,163 @@
+//! The CSV formats: sensor samples (what `simulate` writes and `estimate` reads) and estimates
+//! (what `estimate` and `replay` write). Signs ISO 8855, units SI, `steer` is the road-wheel
+//! angle in rad.
+
+use std::io::{Read, Write};
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::estimator::{Estimate, Measurement};
+
+/// One sensor sample, with the simulator's truth where it is known.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SensorSample {
+    pub t: f64,
+    pub speed: f64,
+    pub steer: f64,
+    pub yaw_rate: f64,
+    pub ay: f64,
+    pub ax: f64,
+    #[serde(default)]
+    pub mu_true: Option<f64>,
+    #[serde(default)]
+    pub fy_front_true: Option<f64>,
+    #[serde(default)]
+    pub fy_rear_true: Option<f64>,
+    #[serde(default)]
+    pub vy_true: Option<f64>,
+}
+
+impl SensorSample {
+    pub fn measurement(&self) -> Measurement {
+        Measurement {
+            t: self.t,
+            speed: self.speed,
+            steer: self.steer,
+            yaw_rate: self.yaw_rate,
+            ay: self.ay,
+            ax: self.ax,
+        }
+    }
+}
+
+/// One row of estimator output.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EstimateRow {
+    pub t: f64,
+    pub mu: f64,
+    pub mu_front: f64,
+    pub mu_rear: f64,
+    /// 1 or 0, so that spreadsheets and cantools-style tools read it as a number.
+    pub valid: u8,
+    pub confidence: f64,
+    pub fy_front: f64,
+    pub fy_rear: f64,
+}
+
+impl From<&Estimate> for EstimateRow {
+    fn from(e: &Estimate) -> Self {
+        EstimateRow {
+            t: e.t,
+            mu: e.mu,
+            mu_front: e.mu_front,
+            mu_rear: e.mu_rear,
+            valid: e.valid as u8,
+            confidence: e.confidence,
+            fy_front: e.fy_front,
+            fy_rear: e.fy_rear,
+        }
+    }
+}
+
+/// A CSV problem, with the file and the line.
+#[derive(Debug, thiserror::Error)]
+pub enum TraceError {
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("{path}:{line}: {message}")]
+    Parse {
+        path: String,
+        line: u64,
+        message: String,
+    },
+}
+
+/// Reads sensor samples. Truth columns are optional; extra columns are ignored.
+pub fn read_samples(path: &Path, input: impl Read) -> Result<Vec<SensorSample>, TraceError> {
+    let name = path.display().to_string();
+    let mut reader = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_reader(input);
+    let mut out = Vec::new();
+    for record in reader.deserialize::<SensorSample>() {
+        match record {
+            Ok(s) => out.push(s),
+            Err(e) => {
+                let line = e.position().map(|p| p.line()).unwrap_or(0);
+                let message = match e.kind() {
+                    csv::ErrorKind::Deserialize { err, .. } => err.to_string(),
+                    _ => e.to_string(),
+                };
+                return Err(TraceError::Parse {
+                    path: name,
+                    line,
+                    message,
+                });
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Writes rows of any serialisable type as CSV with a header.
+pub fn write_rows<T: Serialize>(
+    path: &Path,
+    output: impl Write,
+    rows: impl IntoIterator<Item = T>,
+) -> Result<(), TraceError> {
+    let io = |e: csv::Error| TraceError::Io {
+        path: path.display().to_string(),
+        source: std::io::Error::other(e.to_string()),
+    };
+    let mut w = csv::Writer::from_writer(output);
+    for row in rows {
+        w.serialize(row).map_err(io)?;
+    }
+    w.flush().map_err(|source| TraceError::Io {
+        path: path.display().to_string(),
+        source,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reads_without_truth_and_ignores_extra_columns() {
+        let text = "t,speed,steer,yaw_rate,ay,ax,extra\n0.0,10,0.01,0.1,1.0,0.0,foo\n";
+        let s = read_samples(Path::new("x.csv"), text.as_bytes()).unwrap();
+        assert_eq!(s.len(), 1);
+        assert_eq!(s[0].mu_true, None);
+        assert_eq!(s[0].ay, 1.0);
+    }
+
+    #[test]
+    fn bad_value_names_file_and_line() {
+        let text = "t,speed,steer,yaw_rate,ay,ax\n0.0,10,0.01,0.1,1.0,0.0\n0.01,ten,0,0,0,0\n";
+        let e = read_samples(Path::new("drive.csv"), text.as_bytes()).unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.starts_with("drive.csv:3:"), "{msg}");
+    }
+
+    #[test]
+    fn missing_column_is_an_error() {
+        let text = "t,speed,steer,yaw_rate,ay\n0.0,10,0.01,0.1,1.0\n";
+        let e = read_samples(Path::new("d.csv"), text.as_bytes()).unwrap_err();
+        assert!(e.to_string().contains("ax"), "{e}");
+    }
+}
