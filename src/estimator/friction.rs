@@ -14,7 +14,7 @@
 //! new samples, and the estimate is not valid until enough information has built up again.
 //! While the tires are not excited nothing updates: the last good value is held, not valid.
 
-use super::tire::TireParams;
+use super::tire::AxleTerms;
 
 /// Tuning of the lower layer.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -26,8 +26,14 @@ pub struct FrictionTuning {
     pub mu_initial: f64,
     /// Force noise of one S-MHE sample, per axle, N.
     pub force_noise: f64,
+    /// Relative error of the axle force model (the truth has four wheels, relaxation, roll…):
+    /// it bounds the weight of samples where little of the force depends on μ.
+    pub model_error: f64,
     /// Excitation below which a sample is ignored.
     pub excitation_min: f64,
+    /// Nonlinearity `1 − F/(K_y α)` below which a sample is ignored: the tire is still in its
+    /// linear range, where model error (relaxation, load transfer) swamps what μ explains.
+    pub nonlinearity_min: f64,
     /// Memory of the mean, s.
     pub memory: f64,
     /// Information (in units of a fully informative sample's) at which confidence reaches half.
@@ -48,7 +54,9 @@ impl Default for FrictionTuning {
             mu_max: 1.2,
             mu_initial: 0.5,
             force_noise: 250.0,
+            model_error: 0.02,
             excitation_min: 0.2,
+            nonlinearity_min: 0.12,
             memory: 0.5,
             information_half: 5.0,
             excitation_smoothing: 0.2,
@@ -65,6 +73,8 @@ pub struct AxleSample {
     pub slip_angle: f64,
     pub force: f64,
     pub load: f64,
+    /// The axle's tire model at this step's loads.
+    pub terms: AxleTerms,
 }
 
 /// Smoothed excitation and information with forgetting: the two ingredients of a confidence.
@@ -143,20 +153,23 @@ impl AxleFriction {
         self.observability.confidence(t, load)
     }
 
-    pub fn step(&mut self, tire: &TireParams, t: &FrictionTuning, s: &AxleSample, dt: f64) {
+    pub fn step(&mut self, t: &FrictionTuning, s: &AxleSample, dt: f64) {
         let mut excitation = 0.0;
-        let usable = s.load > 0.0 && s.force.is_finite() && s.slip_angle.is_finite();
+        let usable = s.load > 0.0
+            && s.force.is_finite()
+            && s.slip_angle.is_finite()
+            && s.terms.nonlinearity(s.slip_angle, s.force) >= t.nonlinearity_min;
         if usable {
-            // Axle = two tires at half the load, so the per-tire force is half the axle's.
-            let lt = tire.load_terms(0.5 * s.load);
-            let sol = lt.solve_mu(s.slip_angle, 0.5 * s.force, self.mu, t.mu_min, t.mu_max);
-            let sensitivity = 2.0 * sol.point.dfy_dmu;
+            let sol = s
+                .terms
+                .solve_mu(s.slip_angle, s.force, self.mu, t.mu_min, t.mu_max);
+            let sensitivity = sol.point.dfy_dmu;
             if s.force.abs() > 1e-9 && sol.bracketed {
                 excitation = (sol.mu * sensitivity / s.force.abs()).clamp(0.0, 1.0);
             }
             self.observability.advance(t, dt, excitation);
             if excitation >= t.excitation_min {
-                self.absorb(t, sol.mu, (sensitivity / t.force_noise).powi(2));
+                self.absorb(t, sol.mu, sample_weight(t, sensitivity, s.force));
             }
         } else {
             self.observability.advance(t, dt, 0.0);
@@ -182,6 +195,12 @@ impl AxleFriction {
     }
 }
 
+/// Information of one sample: `(∂F/∂μ)² / (σ_F² + (ε F)²)`, the inverse variance of the μ it
+/// gives under force noise `σ_F` and relative model error `ε`.
+pub fn sample_weight(t: &FrictionTuning, sensitivity: f64, force: f64) -> f64 {
+    sensitivity.powi(2) / (t.force_noise.powi(2) + (t.model_error * force).powi(2))
+}
+
 /// Load fusion (Eq. 32), with each axle's load weighted by its confidence so that an axle that
 /// is not excited does not drag the fused value. With both axles fully confident it is Eq. 32.
 pub fn fuse(mu: [f64; 2], load: [f64; 2], confidence: [f64; 2], held: f64) -> f64 {
@@ -197,7 +216,7 @@ pub fn fuse(mu: [f64; 2], load: [f64; 2], confidence: [f64; 2], held: f64) -> f6
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::estimator::tire::axle_force;
+    use crate::estimator::tire::{TireParams, axle_force};
 
     const DEG: f64 = std::f64::consts::PI / 180.0;
 
@@ -207,14 +226,15 @@ mod tests {
         let mut f = AxleFriction::new(&t);
         let load = 6000.0;
         let force = axle_force(&tire, alpha_deg * DEG, mu, load).fy;
+        let terms = AxleTerms::new(&tire, load, 0.0);
         for _ in 0..steps {
             f.step(
-                &tire,
                 &t,
                 &AxleSample {
                     slip_angle: alpha_deg * DEG,
                     force,
                     load,
+                    terms,
                 },
                 0.01,
             );
@@ -249,16 +269,14 @@ mod tests {
             (1e9, -1e9, 5000.0),
             (-0.05, 1e5, -3.0),
         ] {
-            f.step(
-                &tire,
-                &t,
-                &AxleSample {
-                    slip_angle: a,
-                    force: fy,
-                    load: fz,
-                },
-                0.01,
-            );
+            let terms = AxleTerms::new(&tire, fz, 0.0);
+            let sample = AxleSample {
+                slip_angle: a,
+                force: fy,
+                load: fz,
+                terms,
+            };
+            f.step(&t, &sample, 0.01);
             assert!(f.mu().is_finite());
             assert!(f.confidence(&t, 5000.0).is_finite());
         }

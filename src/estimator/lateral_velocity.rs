@@ -1,42 +1,55 @@
 //! Lateral velocity `V_y`, which the slip angles of Eq. 18 need and no CAN bus carries.
 //!
-//! A one-state extended Kalman filter:
-//! - **predict** with the kinematics `V̇_y = a_y − ω V_x`. On its own this drifts without bound
-//!   with any bias of `a_y` or `ω`.
-//! - **correct** with each axle's tire model: the S-MHE force of the axle is compared with the
-//!   force the tire model predicts at the current `V_y` and friction estimate. The Jacobian is
-//!   `∂F/∂α · ∂α/∂V_y = (∂F/∂α)/V_x`. The measurement noise is the force noise plus the force
-//!   error a wrong friction would cause, `(∂F/∂μ · σ_μ)²`.
+//! Why it is not simple: integrating the kinematics `V̇_y = a_y − ω V_x` drifts with any
+//! sensor offset, and the tires tie `V_y` to the measured forces only together with μ once
+//! they leave their linear range (a larger slip at a lower μ gives the same force). `V_y` and μ
+//! are observable *jointly*, because both axles stand on the same road: only one pair
+//! `(V_y, μ)` makes the front and the rear tire model agree with the S-MHE forces at once.
 //!
-//! In the linear range `∂F/∂μ ≈ 0` and the cornering stiffness alone ties `V_y` to the force, so
-//! the correction is strong exactly where it does not depend on friction. Near the peak
-//! `∂F/∂α → 0` and the friction uncertainty dominates, so the filter coasts on the kinematics,
-//! for the short time such manoeuvres last. A constant `a_y` bias `b` then leaves a bounded
-//! error instead of a drift.
+//! So this is a two-state extended Kalman filter on `x = [V_y, μ_road]`:
+//! - **predict**: `V_y` by the kinematics (with the sensor offsets already removed), μ as a
+//!   random walk;
+//! - **correct** with each axle's S-MHE force `F̂`, against the tire model `F(α(V_y), μ)`, with
+//!   the Jacobian `[∂F/∂α / V_x, ∂F/∂μ]` and a noise of force noise plus relative model error.
+//!
+//! In the linear range `∂F/∂μ ≈ 0`: μ is not observed (its variance grows to a cap) and the
+//! cornering stiffness alone pins `V_y`. In the nonlinear range both states are corrected.
+//! The filter's μ is an internal state of the observer; the estimate the methods report is
+//! still their own (the inverse tire model, or the MHE).
 
-use super::tire::{TireParams, axle_force};
-use super::vehicle::{Axles, VehicleParams};
+use super::tire::AxleTerms;
+use super::vehicle::VehicleParams;
 
 /// Noise settings of the filter.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LateralVelocityTuning {
-    /// Random-walk density of the kinematic prediction (m/s per √s): covers `a_y` noise and bias.
+    /// Random-walk density of the kinematic prediction, m/s per √s: what is left of the
+    /// sensor offsets, and the sensor noise.
     pub process_noise: f64,
+    /// Random-walk density of the road friction, per √s.
+    pub mu_process_noise: f64,
     /// Force noise of the S-MHE estimate, per axle, N.
     pub force_noise: f64,
-    /// Friction uncertainty assumed when no valid estimate is known.
-    pub mu_uncertainty_unknown: f64,
-    /// Floor on the friction uncertainty, so a confident but wrong μ cannot lock `V_y` onto it.
-    pub mu_uncertainty_floor: f64,
+    /// Relative error of the axle force model.
+    pub model_error: f64,
+    /// Friction before anything is known, and its standard deviation (also the cap).
+    pub mu_initial: f64,
+    pub mu_uncertainty: f64,
+    pub mu_min: f64,
+    pub mu_max: f64,
 }
 
 impl Default for LateralVelocityTuning {
     fn default() -> Self {
         LateralVelocityTuning {
-            process_noise: 0.05,
-            force_noise: 250.0,
-            mu_uncertainty_unknown: 0.3,
-            mu_uncertainty_floor: 0.05,
+            process_noise: 0.02,
+            mu_process_noise: 0.3,
+            force_noise: 60.0,
+            model_error: 0.02,
+            mu_initial: 0.6,
+            mu_uncertainty: 0.35,
+            mu_min: 0.05,
+            mu_max: 1.2,
         }
     }
 }
@@ -45,7 +58,9 @@ impl Default for LateralVelocityTuning {
 pub struct LateralVelocityObserver {
     tuning: LateralVelocityTuning,
     vy: f64,
-    variance: f64,
+    mu: f64,
+    /// Covariance of [V_y, μ].
+    p: [[f64; 2]; 2],
 }
 
 /// What the correction needs about one step.
@@ -54,62 +69,70 @@ pub struct CorrectionInput {
     pub speed: f64,
     pub yaw_rate: f64,
     pub steer: f64,
-    pub forces: Axles,
-    pub loads: Axles,
-    pub mu: Axles,
-    pub mu_uncertainty: Axles,
+    /// S-MHE axle forces, front and rear, N.
+    pub forces: [f64; 2],
+    /// Front and rear tire models at this step's loads.
+    pub terms: [AxleTerms; 2],
 }
 
 impl LateralVelocityObserver {
     pub fn new(tuning: LateralVelocityTuning) -> Self {
-        LateralVelocityObserver {
+        let mut o = LateralVelocityObserver {
             tuning,
             vy: 0.0,
-            variance: 0.01,
-        }
+            mu: 0.0,
+            p: [[0.0; 2]; 2],
+        };
+        o.reset();
+        o
     }
 
     pub fn vy(&self) -> f64 {
         self.vy
     }
 
-    pub fn predict(&mut self, ay: f64, yaw_rate: f64, speed: f64, dt: f64) {
-        self.vy += dt * (ay - yaw_rate * speed);
-        self.variance += self.tuning.process_noise.powi(2) * dt;
+    /// The observer's own road friction state.
+    pub fn mu(&self) -> f64 {
+        self.mu
     }
 
-    pub fn correct(&mut self, vehicle: &VehicleParams, tire: &TireParams, m: &CorrectionInput) {
+    pub fn predict(&mut self, ay: f64, yaw_rate: f64, speed: f64, dt: f64) {
+        let t = &self.tuning;
+        self.vy += dt * (ay - yaw_rate * speed);
+        self.p[0][0] += t.process_noise.powi(2) * dt;
+        self.p[1][1] =
+            (self.p[1][1] + t.mu_process_noise.powi(2) * dt).min(t.mu_uncertainty.powi(2));
+    }
+
+    pub fn correct(&mut self, vehicle: &VehicleParams, m: &CorrectionInput) {
+        let t = self.tuning;
         let speed = m.speed.max(1.0);
-        let axles = [
-            (
-                m.forces.front,
-                m.loads.front,
-                m.mu.front,
-                m.mu_uncertainty.front,
-            ),
-            (
-                m.forces.rear,
-                m.loads.rear,
-                m.mu.rear,
-                m.mu_uncertainty.rear,
-            ),
-        ];
-        for (index, (force, load, mu, mu_sigma)) in axles.into_iter().enumerate() {
+        for index in 0..2 {
             let alpha = vehicle.slip_angles(speed, self.vy, m.yaw_rate, m.steer);
             let alpha = if index == 0 { alpha.front } else { alpha.rear };
-            let model = axle_force(tire, alpha, mu, load);
-            let h = model.dfy_dalpha / speed;
-            let mu_sigma = mu_sigma.max(self.tuning.mu_uncertainty_floor);
-            let r = self.tuning.force_noise.powi(2) + (model.dfy_dmu * mu_sigma).powi(2);
-            let s = h * h * self.variance + r;
+            let model = m.terms[index].force(alpha, self.mu);
+            let h = [model.dfy_dalpha / speed, model.dfy_dmu];
+            let r = t.force_noise.powi(2) + (t.model_error * model.fy).powi(2);
+            let ph = [
+                self.p[0][0] * h[0] + self.p[0][1] * h[1],
+                self.p[1][0] * h[0] + self.p[1][1] * h[1],
+            ];
+            let s = h[0] * ph[0] + h[1] * ph[1] + r;
             if !(s.is_finite() && s > 0.0) {
                 continue;
             }
-            let gain = self.variance * h / s;
-            self.vy += gain * (force - model.fy);
-            self.variance *= 1.0 - gain * h;
+            let k = [ph[0] / s, ph[1] / s];
+            let innovation = m.forces[index] - model.fy;
+            self.vy += k[0] * innovation;
+            self.mu = (self.mu + k[1] * innovation).clamp(t.mu_min, t.mu_max);
+            for (i, row) in self.p.iter_mut().enumerate() {
+                for (j, cell) in row.iter_mut().enumerate() {
+                    *cell -= k[i] * ph[j];
+                }
+            }
         }
-        if !self.vy.is_finite() {
+        let finite = self.vy.is_finite() && self.p.iter().flatten().all(|x| x.is_finite());
+        if !finite || self.p[0][0] < 0.0 || self.p[1][1] < 0.0 {
             self.reset();
         }
     }
@@ -117,6 +140,49 @@ impl LateralVelocityObserver {
     /// Forgets the state, e.g. after a gap in the input.
     pub fn reset(&mut self) {
         self.vy = 0.0;
-        self.variance = 0.01;
+        self.mu = self.tuning.mu_initial;
+        self.p = [[0.01, 0.0], [0.0, self.tuning.mu_uncertainty.powi(2)]];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::estimator::tire::TireParams;
+
+    /// Forces from the estimator's own model at a known (V_y, μ): the filter must find both,
+    /// starting from the wrong friction, with the kinematics held still.
+    #[test]
+    fn finds_lateral_velocity_and_friction_jointly_in_a_steady_turn() {
+        let vehicle = VehicleParams::default();
+        let tire = TireParams::default();
+        let (speed, yaw_rate, steer, vy_true, mu_true) = (16.7, 0.19, 0.04, -0.25, 0.4);
+        let loads = vehicle.axle_loads(0.0);
+        let terms = [
+            AxleTerms::new(&tire, loads.front, 0.0),
+            AxleTerms::new(&tire, loads.rear, 0.0),
+        ];
+        let alpha = vehicle.slip_angles(speed, vy_true, yaw_rate, steer);
+        let forces = [
+            terms[0].force(alpha.front, mu_true).fy,
+            terms[1].force(alpha.rear, mu_true).fy,
+        ];
+        let mut o = LateralVelocityObserver::new(LateralVelocityTuning::default());
+        o.vy = -0.1;
+        for _ in 0..3000 {
+            o.predict(0.0, 0.0, speed, 0.01);
+            o.correct(
+                &vehicle,
+                &CorrectionInput {
+                    speed,
+                    yaw_rate,
+                    steer,
+                    forces,
+                    terms,
+                },
+            );
+        }
+        assert!((o.vy() - vy_true).abs() < 0.005, "{}", o.vy());
+        assert!((o.mu() - mu_true).abs() < 0.005, "{}", o.mu());
     }
 }

@@ -31,10 +31,9 @@ use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
 };
 
-use super::friction::Observability;
-use super::lateral_velocity::{CorrectionInput, LateralVelocityObserver};
-use super::smhe::{SmheInput, SmheProblem, solve_fast};
-use super::tire::axle_force;
+use super::friction::{Observability, sample_weight};
+use super::front_end::FrontEnd;
+use super::tire::AxleTerms;
 use super::vehicle::{Axles, GRAVITY};
 use super::{Estimate, EstimatorParams, FrictionEstimator, Measurement};
 
@@ -64,7 +63,9 @@ impl Default for MheTuning {
             disturbance_weight: 1.0,
             arrival_weight: 500.0,
             prior: 0.1,
-            mu_min: 0.0,
+            // The paper's bound is 0, but at μ = 0 the MF's `B_y = K_y/(C_y D_y)` is infinite
+            // and the force and its gradient vanish: a trap no descent method leaves.
+            mu_min: 0.05,
             mu_max: 1.0,
             tolerance: 1e-6,
             max_iterations: 30,
@@ -80,7 +81,8 @@ struct WindowSample {
     steer_cos: f64,
     speed: f64,
     alpha: Axles,
-    loads: Axles,
+    front: AxleTerms,
+    rear: AxleTerms,
     /// Time to the next sample (0 for the newest).
     dt: f64,
 }
@@ -88,12 +90,10 @@ struct WindowSample {
 pub struct TraditionalMhe {
     p: EstimatorParams,
     window: VecDeque<WindowSample>,
-    previous: Option<Measurement>,
     /// μ over the window from the last solve (same length as the window).
     trajectory: Vec<f64>,
     arrival: f64,
-    vy: LateralVelocityObserver,
-    forces: Axles,
+    front_end: FrontEnd,
     observability: Observability,
     iterations: u64,
     solves: u64,
@@ -118,10 +118,8 @@ impl TraditionalMhe {
             window: VecDeque::with_capacity(n),
             trajectory: Vec::with_capacity(n),
             arrival: p.mhe.prior,
-            vy: LateralVelocityObserver::new(p.lateral_velocity),
-            forces: Axles::default(),
+            front_end: FrontEnd::new(&p),
             observability: Observability::default(),
-            previous: None,
             iterations: 0,
             solves: 0,
             unconverged: 0,
@@ -147,9 +145,9 @@ impl TraditionalMhe {
             mu_rear: mu,
             valid: false,
             confidence: 0.0,
-            fy_front: self.forces.front,
-            fy_rear: self.forces.rear,
-            vy: self.vy.vy(),
+            fy_front: self.front_end.forces().front,
+            fy_rear: self.front_end.forces().rear,
+            vy: self.front_end.vy(),
         }
     }
 
@@ -166,8 +164,8 @@ impl TraditionalMhe {
         };
         let mut yaw = self.window[0].yaw_rate;
         for (k, s) in self.window.iter().enumerate() {
-            let f = axle_force(&self.p.tire, s.alpha.front, mu[k], s.loads.front);
-            let r = axle_force(&self.p.tire, s.alpha.rear, mu[k], s.loads.rear);
+            let f = s.front.force(s.alpha.front, mu[k]);
+            let r = s.rear.force(s.alpha.rear, mu[k]);
             e.ay.push((f.fy * s.steer_cos + r.fy) / v.mass);
             e.day.push((f.dfy_dmu * s.steer_cos + r.dfy_dmu) / v.mass);
             e.yaw.push(yaw);
@@ -359,77 +357,16 @@ impl TraditionalMhe {
 }
 
 impl FrictionEstimator for TraditionalMhe {
-    fn step(&mut self, m: &Measurement) -> Estimate {
-        if !m.is_finite() {
-            return self.held(m.t);
-        }
-        let Some(prev) = self.previous.replace(*m) else {
-            return self.held(m.t);
-        };
-        let dt = m.t - prev.t;
-        if !(dt > 0.0 && dt <= self.p.max_gap) || m.speed < self.p.min_speed {
-            self.vy.reset();
+    fn step(&mut self, raw: &Measurement) -> Estimate {
+        let Some(s) = self.front_end.begin(&self.p, raw) else {
             self.window.clear();
-            self.forces = Axles::default();
-            return self.held(m.t);
-        }
-        let p = &self.p;
-        let loads = p.vehicle.axle_loads(m.ax);
-        self.vy.predict(m.ay, m.yaw_rate, m.speed, dt);
-        let limit_scale = 1.1 * p.friction.mu_max;
-        let problem = SmheProblem::new(
-            &p.vehicle,
-            p.smhe.weights(dt),
-            &SmheInput {
-                ay: m.ay,
-                yaw_rate: m.yaw_rate,
-                yaw_rate_prev: prev.yaw_rate,
-                steer: m.steer,
-                dt,
-                speed: m.speed,
-            },
-            self.forces,
-            Axles {
-                front: limit_scale * loads.front,
-                rear: limit_scale * loads.rear,
-            },
-            p.friction.mu_max,
-        );
-        if let Ok(s) = solve_fast(&problem) {
-            self.forces = Axles {
-                front: s.forces[0],
-                rear: s.forces[1],
-            };
-        }
-        let mu_now = self.mu();
-        let sigma = 1.0 / self.observability.information().sqrt();
-        let sigma = sigma.min(p.lateral_velocity.mu_uncertainty_unknown);
-        self.vy.correct(
-            &p.vehicle,
-            &p.tire,
-            &CorrectionInput {
-                speed: m.speed,
-                yaw_rate: m.yaw_rate,
-                steer: m.steer,
-                forces: self.forces,
-                loads,
-                mu: Axles {
-                    front: mu_now,
-                    rear: mu_now,
-                },
-                mu_uncertainty: Axles {
-                    front: sigma,
-                    rear: sigma,
-                },
-            },
-        );
-        let alpha = p
-            .vehicle
-            .slip_angles(m.speed, self.vy.vy(), m.yaw_rate, m.steer);
+            return self.held(raw.t);
+        };
+        let alpha = self.front_end.slip_angles(&self.p, &s);
         if let Some(last) = self.window.back_mut() {
-            last.dt = dt;
+            last.dt = s.dt;
         }
-        if self.window.len() == p.mhe.horizon.max(2) {
+        if self.window.len() == self.p.mhe.horizon.max(2) {
             self.window.pop_front();
             // The window moved on: the arrival prior is the old solution's second element.
             if self.trajectory.len() > 1 {
@@ -437,40 +374,45 @@ impl FrictionEstimator for TraditionalMhe {
             }
         }
         self.window.push_back(WindowSample {
-            ay: m.ay,
-            yaw_rate: m.yaw_rate,
-            steer_cos: m.steer.cos(),
-            speed: m.speed,
+            ay: s.m.ay,
+            yaw_rate: s.m.yaw_rate,
+            steer_cos: s.m.steer.cos(),
+            speed: s.m.speed,
             alpha,
-            loads,
+            front: s.models.front,
+            rear: s.models.rear,
             dt: 0.0,
         });
         if self.window.len() < 2 {
-            return self.held(m.t);
+            return self.held(raw.t);
         }
         self.solve();
         let p = &self.p;
 
-        // Validity as for the hierarchical method: excitation of the total lateral force.
+        // Validity as for the hierarchical method: the excitation of the axle forces.
         let mu = self.mu();
-        let f = axle_force(&p.tire, alpha.front, mu, loads.front);
-        let r = axle_force(&p.tire, alpha.rear, mu, loads.rear);
+        let f = s.models.front.force(alpha.front, mu);
+        let r = s.models.rear.force(alpha.rear, mu);
         let total = f.fy.abs() + r.fy.abs();
-        let excitation = if total > 1e-9 {
+        let nonlinear = s.models.front.nonlinearity(alpha.front, s.forces.front)
+            >= p.friction.nonlinearity_min
+            || s.models.rear.nonlinearity(alpha.rear, s.forces.rear) >= p.friction.nonlinearity_min;
+        let excitation = if total > 1e-9 && nonlinear {
             mu * (f.dfy_dmu.abs() + r.dfy_dmu.abs()) / total
         } else {
             0.0
         };
-        self.observability.advance(&p.friction, dt, excitation);
+        self.observability.advance(&p.friction, s.dt, excitation);
         if excitation >= p.friction.excitation_min {
-            let weight = (f.dfy_dmu.powi(2) + r.dfy_dmu.powi(2)) / p.friction.force_noise.powi(2);
+            let weight = sample_weight(&p.friction, f.dfy_dmu, f.fy)
+                + sample_weight(&p.friction, r.dfy_dmu, r.fy);
             self.observability.add_information(weight);
         }
         let confidence = self
             .observability
-            .confidence(&p.friction, loads.front.max(loads.rear));
+            .confidence(&p.friction, s.models.loads.front.max(s.models.loads.rear));
         Estimate {
-            t: m.t,
+            t: raw.t,
             mu,
             mu_front: mu,
             mu_rear: mu,
@@ -478,7 +420,7 @@ impl FrictionEstimator for TraditionalMhe {
             confidence,
             fy_front: f.fy,
             fy_rear: r.fy,
-            vy: self.vy.vy(),
+            vy: self.front_end.vy(),
         }
     }
 }

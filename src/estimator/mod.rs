@@ -8,6 +8,7 @@
 //! - [`vehicle`]: the single-track model, axle loads and slip angles;
 //! - [`smhe`]: upper layer, the single-step MHE of the axle forces (a QP per step);
 //! - [`lateral_velocity`]: the `V_y` observer the paper leaves out;
+//! - [`offsets`]: the sensor zero-point learning that keeps that observer from drifting;
 //! - [`friction`]: lower layer, the inverse tire model per axle, its filter and the fusion;
 //! - [`hierarchical`]: the paper's method, the layers put together;
 //! - [`mhe`]: the paper's baseline, a traditional MHE on μ with horizon 10.
@@ -15,9 +16,11 @@
 //! Signs are ISO 8855 throughout (x forward, y left, z up; left turn positive) and units SI.
 
 pub mod friction;
+pub mod front_end;
 pub mod hierarchical;
 pub mod lateral_velocity;
 pub mod mhe;
+pub mod offsets;
 pub mod smhe;
 pub mod tire;
 pub mod vehicle;
@@ -45,6 +48,16 @@ pub struct Measurement {
 }
 
 impl Measurement {
+    /// The sample with the learnt sensor offsets taken off.
+    pub fn corrected(&self, o: &offsets::SensorOffsets) -> Measurement {
+        Measurement {
+            ay: self.ay - o.ay(),
+            yaw_rate: self.yaw_rate - o.yaw_rate(),
+            steer: self.steer - o.steer(),
+            ..*self
+        }
+    }
+
     fn is_finite(&self) -> bool {
         [
             self.t,
@@ -98,10 +111,22 @@ pub struct EstimatorParams {
     pub friction: friction::FrictionTuning,
     pub lateral_velocity: lateral_velocity::LateralVelocityTuning,
     pub mhe: mhe::MheTuning,
+    pub offsets: offsets::OffsetTuning,
     /// Below this speed (m/s) slip angles are meaningless; the estimate is held.
     pub min_speed: f64,
     /// A gap between samples longer than this (s) restarts the dynamic states.
     pub max_gap: f64,
+    /// Split each axle's load between its tires by the lateral load transfer of the measured
+    /// `a_y` (see [`tire::AxleTerms`]). Off is the plain single-track reading.
+    pub lateral_load_transfer: bool,
+}
+
+/// The axle loads and tire models of one step, shared by every stage that uses the tires.
+#[derive(Debug, Clone, Copy)]
+pub struct AxleModels {
+    pub loads: vehicle::Axles,
+    pub front: tire::AxleTerms,
+    pub rear: tire::AxleTerms,
 }
 
 impl EstimatorParams {
@@ -111,7 +136,23 @@ impl EstimatorParams {
             tire,
             min_speed: 5.0,
             max_gap: 0.5,
+            lateral_load_transfer: true,
             ..Default::default()
+        }
+    }
+
+    /// Loads (Eq. 17) and tire models of both axles at the measured accelerations.
+    pub fn axle_models(&self, ax: f64, ay: f64) -> AxleModels {
+        let loads = self.vehicle.axle_loads(ax);
+        let transfer = if self.lateral_load_transfer {
+            self.vehicle.lateral_transfer(ay)
+        } else {
+            vehicle::Axles::default()
+        };
+        AxleModels {
+            loads,
+            front: tire::AxleTerms::new(&self.tire, loads.front, 0.5 * transfer.front),
+            rear: tire::AxleTerms::new(&self.tire, loads.rear, 0.5 * transfer.rear),
         }
     }
 }

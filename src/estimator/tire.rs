@@ -224,15 +224,65 @@ impl LoadTerms {
         let mu = (fy - self.svy_per_mu * mu_prev) / denom;
         (denom.abs() > f64::EPSILON * self.d0.max(1.0) && mu.is_finite()).then_some(mu)
     }
+}
 
-    /// Solves `F_y(α, μ) = fy` for μ in `[lo, hi]`: the fixed point that Eq. 29 iterates
-    /// towards, found to convergence in one step.
+/// One axle of the single-track model: two tires side by side. The paper-notes' reading is
+/// "axle force = 2 × tire force at half the axle load"; with `transfer` ≠ 0 the two tires
+/// carry `F_z/2 ± transfer`, the lateral load transfer of a turn, which lowers the axle's
+/// peak force because the tire's friction falls with load (`p_Dy2`).
+#[derive(Debug, Clone, Copy)]
+pub struct AxleTerms {
+    inner: LoadTerms,
+    outer: LoadTerms,
+}
+
+impl AxleTerms {
+    pub fn new(tire: &TireParams, axle_load: f64, transfer: f64) -> Self {
+        let half = 0.5 * axle_load;
+        let transfer = transfer.abs().min(half.max(0.0));
+        AxleTerms {
+            inner: tire.load_terms(half - transfer),
+            outer: tire.load_terms(half + transfer),
+        }
+    }
+
+    /// Cornering stiffness of the axle, N/rad (negative with the paper's signs).
+    pub fn cornering_stiffness(&self) -> f64 {
+        self.inner.cornering_stiffness() + self.outer.cornering_stiffness()
+    }
+
+    /// How far a force is from the linear range at slip `alpha`: `1 − F/(K_y α)`, which is 0
+    /// where the tire is linear (and μ unobservable) and grows towards 1 as it saturates. It
+    /// needs no estimate of μ, so a wrong estimate cannot make a linear sample look
+    /// informative. A force of the wrong sign for its slip gives 0 (the sample is inconsistent).
+    pub fn nonlinearity(&self, alpha: f64, fy: f64) -> f64 {
+        let linear = self.cornering_stiffness() * alpha;
+        if linear.abs() <= f64::EPSILON || !fy.is_finite() || fy * linear < 0.0 {
+            return 0.0;
+        }
+        (1.0 - fy / linear).clamp(0.0, 1.0)
+    }
+
+    /// The axle's force and its derivatives.
+    pub fn force(&self, alpha: f64, mu: f64) -> ForcePoint {
+        let (a, b) = (self.inner.force(alpha, mu), self.outer.force(alpha, mu));
+        ForcePoint {
+            fy: a.fy + b.fy,
+            dfy_dalpha: a.dfy_dalpha + b.dfy_dalpha,
+            dfy_dmu: a.dfy_dmu + b.dfy_dmu,
+        }
+    }
+
+    /// Solves `F_y(α, μ) = fy` for μ in `[lo, hi]`: the inverse tire model (Eq. 28–31) taken to
+    /// its fixed point in one step.
     ///
-    /// Iterating Eq. 29 across time steps contracts by `u g'(u)/g(u)` per step, which is 1 in the
-    /// linear range (no progress at all) and exceeds 1 in magnitude on the steep fall past the
-    /// peak of the default curve (it diverges there). A bracketed Newton iteration on the same
-    /// equation converges in a few evaluations everywhere the force depends on μ. The result
-    /// is clamped to the bracket when the force is out of reach at every μ in it.
+    /// The paper applies Eq. 29 once per time step with the previous estimate inside `B_y`,
+    /// a fixed-point iteration across time steps ([`LoadTerms::itm_eq29`]). It contracts by
+    /// `u g'(u)/g(u)` per step: 1 in the linear range (no progress at all) and more than 1 in
+    /// magnitude on the steep fall past the peak of the default curve (it diverges there). A
+    /// bracketed Newton iteration on the same equation converges in a few evaluations wherever
+    /// the force depends on μ. When no μ in the bracket reproduces the force, the nearest end
+    /// is returned with `bracketed = false`.
     pub fn solve_mu(&self, alpha: f64, fy: f64, mu_start: f64, lo: f64, hi: f64) -> MuSolution {
         let residual = |mu: f64| {
             let p = self.force(alpha, mu);
@@ -241,8 +291,7 @@ impl LoadTerms {
         let (mut a, mut b) = (lo, hi);
         let (ra, _) = residual(a);
         let (rb, _) = residual(b);
-        if ra.signum() == rb.signum() {
-            // Unreachable force: the closest end of the bracket.
+        if !(ra.is_finite() && rb.is_finite()) || ra.signum() == rb.signum() {
             let mu = if ra.abs() < rb.abs() { a } else { b };
             return MuSolution {
                 mu,
@@ -252,8 +301,9 @@ impl LoadTerms {
         }
         let increasing = rb > ra;
         let mut mu = mu_start.clamp(lo, hi);
+        let mut point = self.force(alpha, mu);
         for _ in 0..40 {
-            let (r, dr) = residual(mu);
+            let (r, dr) = (point.fy - fy, point.dfy_dmu);
             if (r > 0.0) == increasing {
                 b = mu;
             } else {
@@ -265,21 +315,22 @@ impl LoadTerms {
             } else {
                 0.5 * (a + b)
             };
-            let converged = (next - mu).abs() < 1e-10 || (b - a) < 1e-10;
+            let converged = (next - mu).abs() < 1e-9 || (b - a) < 1e-9;
             mu = next;
+            point = self.force(alpha, mu);
             if converged {
                 break;
             }
         }
         MuSolution {
             mu,
-            point: self.force(alpha, mu),
+            point,
             bracketed: true,
         }
     }
 }
 
-/// Result of [`LoadTerms::solve_mu`].
+/// Result of [`AxleTerms::solve_mu`].
 #[derive(Debug, Clone, Copy)]
 pub struct MuSolution {
     pub mu: f64,
@@ -289,15 +340,9 @@ pub struct MuSolution {
     pub bracketed: bool,
 }
 
-/// The single-track reading of the model: the axle's force is that of two tires, each at half
-/// the axle load (paper-notes "Axle versus tire").
+/// Axle force with both tires at half the axle load (no lateral load transfer).
 pub fn axle_force(tire: &TireParams, alpha: f64, mu: f64, axle_fz: f64) -> ForcePoint {
-    let p = tire.load_terms(0.5 * axle_fz).force(alpha, mu);
-    ForcePoint {
-        fy: 2.0 * p.fy,
-        dfy_dalpha: 2.0 * p.dfy_dalpha,
-        dfy_dmu: 2.0 * p.dfy_dmu,
-    }
+    AxleTerms::new(tire, axle_fz, 0.0).force(alpha, mu)
 }
 
 #[cfg(test)]
@@ -355,8 +400,8 @@ mod tests {
     #[test]
     fn solve_mu_inverts_the_forward_model_where_force_depends_on_mu() {
         let t = TireParams::default();
-        for fz in [2000.0, 3000.0, 4500.0] {
-            let lt = t.load_terms(fz);
+        for (fz, transfer) in [(4000.0, 0.0), (6000.0, 0.0), (9000.0, 0.0), (6000.0, 800.0)] {
+            let lt = AxleTerms::new(&t, fz, transfer);
             for mu in [0.2, 0.4, 0.7, 1.0] {
                 for deg in [-9.0, -6.0, -4.0, -2.5, -1.5, 1.5, 3.0, 5.0] {
                     let p = lt.force(deg * DEG, mu);
@@ -394,8 +439,18 @@ mod tests {
     }
 
     #[test]
+    fn load_transfer_lowers_the_axle_peak() {
+        let t = TireParams::default();
+        let alpha = -2.8 * DEG;
+        let even = AxleTerms::new(&t, 6000.0, 0.0).force(alpha, 0.4).fy;
+        let shifted = AxleTerms::new(&t, 6000.0, 800.0).force(alpha, 0.4).fy;
+        assert!(shifted < even && shifted > 0.97 * even, "{shifted} {even}");
+        assert_eq!(even, 2.0 * t.force(alpha, 0.4, 3000.0));
+    }
+
+    #[test]
     fn unreachable_force_is_clamped_not_nan() {
-        let lt = TireParams::default().load_terms(3000.0);
+        let lt = AxleTerms::new(&TireParams::default(), 6000.0, 500.0);
         let s = lt.solve_mu(-3.0 * DEG, 1e6, 0.5, 0.05, 1.5);
         assert!(!s.bracketed);
         assert_eq!(s.mu, 1.5);

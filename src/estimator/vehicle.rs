@@ -64,6 +64,17 @@ impl VehicleParams {
         }
     }
 
+    /// Lateral load transfer per axle (N moved from the inner to the outer tire) at lateral
+    /// acceleration `ay`: `m a_y h_g / t`, shared between the axles like the static load (the
+    /// roll-stiffness split is not a parameter of the paper's model).
+    pub fn lateral_transfer(&self, ay: f64) -> Axles {
+        let total = self.mass * ay.abs() * self.cg_height / self.track_width;
+        Axles {
+            front: total * self.lr / self.wheelbase(),
+            rear: total * self.lf / self.wheelbase(),
+        }
+    }
+
     /// Slip angles (rad) from Eq. 18, for speed `vx`, lateral velocity `vy` (m/s), yaw rate
     /// `yaw_rate` (rad/s) and road-wheel angle `steer` (rad).
     pub fn slip_angles(&self, vx: f64, vy: f64, yaw_rate: f64, steer: f64) -> Axles {

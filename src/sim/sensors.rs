@@ -49,7 +49,7 @@ impl Default for SensorModel {
         SensorModel {
             rate: 100.0,
             speed: Channel::new(0.03, 0.0, 0.01 / 3.6),
-            steering_wheel: Channel::new(0.3 * DEG, 0.2 * DEG, 0.1 * DEG),
+            steering_wheel: Channel::new(0.1 * DEG, 0.2 * DEG, 0.1 * DEG),
             yaw_rate: Channel::new(0.1 * DEG, 0.05 * DEG, 0.01 * DEG),
             ay: Channel::new(0.05, 0.02, 0.01),
             ax: Channel::new(0.05, 0.02, 0.01),

@@ -1,0 +1,117 @@
+//! What both methods do before they estimate μ: timing and gap checks, sensor offsets, axle
+//! loads, the S-MHE forces and the lateral velocity. Sharing it means the two methods differ
+//! only in how they get μ, which is what the comparison is about.
+
+use super::lateral_velocity::{CorrectionInput, LateralVelocityObserver};
+use super::offsets::SensorOffsets;
+use super::smhe::{SmheInput, SmheProblem, solve_fast};
+use super::vehicle::Axles;
+use super::{AxleModels, EstimatorParams, Measurement};
+
+/// One step's prepared inputs.
+#[derive(Debug, Clone, Copy)]
+pub struct Prepared {
+    /// The measurement with sensor offsets removed.
+    pub m: Measurement,
+    pub dt: f64,
+    pub models: AxleModels,
+    /// S-MHE axle forces, N.
+    pub forces: Axles,
+}
+
+pub struct FrontEnd {
+    previous: Option<Measurement>,
+    offsets: SensorOffsets,
+    forces: Axles,
+    vy: LateralVelocityObserver,
+}
+
+impl FrontEnd {
+    pub fn new(p: &EstimatorParams) -> Self {
+        FrontEnd {
+            previous: None,
+            offsets: SensorOffsets::default(),
+            forces: Axles::default(),
+            vy: LateralVelocityObserver::new(p.lateral_velocity),
+        }
+    }
+
+    pub fn forces(&self) -> Axles {
+        self.forces
+    }
+
+    pub fn vy(&self) -> f64 {
+        self.vy.vy()
+    }
+
+    /// Everything up to the forces. None when this sample cannot be used: non-finite values,
+    /// the first sample, a gap or time going backwards, or a speed too low for slip angles.
+    /// The dynamic states restart after such a sample.
+    pub fn begin(&mut self, p: &EstimatorParams, raw: &Measurement) -> Option<Prepared> {
+        if !raw.is_finite() {
+            return None;
+        }
+        let previous = self.previous.replace(*raw);
+        let dt = previous.map(|prev| raw.t - prev.t).unwrap_or(0.0);
+        let usable = previous.is_some() && dt > 0.0 && dt <= p.max_gap;
+        if !usable || raw.speed < p.min_speed {
+            self.vy.reset();
+            self.forces = Axles::default();
+            return None;
+        }
+        self.offsets
+            .observe(&p.offsets, raw.t, raw.steer, raw.yaw_rate, raw.ay, dt);
+        let m = raw.corrected(&self.offsets);
+        let prev_yaw_rate = previous.map(|x| x.corrected(&self.offsets).yaw_rate)?;
+        let models = p.axle_models(m.ax, m.ay);
+        self.vy.predict(m.ay, m.yaw_rate, m.speed, dt);
+        let limit_scale = 1.1 * p.friction.mu_max;
+        let problem = SmheProblem::new(
+            &p.vehicle,
+            p.smhe.weights(dt),
+            &SmheInput {
+                ay: m.ay,
+                yaw_rate: m.yaw_rate,
+                yaw_rate_prev: prev_yaw_rate,
+                steer: m.steer,
+                dt,
+                speed: m.speed,
+            },
+            self.forces,
+            Axles {
+                front: limit_scale * models.loads.front,
+                rear: limit_scale * models.loads.rear,
+            },
+            p.friction.mu_max,
+        );
+        // The QP is strictly convex and always feasible; a solver fault keeps the old forces.
+        if let Ok(s) = solve_fast(&problem) {
+            self.forces = Axles {
+                front: s.forces[0],
+                rear: s.forces[1],
+            };
+        }
+        Some(Prepared {
+            m,
+            dt,
+            models,
+            forces: self.forces,
+        })
+    }
+
+    /// Corrects `V_y` with the tire models, and returns the slip angles (Eq. 18).
+    pub fn slip_angles(&mut self, p: &EstimatorParams, s: &Prepared) -> Axles {
+        self.vy.correct(
+            &p.vehicle,
+            &CorrectionInput {
+                speed: s.m.speed,
+                yaw_rate: s.m.yaw_rate,
+                steer: s.m.steer,
+                forces: [s.forces.front, s.forces.rear],
+                terms: [s.models.front, s.models.rear],
+            },
+        );
+        p.vehicle
+            .slip_angles(s.m.speed, self.vy.vy(), s.m.yaw_rate, s.m.steer)
+    }
+}
