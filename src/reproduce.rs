@@ -286,8 +286,8 @@ impl fmt::Display for Report {
             let rec: Vec<String> = rec
                 .iter()
                 .map(|(t, a, b, r)| match r {
-                    Some(r) => format!("{a}->{b} at {t:.2} s: {r:.2} s"),
-                    None => format!("{a}->{b} at {t:.2} s: never"),
+                    Some(r) => format!("{a:.2}->{b:.2} at {t:.2} s: {r:.2} s"),
+                    None => format!("{a:.2}->{b:.2} at {t:.2} s: never"),
                 })
                 .collect();
             writeln!(

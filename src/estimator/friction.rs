@@ -149,8 +149,11 @@ impl AxleFriction {
         }
     }
 
+    /// Confidence in [0, 1]: the observability, lowered while the change detector is
+    /// building up evidence that the road changed (the held mean may be stale then).
     pub fn confidence(&self, t: &FrictionTuning, load: f64) -> f64 {
-        self.observability.confidence(t, load)
+        let suspicion = self.cusum_up.max(self.cusum_down) / t.change_threshold;
+        self.observability.confidence(t, load) * (1.0 - suspicion).clamp(0.0, 1.0)
     }
 
     pub fn step(&mut self, t: &FrictionTuning, s: &AxleSample, dt: f64) {

@@ -63,7 +63,7 @@ impl FrontEnd {
             .observe(&p.offsets, raw.t, raw.steer, raw.yaw_rate, raw.ay, dt);
         let m = raw.corrected(&self.offsets);
         let prev_yaw_rate = previous.map(|x| x.corrected(&self.offsets).yaw_rate)?;
-        let models = p.axle_models(m.ax, m.ay);
+        let loads = p.vehicle.axle_loads(m.ax);
         self.vy.predict(m.ay, m.yaw_rate, m.speed, dt);
         let limit_scale = 1.1 * p.friction.mu_max;
         let problem = SmheProblem::new(
@@ -79,8 +79,8 @@ impl FrontEnd {
             },
             self.forces,
             Axles {
-                front: limit_scale * models.loads.front,
-                rear: limit_scale * models.loads.rear,
+                front: limit_scale * loads.front,
+                rear: limit_scale * loads.rear,
             },
             p.friction.mu_max,
         );
@@ -94,7 +94,7 @@ impl FrontEnd {
         Some(Prepared {
             m,
             dt,
-            models,
+            models: p.axle_models(&m, self.forces.front),
             forces: self.forces,
         })
     }

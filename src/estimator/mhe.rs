@@ -26,13 +26,9 @@
 
 use std::collections::VecDeque;
 
-use clarabel::algebra::CscMatrix;
-use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
-};
-
 use super::friction::{Observability, sample_weight};
 use super::front_end::FrontEnd;
+use super::mhe_qp::{QpRows, QpWorkspace};
 use super::tire::AxleTerms;
 use super::vehicle::{Axles, GRAVITY};
 use super::{Estimate, EstimatorParams, FrictionEstimator, Measurement};
@@ -95,6 +91,7 @@ pub struct TraditionalMhe {
     arrival: f64,
     front_end: FrontEnd,
     observability: Observability,
+    qp: QpWorkspace,
     iterations: u64,
     solves: u64,
     unconverged: u64,
@@ -120,6 +117,7 @@ impl TraditionalMhe {
             arrival: p.mhe.prior,
             front_end: FrontEnd::new(&p),
             observability: Observability::default(),
+            qp: QpWorkspace::new(n),
             iterations: 0,
             solves: 0,
             unconverged: 0,
@@ -183,18 +181,13 @@ impl TraditionalMhe {
         e
     }
 
-    /// One SQP step: the QP in `Δμ` (by trajectory, the change of variables `μ_k = μ_0 + Σ v`
-    /// is linear so it can be stated directly in the μ's) with every constraint.
-    fn qp_step(&self, mu: &[f64], e: &Evaluation) -> Option<Vec<f64>> {
-        let t = &self.p.mhe;
+    /// One SQP step: the Gauss–Newton model of the cost around `mu`, as a QP in the change of
+    /// `z = [μ_0, v_0 …]`, with every constraint linearised. Returns the step in μ.
+    fn qp_step(&mut self, mu: &[f64], e: &Evaluation) -> Option<Vec<f64>> {
+        let t = self.p.mhe;
         let n = mu.len();
-        // Decision variables: z = [μ_0, v_0 … v_{n-2}], μ_k = Σ_{j≤k} z_j. Let T be that map.
-        // Gradients of the residuals with respect to the μ's, then chained through T.
         let mut h = vec![0.0; n * n];
         let mut g = vec![0.0; n];
-        // a_y,k depends on μ_k only: gradient in z is day_k for z_0..z_k.
-        // yaw_k depends on μ_j, j < k: ∂yaw_k/∂μ_j = dyaw_step_j.
-        let mut grad = vec![0.0; n];
         let mut add = |grad: &[f64], weight: f64, residual: f64| {
             for r in 0..n {
                 if grad[r] == 0.0 {
@@ -206,105 +199,60 @@ impl TraditionalMhe {
                 }
             }
         };
+        // a_y,k depends on μ_k, so on z_0 … z_k; ω_k on μ_j for j < k.
+        let mut grad = vec![0.0; n];
         for k in 0..n {
             let s = &self.window[k];
-            grad.iter_mut().for_each(|x| *x = 0.0);
-            for z in grad.iter_mut().take(k + 1) {
-                *z = e.day[k];
-            }
+            grad.iter_mut()
+                .enumerate()
+                .for_each(|(c, x)| *x = if c <= k { e.day[k] } else { 0.0 });
             add(&grad, t.output_weight[0], e.ay[k] - s.ay);
-            // ∂yaw_k/∂z_i = Σ_{i ≤ j < k} dyaw_step_j
+            let mut cumulative = 0.0;
             grad.iter_mut().for_each(|x| *x = 0.0);
-            let mut acc = 0.0;
-            for i in (0..k).rev() {
-                acc += e.dyaw_step[i];
-                grad[i] = acc;
+            for c in (0..k).rev() {
+                cumulative += e.dyaw_step[c];
+                grad[c] = cumulative;
             }
             add(&grad, t.output_weight[1], e.yaw[k] - s.yaw_rate);
         }
         for k in 1..n {
-            grad.iter_mut().for_each(|x| *x = 0.0);
-            grad[k] = 1.0;
+            grad.iter_mut()
+                .enumerate()
+                .for_each(|(c, x)| *x = if c == k { 1.0 } else { 0.0 });
             add(&grad, t.disturbance_weight, mu[k] - mu[k - 1]);
         }
-        grad.iter_mut().for_each(|x| *x = 0.0);
-        grad[0] = 1.0;
+        grad.iter_mut()
+            .enumerate()
+            .for_each(|(c, x)| *x = if c == 0 { 1.0 } else { 0.0 });
         add(&grad, t.arrival_weight, mu[0] - self.arrival);
 
-        // P = 2H (upper triangle), q = 2g.
-        let (mut rows, mut cols, mut vals) = (Vec::new(), Vec::new(), Vec::new());
-        for c in 0..n {
-            for r in 0..=c {
-                rows.push(r);
-                cols.push(c);
-                vals.push(2.0 * h[r * n + c]);
-            }
-        }
-        let pm = CscMatrix::new_from_triplets(n, n, rows, cols, vals);
-        let q: Vec<f64> = g.iter().map(|x| 2.0 * x).collect();
-
-        // Constraints G Δz ≤ b. Row blocks: μ_k ≤ max, −μ_k ≤ −min, a_y,k ≤ lim, −a_y,k ≤ lim,
-        // yaw_k ≤ lim_k, −yaw_k ≤ lim_k, all linearised.
-        let (mut rows, mut cols, mut vals) = (Vec::new(), Vec::new(), Vec::new());
-        let mut b = Vec::with_capacity(6 * n);
         let ay_limit = t.mu_max * GRAVITY;
-        let mut row = 0;
-        let mut push_row = |entries: &mut dyn Iterator<Item = (usize, f64)>, rhs: f64| {
-            for (c, v) in entries {
-                if v != 0.0 {
-                    rows.push(row);
-                    cols.push(c);
-                    vals.push(v);
-                }
-            }
-            b.push(rhs);
-            row += 1;
-        };
+        let mut rhs = Vec::with_capacity(6 * n);
         for k in 0..n {
-            let s = &self.window[k];
-            push_row(&mut (0..=k).map(|c| (c, 1.0)), t.mu_max - mu[k]);
-            push_row(&mut (0..=k).map(|c| (c, -1.0)), mu[k] - t.mu_min);
-            push_row(&mut (0..=k).map(|c| (c, e.day[k])), ay_limit - e.ay[k]);
-            push_row(&mut (0..=k).map(|c| (c, -e.day[k])), ay_limit + e.ay[k]);
-            let yaw_limit = ay_limit / s.speed.max(1.0);
-            let mut yaw_grad = vec![0.0; n];
-            let mut acc = 0.0;
-            for i in (0..k).rev() {
-                acc += e.dyaw_step[i];
-                yaw_grad[i] = acc;
-            }
+            let yaw_limit = ay_limit / self.window[k].speed.max(1.0);
+            rhs.extend([t.mu_max - mu[k], mu[k] - t.mu_min]);
+            rhs.extend([ay_limit - e.ay[k], ay_limit + e.ay[k]]);
             if k == 0 {
-                continue; // the window's first yaw rate is the measurement itself
+                rhs.extend([1.0, 1.0]); // empty rows: the first yaw rate is measured
+            } else {
+                rhs.extend([yaw_limit - e.yaw[k], yaw_limit + e.yaw[k]]);
             }
-            push_row(
-                &mut yaw_grad.iter().copied().enumerate(),
-                yaw_limit - e.yaw[k],
-            );
-            push_row(
-                &mut yaw_grad.iter().map(|x| -x).enumerate(),
-                yaw_limit + e.yaw[k],
-            );
         }
-        let am = CscMatrix::new_from_triplets(b.len(), n, rows, cols, vals);
-        let settings = DefaultSettingsBuilder::default()
-            .verbose(false)
-            .build()
-            .ok()?;
-        let cones = [NonnegativeConeT(b.len())];
-        let mut solver = DefaultSolver::new(&pm, &q, &am, &b, &cones, settings).ok()?;
-        solver.solve();
-        match solver.solution.status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => {}
-            _ => return None,
-        }
-        // Back from z to a step in μ.
-        let mut step = Vec::with_capacity(n);
-        let mut acc = 0.0;
-        for dz in &solver.solution.x {
-            acc += dz;
-            step.push(acc);
-        }
-        Some(step)
+        let rows = QpRows {
+            day: &e.day,
+            dyaw_step: &e.dyaw_step,
+            rhs: &rhs,
+        };
+        let z = self.qp.solve(&h, &g, &rows)?;
+        let mut cumulative = 0.0;
+        Some(
+            z.iter()
+                .map(|dz| {
+                    cumulative += dz;
+                    cumulative
+                })
+                .collect(),
+        )
     }
 
     fn solve(&mut self) {
@@ -318,6 +266,7 @@ impl TraditionalMhe {
         mu.truncate(n);
         let mut e = self.evaluate(&mu);
         let mut converged = false;
+        let mut previous_move = f64::INFINITY;
         for _ in 0..t.max_iterations {
             self.iterations += 1;
             let Some(step) = self.qp_step(&mu, &e) else {
@@ -337,7 +286,17 @@ impl TraditionalMhe {
                     mu = trial;
                     e = te;
                     accepted = true;
-                    converged = moved < t.tolerance;
+                    // Converged when the step, or the error left after it, is below the
+                    // tolerance. Full steps converge superlinearly here (each step is about
+                    // the square of the last, relative to the first), so the error left after
+                    // a step is about `moved · moved / previous_move`.
+                    let remaining = if scale == 1.0 {
+                        moved * (moved / previous_move).min(1.0)
+                    } else {
+                        moved
+                    };
+                    converged = moved < t.tolerance || remaining < t.tolerance;
+                    previous_move = moved;
                     break;
                 }
                 scale *= 0.5;
@@ -383,8 +342,8 @@ impl FrictionEstimator for TraditionalMhe {
             rear: s.models.rear,
             dt: 0.0,
         });
-        if self.window.len() < 2 {
-            return self.held(raw.t);
+        if self.window.len() < self.p.mhe.horizon.max(2) {
+            return self.held(raw.t); // the horizon is not full yet
         }
         self.solve();
         let p = &self.p;

@@ -20,6 +20,7 @@ pub mod front_end;
 pub mod hierarchical;
 pub mod lateral_velocity;
 pub mod mhe;
+mod mhe_qp;
 pub mod offsets;
 pub mod smhe;
 pub mod tire;
@@ -141,18 +142,25 @@ impl EstimatorParams {
         }
     }
 
-    /// Loads (Eq. 17) and tire models of both axles at the measured accelerations.
-    pub fn axle_models(&self, ax: f64, ay: f64) -> AxleModels {
-        let loads = self.vehicle.axle_loads(ax);
+    /// Loads (Eq. 17) and tire models of both axles for a measurement, with the lateral load
+    /// transfer of its `a_y` and the drive force that the front lateral force `fy_front`
+    /// implies with it.
+    pub fn axle_models(&self, m: &Measurement, fy_front: f64) -> AxleModels {
+        let loads = self.vehicle.axle_loads(m.ax);
         let transfer = if self.lateral_load_transfer {
-            self.vehicle.lateral_transfer(ay)
+            self.vehicle.lateral_transfer(m.ay)
         } else {
             vehicle::Axles::default()
         };
+        let fx = self
+            .vehicle
+            .longitudinal_forces(m.ax, m.speed, fy_front, m.steer);
         AxleModels {
             loads,
-            front: tire::AxleTerms::new(&self.tire, loads.front, 0.5 * transfer.front),
-            rear: tire::AxleTerms::new(&self.tire, loads.rear, 0.5 * transfer.rear),
+            front: tire::AxleTerms::new(&self.tire, loads.front, 0.5 * transfer.front)
+                .with_longitudinal(fx.front),
+            rear: tire::AxleTerms::new(&self.tire, loads.rear, 0.5 * transfer.rear)
+                .with_longitudinal(fx.rear),
         }
     }
 }

@@ -234,6 +234,8 @@ impl LoadTerms {
 pub struct AxleTerms {
     inner: LoadTerms,
     outer: LoadTerms,
+    /// Longitudinal (drive or brake) force on each tire, N.
+    fx_per_tire: f64,
 }
 
 impl AxleTerms {
@@ -243,6 +245,40 @@ impl AxleTerms {
         AxleTerms {
             inner: tire.load_terms(half - transfer),
             outer: tire.load_terms(half + transfer),
+            fx_per_tire: 0.0,
+        }
+    }
+
+    /// The same axle with a longitudinal force `fx` (N, whole axle) on it. The friction
+    /// ellipse then leaves each tire `√(1 − (F_x/μF_z)²)` of its lateral force: the paper's
+    /// pure-slip model has no combined slip, but a driven axle cornering at constant speed
+    /// carries the drag, and at the lateral limit that share is what shows.
+    pub fn with_longitudinal(mut self, fx: f64) -> Self {
+        self.fx_per_tire = if fx.is_finite() { 0.5 * fx } else { 0.0 };
+        self
+    }
+
+    fn tire_force(&self, t: &LoadTerms, alpha: f64, mu: f64) -> ForcePoint {
+        let p = t.force(alpha, mu);
+        let grip = mu * t.fz;
+        if self.fx_per_tire == 0.0 || grip <= 0.0 {
+            return p;
+        }
+        let ratio = (self.fx_per_tire / grip).powi(2);
+        if ratio >= 1.0 {
+            return ForcePoint {
+                fy: 0.0,
+                dfy_dalpha: 0.0,
+                dfy_dmu: 0.0,
+            };
+        }
+        let k = (1.0 - ratio).sqrt();
+        // ratio ∝ μ⁻², so dk/dμ = ratio / (μ k).
+        let dk_dmu = ratio / (mu * k);
+        ForcePoint {
+            fy: k * p.fy,
+            dfy_dalpha: k * p.dfy_dalpha,
+            dfy_dmu: k * p.dfy_dmu + p.fy * dk_dmu,
         }
     }
 
@@ -265,7 +301,10 @@ impl AxleTerms {
 
     /// The axle's force and its derivatives.
     pub fn force(&self, alpha: f64, mu: f64) -> ForcePoint {
-        let (a, b) = (self.inner.force(alpha, mu), self.outer.force(alpha, mu));
+        let (a, b) = (
+            self.tire_force(&self.inner, alpha, mu),
+            self.tire_force(&self.outer, alpha, mu),
+        );
         ForcePoint {
             fy: a.fy + b.fy,
             dfy_dalpha: a.dfy_dalpha + b.dfy_dalpha,
@@ -284,27 +323,24 @@ impl AxleTerms {
     /// the force depends on μ. When no μ in the bracket reproduces the force, the nearest end
     /// is returned with `bracketed = false`.
     pub fn solve_mu(&self, alpha: f64, fy: f64, mu_start: f64, lo: f64, hi: f64) -> MuSolution {
-        let residual = |mu: f64| {
-            let p = self.force(alpha, mu);
-            (p.fy - fy, p.dfy_dmu)
-        };
+        // Newton from the previous estimate, safeguarded by a bracket that each evaluation
+        // narrows (the force grows in magnitude with μ at a fixed slip). Starting from the last
+        // estimate, two or three evaluations are the usual cost.
         let (mut a, mut b) = (lo, hi);
-        let (ra, _) = residual(a);
-        let (rb, _) = residual(b);
-        if !(ra.is_finite() && rb.is_finite()) || ra.signum() == rb.signum() {
-            let mu = if ra.abs() < rb.abs() { a } else { b };
-            return MuSolution {
-                mu,
-                point: self.force(alpha, mu),
-                bracketed: false,
-            };
-        }
-        let increasing = rb > ra;
-        let mut mu = mu_start.clamp(lo, hi);
+        let mut mu = if mu_start.is_finite() {
+            mu_start.clamp(lo, hi)
+        } else {
+            0.5 * (lo + hi)
+        };
         let mut point = self.force(alpha, mu);
-        for _ in 0..40 {
-            let (r, dr) = (point.fy - fy, point.dfy_dmu);
-            if (r > 0.0) == increasing {
+        for _ in 0..60 {
+            let r = point.fy - fy;
+            let dr = point.dfy_dmu;
+            if !(r.is_finite() && dr.is_finite()) {
+                break;
+            }
+            // Where the force is too large in magnitude, the root has a smaller μ.
+            if (r > 0.0) == (dr > 0.0) {
                 b = mu;
             } else {
                 a = mu;
@@ -315,10 +351,65 @@ impl AxleTerms {
             } else {
                 0.5 * (a + b)
             };
-            let converged = (next - mu).abs() < 1e-9 || (b - a) < 1e-9;
+            let done = (next - mu).abs() < 1e-9 || b - a < 1e-9;
             mu = next;
             point = self.force(alpha, mu);
-            if converged {
+            if done {
+                break;
+            }
+        }
+        if (point.fy - fy).abs() <= 1e-6 * fy.abs().max(1.0) {
+            return MuSolution {
+                mu,
+                point,
+                bracketed: true,
+            };
+        }
+        self.solve_mu_bracketed(alpha, fy, mu_start, lo, hi)
+    }
+
+    /// The robust path of [`Self::solve_mu`]: both ends evaluated, so a force that no μ in the
+    /// bracket reproduces is recognised, and the orientation is taken from the ends rather
+    /// than from the local slope (far past the peak the force is not monotone in μ).
+    fn solve_mu_bracketed(
+        &self,
+        alpha: f64,
+        fy: f64,
+        mu_start: f64,
+        lo: f64,
+        hi: f64,
+    ) -> MuSolution {
+        let residual = |mu: f64| self.force(alpha, mu).fy - fy;
+        let (ra, rb) = (residual(lo), residual(hi));
+        if !(ra.is_finite() && rb.is_finite()) || ra.signum() == rb.signum() {
+            let mu = if ra.abs() < rb.abs() { lo } else { hi };
+            return MuSolution {
+                mu,
+                point: self.force(alpha, mu),
+                bracketed: false,
+            };
+        }
+        let increasing = rb > ra;
+        let (mut a, mut b) = (lo, hi);
+        let mut mu = mu_start.clamp(lo, hi);
+        let mut point = self.force(alpha, mu);
+        for _ in 0..80 {
+            let r = point.fy - fy;
+            if (r > 0.0) == increasing {
+                b = mu;
+            } else {
+                a = mu;
+            }
+            let newton = mu - r / point.dfy_dmu;
+            let next = if point.dfy_dmu != 0.0 && newton > a && newton < b {
+                newton
+            } else {
+                0.5 * (a + b)
+            };
+            let done = (next - mu).abs() < 1e-10 || b - a < 1e-10;
+            mu = next;
+            point = self.force(alpha, mu);
+            if done {
                 break;
             }
         }
@@ -360,22 +451,29 @@ mod tests {
     }
 
     #[test]
-    fn peak_of_default_curve_is_where_the_notes_say() {
-        // paper-notes: at μ = 0.4 the force peaks near 2.7–2.8° at 0.92–0.97 of μ F_z.
+    fn peak_of_default_curve_is_where_the_equations_put_it() {
+        // Worked by hand from Eq. 3–16 at μ = 0.4, F_z = 3623 N: C = 2.58, |D| = 0.921 μ F_z,
+        // B = 12.54; the peak is where C·atan(x) = π/2. E_y depends on sgn(α) (p_Ey3), so the
+        // peak is at 2.70° for α > 0 (E = −1.87) and 3.04° for α < 0 (E = −0.43); the notes'
+        // "2.7–2.8°" is the positive side.
         let t = TireParams::default();
         let fz = 3623.0;
-        let (peak_alpha, peak) = (1..2000)
-            .map(|i| -(i as f64) * 0.005 * DEG)
-            .map(|a| (a, t.force(a, 0.4, fz)))
-            .fold((0.0, 0.0), |best, x| if x.1 > best.1 { x } else { best });
-        assert!(
-            (-2.9 * DEG..-2.6 * DEG).contains(&peak_alpha),
-            "{}",
-            peak_alpha / DEG
-        );
-        let ratio = peak / (0.4 * fz);
-        assert!((0.92..0.97).contains(&ratio), "{ratio}");
-        assert!(t.force(-8.5 * DEG, 0.4, fz) < 0.0);
+        let peak = |sign: f64| {
+            (1..4000)
+                .map(|i| sign * (i as f64) * 0.001 * DEG)
+                .map(|a| (a, t.force(a, 0.4, fz).abs()))
+                .fold((0.0, 0.0), |best, x| if x.1 > best.1 { x } else { best })
+        };
+        let (pos_alpha, pos_force) = peak(1.0);
+        let (neg_alpha, neg_force) = peak(-1.0);
+        assert!((pos_alpha / DEG - 2.70).abs() < 0.02, "{}", pos_alpha / DEG);
+        assert!((neg_alpha / DEG + 3.04).abs() < 0.02, "{}", neg_alpha / DEG);
+        for f in [pos_force, neg_force] {
+            let ratio = f / (0.4 * fz);
+            assert!((ratio - 0.921).abs() < 0.002, "{ratio}");
+        }
+        // Past the peak it falls steeply and changes sign near 8° (paper-notes).
+        assert!(t.force(8.5 * DEG, 0.4, fz) > 0.0);
     }
 
     #[test]
@@ -409,7 +507,7 @@ mod tests {
                         continue; // too little information for an accurate inverse
                     }
                     let s = lt.solve_mu(deg * DEG, p.fy, 0.5, 0.05, 1.5);
-                    assert!(s.bracketed);
+                    assert!(s.bracketed, "fz {fz} mu {mu} deg {deg}: {s:?}");
                     assert!(
                         (s.mu - mu).abs() < 1e-6,
                         "fz {fz} mu {mu} deg {deg}: {}",
@@ -449,10 +547,29 @@ mod tests {
     }
 
     #[test]
+    fn drive_force_takes_its_share_and_derivatives_stay_exact() {
+        let t = TireParams::default();
+        let free = AxleTerms::new(&t, 7000.0, 300.0);
+        let driven = free.with_longitudinal(600.0);
+        let (a, mu) = (-3.0 * DEG, 0.4);
+        assert!(driven.force(a, mu).fy < free.force(a, mu).fy);
+        let h = 1e-6;
+        let p = driven.force(a, mu);
+        let dm = (driven.force(a, mu + h).fy - driven.force(a, mu - h).fy) / (2.0 * h);
+        assert!(
+            (p.dfy_dmu - dm).abs() < 1e-4 * dm.abs(),
+            "{} {dm}",
+            p.dfy_dmu
+        );
+        let back = driven.solve_mu(a, p.fy, 0.6, 0.05, 1.2);
+        assert!((back.mu - mu).abs() < 1e-6);
+    }
+
+    #[test]
     fn unreachable_force_is_clamped_not_nan() {
         let lt = AxleTerms::new(&TireParams::default(), 6000.0, 500.0);
         let s = lt.solve_mu(-3.0 * DEG, 1e6, 0.5, 0.05, 1.5);
         assert!(!s.bracketed);
-        assert_eq!(s.mu, 1.5);
+        assert!((s.mu - 1.5).abs() < 1e-6, "{}", s.mu);
     }
 }

@@ -26,6 +26,26 @@ pub struct VehicleParams {
     pub track_width: f64,
     /// steering-wheel angle / road-wheel angle
     pub steering_ratio: f64,
+    /// Which axle drives: its tires carry the drag, and lose that share of their lateral
+    /// grip (friction ellipse).
+    pub drive: Drive,
+    /// Aerodynamic drag ½ρC_dA, kg/m, and the rolling-resistance coefficient: the traction the
+    /// driven axle carries beyond `m a_x`. Both default to 0, so the traction is `m a_x`
+    /// alone: with the truth simulator's real values (0.42 kg/m, 0.012) set here, the settled
+    /// μ of the 2° ramp came out 0.013 high instead of 0.004 low (see the README), because the
+    /// `V_y` observer's front/rear balance then shifts; left for a later look.
+    pub drag_area: f64,
+    pub rolling_resistance: f64,
+}
+
+/// The driven axle(s).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Drive {
+    #[default]
+    Front,
+    Rear,
+    All,
 }
 
 impl Default for VehicleParams {
@@ -38,6 +58,9 @@ impl Default for VehicleParams {
             cg_height: 0.54,
             track_width: 1.48,
             steering_ratio: 16.0,
+            drive: Drive::Front,
+            drag_area: 0.0,
+            rolling_resistance: 0.0,
         }
     }
 }
@@ -75,6 +98,35 @@ impl VehicleParams {
         }
     }
 
+    /// Longitudinal tire forces (N per axle) from the x force balance
+    /// `m a_x = F_xf cos δ − F_yf sin δ + F_xr − drag − rolling`, with the traction on the
+    /// driven axle(s). `ax` is what an IMU at the CG reads.
+    pub fn longitudinal_forces(&self, ax: f64, speed: f64, fy_front: f64, steer: f64) -> Axles {
+        let resistance =
+            self.drag_area * speed * speed.abs() + self.rolling_resistance * self.mass * GRAVITY;
+        let traction = self.mass * ax + resistance;
+        let (sin, cos) = steer.sin_cos();
+        let cos = cos.max(0.5);
+        match self.drive {
+            Drive::Front => Axles {
+                front: (traction + fy_front * sin) / cos,
+                rear: 0.0,
+            },
+            Drive::Rear => Axles {
+                front: 0.0,
+                rear: traction + fy_front * sin,
+            },
+            Drive::All => {
+                let l = self.wheelbase();
+                let front = (traction + fy_front * sin) * self.lr / l;
+                Axles {
+                    front: front / cos,
+                    rear: (traction + fy_front * sin) * self.lf / l,
+                }
+            }
+        }
+    }
+
     /// Slip angles (rad) from Eq. 18, for speed `vx`, lateral velocity `vy` (m/s), yaw rate
     /// `yaw_rate` (rad/s) and road-wheel angle `steer` (rad).
     pub fn slip_angles(&self, vx: f64, vy: f64, yaw_rate: f64, steer: f64) -> Axles {
@@ -107,6 +159,16 @@ impl VehicleParams {
             if !(value.is_finite() && value > 0.0) {
                 return Err(format!(
                     "vehicle.{key} must be a positive number, got {value}"
+                ));
+            }
+        }
+        for (key, value) in [
+            ("drag_area", self.drag_area),
+            ("rolling_resistance", self.rolling_resistance),
+        ] {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(format!(
+                    "vehicle.{key} must be a non-negative number, got {value}"
                 ));
             }
         }

@@ -3,13 +3,14 @@
 //! | name | what | defaults |
 //! | --- | --- | --- |
 //! | `ramp` | 5.1: 1 s straight, then the front-wheel angle ramps to `steer` over 2 s and holds | 2.5°, 60 km/h, μ 0.4, 10 s |
-//! | `mu-steps` | 5.2: 1 s straight, then a step steer, on a road whose μ steps 0.8 → 0.5 → 0.3 → 0.6 at 80, 135 and 190 m | 2°, 80 km/h, 12 s |
+//! | `mu-steps` | 5.2: 1 s straight, then a step steer, on a road whose μ steps 0.8 → 0.5 → 0.3 → 0.6 at 80, 135 and 190 m | 2.5°, 80 km/h, 12 s |
 //! | `straight` | no steering at all | 60 km/h, μ 0.4, 20 s |
 //! | `sine` | sine steer of amplitude `steer` at 0.5 Hz after 1 s | 2°, 60 km/h, μ 0.4, 10 s |
 //!
 //! The paper does not give the μ values of its step road; ours include a high-to-low step
 //! (0.5 → 0.3) and a low-to-high one (0.3 → 0.6). The step steer of `mu-steps` is applied over
-//! 0.2 s, as a driver or a steering robot would.
+//! 0.2 s, as a driver or a steering robot would; 2.5° at 80 km/h asks for more grip than the
+//! best segment has, so every segment is excited.
 
 use std::fmt;
 
@@ -142,7 +143,7 @@ impl Scenario {
         let deg = |d: f64| d.to_radians();
         let (speed_kph, duration, steer_deg) = match kind {
             ScenarioKind::Ramp => (60.0, 10.0, 2.5),
-            ScenarioKind::MuSteps => (80.0, 12.0, 2.0),
+            ScenarioKind::MuSteps => (80.0, 12.0, 2.5),
             ScenarioKind::Straight => (60.0, 20.0, 0.0),
             ScenarioKind::Sine => (60.0, 10.0, 2.0),
         };
