@@ -68,9 +68,9 @@ impl Run {
         Some((mean, errors.iter().cloned().fold(0.0, f64::max)))
     }
 
-    /// For each change of the truth μ: (time the front wheels reach it, old μ, new μ, seconds
-    /// until the estimate is within `band` of the new μ for good, or None if it never is).
-    pub fn recoveries(&self, band: f64) -> Vec<(f64, f64, f64, Option<f64>)> {
+    /// For each change of the truth μ, how long the estimate took to be within `band` of the
+    /// new value for good.
+    pub fn recoveries(&self, band: f64) -> Vec<Recovery> {
         let truth: Vec<f64> = self
             .samples
             .iter()
@@ -110,10 +110,34 @@ impl Run {
                 Some(n) if n + 1 < end => Some(self.samples[n + 1].t - self.samples[i].t),
                 Some(_) => None,
             };
-            out.push((self.samples[i].t, old, new, recovered));
+            out.push(Recovery {
+                t: self.samples[i].t,
+                from: old,
+                to: new,
+                after: recovered,
+            });
         }
         out
     }
+}
+
+/// The recovery after one friction step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Recovery {
+    /// When the front wheels reached the new surface, s.
+    pub t: f64,
+    pub from: f64,
+    pub to: f64,
+    /// Seconds until the estimate stayed within the band, or None if it never did.
+    pub after: Option<f64>,
+}
+
+/// One method on `mu-steps`.
+pub struct StepsResult {
+    /// Mean absolute error over the valid samples.
+    pub mae: f64,
+    pub valid_share: f64,
+    pub recoveries: Vec<Recovery>,
 }
 
 /// Simulates `scenario` and runs `method` over it.
@@ -162,8 +186,8 @@ pub struct RampResult {
 pub struct Report {
     pub noise: bool,
     pub ramps: Vec<RampResult>,
-    /// Per method: (MAE over valid, valid share, recoveries).
-    pub mu_steps: Vec<(f64, f64, Vec<(f64, f64, f64, Option<f64>)>)>,
+    /// Per method.
+    pub mu_steps: Vec<StepsResult>,
     /// Per μ, per method: (valid share, worst valid error).
     pub straight: Vec<(f64, [(f64, f64); 2])>,
     /// Median ns per step on the 2.5° ramp, per method.
@@ -208,8 +232,11 @@ pub fn run_all(seed: u64, noise: bool) -> Report {
         .iter()
         .map(|m| {
             let r = run(*m, &sc, &sensors);
-            let mae = r.valid_errors().map(|e| e.0).unwrap_or(f64::NAN);
-            (mae, r.valid_share(), r.recoveries(0.05))
+            StepsResult {
+                mae: r.valid_errors().map(|e| e.0).unwrap_or(f64::NAN),
+                valid_share: r.valid_share(),
+                recoveries: r.recoveries(0.05),
+            }
         })
         .collect();
     let straight = [0.4, 1.0]
@@ -282,21 +309,25 @@ impl fmt::Display for Report {
         )?;
         writeln!(f, "| --- | --- | --- | --- |")?;
         let paper = ["paper -0.0033 (mean error)", "paper 0.0062 (mean error)"];
-        for (i, (mae, share, rec)) in self.mu_steps.iter().enumerate() {
-            let rec: Vec<String> = rec
+        for (i, steps) in self.mu_steps.iter().enumerate() {
+            let rec: Vec<String> = steps
+                .recoveries
                 .iter()
-                .map(|(t, a, b, r)| match r {
-                    Some(r) => format!("{a:.2}->{b:.2} at {t:.2} s: {r:.2} s"),
-                    None => format!("{a:.2}->{b:.2} at {t:.2} s: never"),
+                .map(|r| {
+                    let head = format!("{:.2}->{:.2} at {:.2} s", r.from, r.to, r.t);
+                    match r.after {
+                        Some(after) => format!("{head}: {after:.2} s"),
+                        None => format!("{head}: never"),
+                    }
                 })
                 .collect();
             writeln!(
                 f,
                 "| {} | {:.4} ({}) | {:.1} % | {} |",
                 ["S-MHE+ITM", "MHE"][i],
-                mae,
+                steps.mae,
                 paper[i],
-                100.0 * share,
+                100.0 * steps.valid_share,
                 rec.join("; ")
             )?;
         }

@@ -83,13 +83,23 @@ pub struct AxleSample {
 pub struct Observability {
     excitation: f64,
     information: f64,
+    /// The last step's `dt` and its decay factors: the sample period rarely changes, and two
+    /// `exp` calls per axle per step are a noticeable share of the step.
+    decay: (f64, f64, f64),
 }
 
 impl Observability {
     /// Ages the information by `dt` and smooths in this step's excitation.
     pub fn advance(&mut self, t: &FrictionTuning, dt: f64, excitation: f64) {
-        self.information *= (-dt / t.memory).exp();
-        let smoothing = 1.0 - (-dt / t.excitation_smoothing).exp();
+        if self.decay.0 != dt {
+            self.decay = (
+                dt,
+                (-dt / t.memory).exp(),
+                1.0 - (-dt / t.excitation_smoothing).exp(),
+            );
+        }
+        let (_, forget, smoothing) = self.decay;
+        self.information *= forget;
         self.excitation += smoothing * (excitation.clamp(0.0, 1.0) - self.excitation);
     }
 

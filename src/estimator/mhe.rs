@@ -228,9 +228,9 @@ impl TraditionalMhe {
 
         let ay_limit = t.mu_max * GRAVITY;
         let mut rhs = Vec::with_capacity(6 * n);
-        for k in 0..n {
-            let yaw_limit = ay_limit / self.window[k].speed.max(1.0);
-            rhs.extend([t.mu_max - mu[k], mu[k] - t.mu_min]);
+        for (k, (sample, &mu_k)) in self.window.iter().zip(mu).enumerate() {
+            let yaw_limit = ay_limit / sample.speed.max(1.0);
+            rhs.extend([t.mu_max - mu_k, mu_k - t.mu_min]);
             rhs.extend([ay_limit - e.ay[k], ay_limit + e.ay[k]]);
             if k == 0 {
                 rhs.extend([1.0, 1.0]); // empty rows: the first yaw rate is measured

@@ -143,10 +143,11 @@ pub fn solve_fast(p: &SmheProblem) -> Result<SmheSolution, SmheError> {
     for i in 0..2 {
         let wi = w.output[i] * w.disturbance[i] / (w.output[i] + w.disturbance[i]);
         let d = p.measured[i] - p.c[i];
-        for r in 0..2 {
-            g[r] -= wi * d * p.a[i][r];
-            for c in 0..2 {
-                h[r][c] += wi * p.a[i][r] * p.a[i][c];
+        let a = p.a[i];
+        for (r, row) in h.iter_mut().enumerate() {
+            g[r] -= wi * d * a[r];
+            for (c, cell) in row.iter_mut().enumerate() {
+                *cell += wi * a[r] * a[c];
             }
         }
     }

@@ -142,11 +142,10 @@ impl TireParams {
             * self.zeta_4;
         let ey_base = (self.p_ey1 + self.p_ey2 * dfz) * self.lambda_ey;
         let ey_sign_term = self.p_ey3 + self.p_ey4 * gamma_y;
-        let ky0 = self.p_ky1
-            * self.fz0
-            * (2.0 * (fz / (self.p_ky2 * self.fz0 * self.lambda_fz0)).atan()).sin()
-            * self.lambda_fz0
-            * self.lambda_ky;
+        // sin(2 atan x) = 2x / (1 + x²): the same value without two transcendental calls.
+        let x = fz / (self.p_ky2 * self.fz0 * self.lambda_fz0);
+        let ky0 =
+            self.p_ky1 * self.fz0 * (2.0 * x / (1.0 + x * x)) * self.lambda_fz0 * self.lambda_ky;
         LoadTerms {
             fz,
             c: self.p_cy1 * self.lambda_cy,
@@ -351,7 +350,8 @@ impl AxleTerms {
             } else {
                 0.5 * (a + b)
             };
-            let done = (next - mu).abs() < 1e-9 || b - a < 1e-9;
+            // 1e-7 is four orders below the noise of one sample's μ.
+            let done = (next - mu).abs() < 1e-7 || b - a < 1e-7;
             mu = next;
             point = self.force(alpha, mu);
             if done {

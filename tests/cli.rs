@@ -1,0 +1,103 @@
+//! The `frictiond` command line, driven from outside as a user would.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_frictiond"))
+}
+
+fn temp(name: &str) -> PathBuf {
+    std::env::temp_dir().join(format!("frictiond-cli-{}-{name}", std::process::id()))
+}
+
+#[test]
+fn simulate_then_estimate_writes_the_documented_columns() {
+    let drive = temp("drive.csv");
+    let out = temp("est.csv");
+    let s = bin()
+        .args(["simulate", "--scenario", "ramp", "--duration", "4", "--csv"])
+        .arg(&drive)
+        .status()
+        .unwrap();
+    assert!(s.success());
+    let text = std::fs::read_to_string(&drive).unwrap();
+    let header = text.lines().next().unwrap();
+    assert_eq!(
+        header,
+        "t,speed,steer,yaw_rate,ay,ax,mu_true,fy_front_true,fy_rear_true,vy_true"
+    );
+    assert_eq!(text.lines().count(), 1 + 401, "100 Hz for 4 s, both ends");
+
+    let o = bin()
+        .arg("estimate")
+        .arg(&drive)
+        .args(["--method", "mhe", "--stats", "--csv"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stats: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(stats["steps"], 401);
+    assert!(stats["median_ns"].as_u64().unwrap() > 0);
+    assert!(stats["p99_ns"].as_u64().unwrap() >= stats["median_ns"].as_u64().unwrap());
+    let est = std::fs::read_to_string(&out).unwrap();
+    assert_eq!(
+        est.lines().next().unwrap(),
+        "t,mu,mu_front,mu_rear,valid,confidence,fy_front,fy_rear"
+    );
+    assert_eq!(est.lines().count(), 1 + 401);
+}
+
+#[test]
+fn a_bad_config_names_the_file_and_key() {
+    let cfg = temp("bad.toml");
+    std::fs::write(&cfg, "[vehicle]\nmass = 1200\nwheelbase = 2.6\n").unwrap();
+    let o = bin()
+        .args([
+            "simulate",
+            "--scenario",
+            "straight",
+            "--csv",
+            "/dev/null",
+            "--config",
+        ])
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("bad.toml") && err.contains("wheelbase"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn a_malformed_csv_names_the_line() {
+    let input = temp("broken.csv");
+    std::fs::write(
+        &input,
+        "t,speed,steer,yaw_rate,ay,ax\n0,20,0,0,0,0\n0.01,20,zero,0,0,0\n",
+    )
+    .unwrap();
+    let o = bin()
+        .arg("estimate")
+        .arg(&input)
+        .args(["--csv", "/dev/null"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("broken.csv:3"), "{err}");
+}
+
+#[test]
+fn help_lists_the_subcommands() {
+    let o = bin().arg("--help").output().unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    for cmd in ["simulate", "estimate", "reproduce"] {
+        assert!(text.contains(cmd), "{text}");
+    }
+}

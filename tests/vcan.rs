@@ -1,0 +1,207 @@
+//! Tests on real vcan interfaces, holding our socket code against can-utils.
+//!
+//! Built only with `--features vcan-tests` and run by `scripts/test`, natively or in a VM.
+//! They fail, never skip, when the interfaces or tools are missing.
+
+mod support;
+
+use std::io::Write;
+use std::time::Duration;
+
+use socketcan::{
+    CanAnyFrame, CanFdFrame, CanFilter, CanFrame, EmbeddedFrame, ExtendedId, Frame, Socket,
+    SocketOptions, StandardId,
+};
+use support::*;
+
+const TIMEOUT: Duration = Duration::from_secs(5);
+
+fn std_frame(id: u16, data: &[u8]) -> CanFrame {
+    CanFrame::new(StandardId::new(id).unwrap(), data).unwrap()
+}
+
+fn ext_frame(id: u32, data: &[u8]) -> CanFrame {
+    CanFrame::new(ExtendedId::new(id).unwrap(), data).unwrap()
+}
+
+/// Sends `frames` through the socketcan crate and checks that candump -L shows each exactly.
+fn assert_candump_shows(frames: &[CanFrame]) {
+    let mut dump = candump(VCAN, frames.len(), &[]);
+    let socket = open(VCAN);
+    for f in frames {
+        send(&socket, f);
+    }
+    let status = dump.wait(TIMEOUT);
+    assert!(status.success(), "candump: {status}");
+    let seen = candump_frames(&dump.stdout_text());
+    let expected: Vec<String> = frames
+        .iter()
+        .map(|f| format!("{VCAN} {}", candump_text(f)))
+        .collect();
+    assert_eq!(seen, expected);
+}
+
+#[test]
+fn standard_frames_of_every_length_appear_in_candump_exactly() {
+    let frames: Vec<CanFrame> = (0..=8u8)
+        .map(|dlc| {
+            let data: Vec<u8> = (0..dlc).map(|i| 0x11 * (i + 1)).collect();
+            std_frame(0x100 + dlc as u16, &data)
+        })
+        .chain([std_frame(0x7FF, &[0xFF; 8]), std_frame(0x000, &[0x00])])
+        .collect();
+    assert_candump_shows(&frames);
+}
+
+#[test]
+fn extended_frames_appear_in_candump_exactly() {
+    let frames = [
+        ext_frame(0x1234_5678, &[0xDE, 0xAD, 0xBE, 0xEF]),
+        ext_frame(0x1FFF_FFFF, &[]),
+        // An extended ID that fits in 11 bits must still be written with 8 digits.
+        ext_frame(0x123, &[1, 2, 3]),
+    ];
+    assert_candump_shows(&frames);
+}
+
+#[test]
+fn remote_frames_appear_in_candump_exactly() {
+    let frames = [
+        CanFrame::new_remote(StandardId::new(0x321).unwrap(), 0).unwrap(),
+        CanFrame::new_remote(StandardId::new(0x322).unwrap(), 4).unwrap(),
+        CanFrame::new_remote(ExtendedId::new(0x18DA_F110).unwrap(), 8).unwrap(),
+    ];
+    assert_candump_shows(&frames);
+}
+
+#[test]
+fn frames_from_cansend_arrive_on_our_socket() {
+    let socket = open(VCAN);
+    let cases = [
+        ("1F334455#1122334455667788", 0x1F33_4455, true, false),
+        ("5A1#11.22.33", 0x5A1, false, false),
+        ("123#R", 0x123, false, true),
+    ];
+    for (text, id, extended, remote) in cases {
+        cansend(VCAN, text);
+        let got = collect(&socket, with_id(id), 1, TIMEOUT);
+        assert_eq!(got.len(), 1, "{text} did not arrive");
+        let f = &got[0];
+        assert_eq!(f.is_extended(), extended, "{text}");
+        assert_eq!(f.is_remote_frame(), remote, "{text}");
+        let canonical = text.replace('.', "");
+        assert_eq!(candump_text(f), canonical);
+    }
+}
+
+#[test]
+fn a_log_played_by_canplayer_arrives_complete_and_in_order() {
+    // 300 frames, mixed IDs and lengths, 1 ms apart, recorded on "can0".
+    let mut log = tempfile("canplayer.log");
+    let mut expected = Vec::new();
+    for i in 0..300u32 {
+        let f = if i % 3 == 0 {
+            ext_frame(0x1800_0000 | i, &i.to_be_bytes())
+        } else {
+            let len = (i % 9) as usize;
+            let data: Vec<u8> = (0..len).map(|k| (i as u8).wrapping_add(k as u8)).collect();
+            std_frame((0x200 + i) as u16, &data)
+        };
+        writeln!(
+            log.1,
+            "({}.{:06}) can0 {}",
+            1_700_000_000 + i / 1000,
+            (i % 1000) * 1000,
+            candump_text(&f)
+        )
+        .unwrap();
+        expected.push(candump_text(&f));
+    }
+    log.1.flush().unwrap();
+    // Read while canplayer plays: a socket left unread fills its receive buffer and the
+    // kernel drops what does not fit (about 280 classic frames with the default buffer).
+    let socket = open(VCAN);
+    let count = expected.len();
+    let reader = std::thread::spawn(move || collect(&socket, |_| true, count, TIMEOUT));
+    std::thread::sleep(Duration::from_millis(100));
+    let status = canplayer(&[&format!("{VCAN}=can0")], &log.0);
+    assert!(status.success(), "canplayer: {status}");
+    let got: Vec<String> = reader.join().unwrap().iter().map(candump_text).collect();
+    assert_eq!(got.len(), expected.len(), "frames lost");
+    assert_eq!(got, expected);
+}
+
+#[test]
+fn a_kernel_filter_passes_only_the_ids_asked_for() {
+    let rx = open(VCAN);
+    // The EFF flag in the mask, or a standard filter would also pass extended IDs.
+    let mask = libc::CAN_SFF_MASK | libc::CAN_EFF_FLAG | libc::CAN_RTR_FLAG;
+    rx.set_filters(&[CanFilter::new(0x123, mask), CanFilter::new(0x456, mask)])
+        .unwrap();
+    let tx = open(VCAN);
+    let frames = [
+        std_frame(0x124, &[1]),
+        ext_frame(0x123, &[2]),
+        std_frame(0x123, &[3]),
+        std_frame(0x789, &[4]),
+        std_frame(0x456, &[5]),
+        ext_frame(0x456, &[6]),
+        std_frame(0x123, &[7]),
+    ];
+    for f in &frames {
+        send(&tx, f);
+    }
+    let got: Vec<String> = collect(&rx, |_| true, 10, Duration::from_millis(500))
+        .iter()
+        .map(candump_text)
+        .collect();
+    assert_eq!(got, ["123#03", "456#05", "123#07"]);
+}
+
+#[test]
+fn can_fd_frames_round_trip_on_the_fd_interface() {
+    let rx = open_fd(VCAN_FD);
+    let tx = open_fd(VCAN_FD);
+    let data: Vec<u8> = (0..64u8).collect();
+    let mut fd = CanFdFrame::new(StandardId::new(0x1A0).unwrap(), &data).unwrap();
+    fd.set_brs(true);
+    let fd_ext = CanFdFrame::new(ExtendedId::new(0x0ABC_DEF0).unwrap(), &data[..12]).unwrap();
+    let mut dump = candump(VCAN_FD, 2, &[]);
+    tx.write_frame(&fd).unwrap();
+    tx.write_frame(&fd_ext).unwrap();
+    let got = collect_fd(&rx, 2, TIMEOUT);
+    assert_eq!(got.len(), 2);
+    match &got[0] {
+        CanAnyFrame::Fd(f) => {
+            assert_eq!(f.raw_id(), 0x1A0);
+            assert_eq!(f.data(), &data[..]);
+            assert!(f.is_brs());
+        }
+        other => panic!("expected an FD frame, got {other:?}"),
+    }
+    match &got[1] {
+        CanAnyFrame::Fd(f) => {
+            assert!(f.is_extended());
+            assert_eq!(f.data(), &data[..12]);
+        }
+        other => panic!("expected an FD frame, got {other:?}"),
+    }
+    assert!(dump.wait(TIMEOUT).success());
+    let hex: String = data.iter().map(|b| format!("{b:02X}")).collect();
+    // The flags nibble: BRS = 1, ESI = 2, and this candump also sets FDF = 4 (CANFD_FDF), so
+    // a BRS frame reads `##5` and a plain FD frame `##4`.
+    assert_eq!(
+        candump_frames(&dump.stdout_text()),
+        [
+            format!("{VCAN_FD} 1A0##5{hex}"),
+            format!("{VCAN_FD} 0ABCDEF0##4{}", &hex[..24]),
+        ]
+    );
+}
+
+/// A file in the temp dir, unique per test process and name.
+fn tempfile(name: &str) -> (std::path::PathBuf, std::fs::File) {
+    let path = std::env::temp_dir().join(format!("frictiond-{}-{name}", std::process::id()));
+    let f = std::fs::File::create(&path).unwrap();
+    (path, f)
+}
