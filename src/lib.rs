@@ -7,6 +7,7 @@
 //! - [`trace`]: the CSV formats of sensor samples and estimates.
 //! - [`reproduce`]: the paper's tests, run with both methods.
 
+pub mod can;
 pub mod config;
 pub mod estimator;
 pub mod reproduce;

@@ -1,0 +1,526 @@
+//! DBC files: parsed by can-dbc, checked for meaning here, and decoded and encoded by our own
+//! code, bit for bit as cantools does it.
+//!
+//! Bit numbering follows the DBC convention cantools implements: a start bit is
+//! `byte × 8 + bit`, with bit 0 the least significant bit of its byte. An Intel (`@1`) signal's
+//! start bit is its least significant bit and it runs upwards through the payload read as a
+//! little-endian integer. A Motorola (`@0`) signal's start bit is its most significant bit; in
+//! the "big-endian linear" numbering `8·(s/8) + 7 − s%8` its bits are consecutive, MSB first.
+//!
+//! Decoding allocates nothing: a signal reads straight from the payload slice.
+
+use std::collections::HashMap;
+use std::fmt;
+use std::path::Path;
+
+use can_dbc::{ByteOrder, MessageId, MultiplexIndicator, SignalExtendedValueType, ValueType};
+
+/// How a signal's raw bits are to be read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RawKind {
+    Unsigned,
+    Signed,
+    Float32,
+    Float64,
+}
+
+/// One signal, ready to decode and encode.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SignalDef {
+    pub name: String,
+    pub start_bit: u32,
+    pub size: u32,
+    pub little_endian: bool,
+    pub kind: RawKind,
+    pub factor: f64,
+    pub offset: f64,
+    pub min: f64,
+    pub max: f64,
+    pub unit: String,
+    pub comment: Option<String>,
+    /// Present only when the message's multiplexor has this value.
+    pub multiplexed_by: Option<u64>,
+    pub is_multiplexor: bool,
+}
+
+/// One message.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MessageDef {
+    pub name: String,
+    /// The CAN ID without flags.
+    pub id: u32,
+    pub extended: bool,
+    /// Payload length in bytes (up to 64 for CAN FD).
+    pub size: usize,
+    pub signals: Vec<SignalDef>,
+    pub comment: Option<String>,
+    /// Index of the multiplexor signal, if the message is multiplexed.
+    pub multiplexor: Option<usize>,
+}
+
+/// A loaded, validated DBC.
+#[derive(Debug, Clone, Default)]
+pub struct Database {
+    pub messages: Vec<MessageDef>,
+    by_id: HashMap<(u32, bool), usize>,
+}
+
+/// A DBC that cannot be used, with where and why.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DbcError {
+    #[error("{path}: {reason}")]
+    Read { path: String, reason: String },
+    #[error("{path}: {message}")]
+    Invalid { path: String, message: String },
+}
+
+/// An encoding that cannot be done.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum EncodeError {
+    #[error("signal {signal}: {value} is not a finite number")]
+    NotFinite { signal: String, value: f64 },
+    #[error("signal {signal}: {value} is outside what {size} bits can carry")]
+    OutOfRange {
+        signal: String,
+        value: f64,
+        size: u32,
+    },
+    #[error("signal {signal} does not fit in a payload of {len} bytes")]
+    PayloadTooShort { signal: String, len: usize },
+}
+
+impl Database {
+    pub fn load(path: &Path) -> Result<Self, DbcError> {
+        let bytes = std::fs::read(path).map_err(|e| DbcError::Read {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        })?;
+        // DBCs from Vector tools are often cp1252; UTF-8 is tried first.
+        let text = match String::from_utf8(bytes) {
+            Ok(t) => t,
+            Err(e) => can_dbc::decode_cp1252(e.as_bytes())
+                .map(|c| c.into_owned())
+                .ok_or_else(|| DbcError::Read {
+                    path: path.display().to_string(),
+                    reason: "neither UTF-8 nor cp1252".into(),
+                })?,
+        };
+        Self::parse(&text).map_err(|message| DbcError::Invalid {
+            path: path.display().to_string(),
+            message,
+        })
+    }
+
+    /// Parses and validates DBC text. Errors name the line, message and signal.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        let ids = scan_message_ids(text)?;
+        let dbc = can_dbc::Dbc::try_from(text).map_err(|e| describe_parse_error(text, &e))?;
+        let mut db = Database::default();
+        for m in &dbc.messages {
+            let (id, extended) = match m.id {
+                MessageId::Standard(id) => (u32::from(id), false),
+                MessageId::Extended(id) => (id, true),
+            };
+            let line = ids
+                .iter()
+                .find(|x| x.raw == m.id.raw())
+                .map(|x| x.line)
+                .unwrap_or(0);
+            let at = format!(
+                "line {line}: message {} ({})",
+                m.name,
+                id_text(id, extended)
+            );
+            if m.size > 64 {
+                return Err(format!("{at}: length {} is more than 64 bytes", m.size));
+            }
+            if db.by_id.contains_key(&(id, extended)) {
+                let first = &db.messages[db.by_id[&(id, extended)]].name;
+                return Err(format!("{at}: the same ID as message {first}"));
+            }
+            let mut signals = Vec::with_capacity(m.signals.len());
+            let mut multiplexor = None;
+            for s in &m.signals {
+                let kind = match dbc.extended_value_type_for_signal(m.id, &s.name) {
+                    Some(SignalExtendedValueType::IEEEfloat32Bit) => RawKind::Float32,
+                    Some(SignalExtendedValueType::IEEEdouble64bit) => RawKind::Float64,
+                    _ if s.value_type == ValueType::Signed => RawKind::Signed,
+                    _ => RawKind::Unsigned,
+                };
+                let def = SignalDef {
+                    name: s.name.clone(),
+                    start_bit: s.start_bit as u32,
+                    size: s.size as u32,
+                    little_endian: s.byte_order == ByteOrder::LittleEndian,
+                    kind,
+                    factor: s.factor,
+                    offset: s.offset,
+                    min: numeric(&s.min),
+                    max: numeric(&s.max),
+                    unit: s.unit.clone(),
+                    comment: dbc.signal_comment(m.id, &s.name).map(str::to_string),
+                    multiplexed_by: match s.multiplexer_indicator {
+                        MultiplexIndicator::MultiplexedSignal(v)
+                        | MultiplexIndicator::MultiplexorAndMultiplexedSignal(v) => Some(v),
+                        _ => None,
+                    },
+                    is_multiplexor: matches!(
+                        s.multiplexer_indicator,
+                        MultiplexIndicator::Multiplexor
+                    ),
+                };
+                validate_signal(&def, s.start_bit, s.size, m.size as usize)
+                    .map_err(|why| format!("{at}, signal {}: {why}", s.name))?;
+                if def.is_multiplexor {
+                    multiplexor = Some(signals.len());
+                }
+                signals.push(def);
+            }
+            db.by_id.insert((id, extended), db.messages.len());
+            db.messages.push(MessageDef {
+                name: m.name.clone(),
+                id,
+                extended,
+                size: m.size as usize,
+                signals,
+                comment: dbc.message_comment(m.id).map(str::to_string),
+                multiplexor,
+            });
+        }
+        Ok(db)
+    }
+
+    pub fn message_by_id(&self, id: u32, extended: bool) -> Option<&MessageDef> {
+        self.by_id.get(&(id, extended)).map(|&i| &self.messages[i])
+    }
+
+    pub fn message_index(&self, id: u32, extended: bool) -> Option<usize> {
+        self.by_id.get(&(id, extended)).copied()
+    }
+
+    pub fn message_by_name(&self, name: &str) -> Option<(usize, &MessageDef)> {
+        self.messages
+            .iter()
+            .enumerate()
+            .find(|(_, m)| m.name == name)
+    }
+}
+
+fn numeric(v: &can_dbc::NumericValue) -> f64 {
+    match *v {
+        can_dbc::NumericValue::Uint(u) => u as f64,
+        can_dbc::NumericValue::Int(i) => i as f64,
+        can_dbc::NumericValue::Double(d) => d,
+    }
+}
+
+pub fn id_text(id: u32, extended: bool) -> String {
+    if extended {
+        format!("0x{id:08X}")
+    } else {
+        format!("0x{id:03X}")
+    }
+}
+
+/// What can-dbc accepts without meaning.
+fn validate_signal(s: &SignalDef, start: u64, size: u64, len: usize) -> Result<(), String> {
+    if size == 0 || size > 64 {
+        return Err(format!("size {size} bits (must be 1 to 64)"));
+    }
+    if !s.factor.is_finite() || s.factor == 0.0 {
+        return Err(format!("factor {} (must be finite and non-zero)", s.factor));
+    }
+    if !s.offset.is_finite() {
+        return Err(format!("offset {} is not finite", s.offset));
+    }
+    match s.kind {
+        RawKind::Float32 if size != 32 => return Err(format!("a 32-bit float of {size} bits")),
+        RawKind::Float64 if size != 64 => return Err(format!("a 64-bit float of {size} bits")),
+        _ => {}
+    }
+    let bits = 8 * len as u64;
+    let fits = if s.little_endian {
+        start + size <= bits
+    } else {
+        let msb = 8 * (start / 8) + 7 - start % 8;
+        start < bits && msb + size <= bits
+    };
+    if !fits {
+        return Err(format!(
+            "bits start {start}, size {size} reach past the end of the {len}-byte frame"
+        ));
+    }
+    Ok(())
+}
+
+struct ScannedId {
+    raw: u32,
+    line: usize,
+}
+
+/// Reads each `BO_ <id>` before can-dbc does, because can-dbc silently truncates an ID above
+/// 0x7FF that lacks the extended bit (0x12345 became 0x2345), and to know each message's line.
+fn scan_message_ids(text: &str) -> Result<Vec<ScannedId>, String> {
+    let mut out = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        let Some(rest) = line.trim_start().strip_prefix("BO_ ") else {
+            continue;
+        };
+        let Some(token) = rest.split_whitespace().next() else {
+            continue;
+        };
+        let Ok(raw) = token.parse::<u64>() else {
+            continue; // can-dbc reports the syntax error with its position
+        };
+        let extended = raw & 0x8000_0000 != 0;
+        let id = raw & 0x7FFF_FFFF;
+        if raw > u64::from(u32::MAX) || (extended && id > 0x1FFF_FFFF) {
+            return Err(format!("line {}: message ID {raw} is out of range", i + 1));
+        }
+        if !extended && id > 0x7FF {
+            return Err(format!(
+                "line {}: message ID {raw} (0x{id:X}) is above 0x7FF but lacks the extended bit \
+                 (add 0x80000000 for a 29-bit ID)",
+                i + 1
+            ));
+        }
+        out.push(ScannedId {
+            raw: raw as u32,
+            line: i + 1,
+        });
+    }
+    Ok(out)
+}
+
+fn describe_parse_error(text: &str, e: &can_dbc::DbcError) -> String {
+    // pest's message carries the position as ` --> LINE:COL`.
+    let message = e.to_string();
+    let position = message.split_once("--> ").and_then(|(_, rest)| {
+        let (line, rest) = rest.split_once(':')?;
+        let col: String = rest.chars().take_while(char::is_ascii_digit).collect();
+        Some((line.trim().parse::<usize>().ok()?, col))
+    });
+    match position {
+        Some((line, col)) => {
+            let snippet = text
+                .lines()
+                .nth(line.saturating_sub(1))
+                .unwrap_or("")
+                .trim();
+            format!("line {line}, column {col}: syntax error near `{snippet}`")
+        }
+        None => message,
+    }
+}
+
+/// A bit of the payload, in the convention of the signal's byte order.
+#[inline]
+fn bit(data: &[u8], index: u32) -> u64 {
+    u64::from((data[(index / 8) as usize] >> (index % 8)) & 1)
+}
+
+impl SignalDef {
+    /// The raw integer, or None if the payload is too short for the signal.
+    pub fn raw(&self, data: &[u8]) -> Option<u64> {
+        let mut value = 0u64;
+        if self.little_endian {
+            if (self.start_bit + self.size).div_ceil(8) as usize > data.len() {
+                return None;
+            }
+            for i in 0..self.size {
+                value |= bit(data, self.start_bit + i) << i;
+            }
+        } else {
+            let msb = 8 * (self.start_bit / 8) + 7 - self.start_bit % 8;
+            if (msb + self.size).div_ceil(8) as usize > data.len() {
+                return None;
+            }
+            for i in 0..self.size {
+                let j = msb + i; // big-endian linear index
+                let index = 8 * (j / 8) + 7 - j % 8;
+                value = (value << 1) | bit(data, index);
+            }
+        }
+        Some(value)
+    }
+
+    /// The physical value, or None if the payload is too short.
+    pub fn decode(&self, data: &[u8]) -> Option<f64> {
+        let raw = self.raw(data)?;
+        let number = match self.kind {
+            RawKind::Unsigned => raw as f64,
+            RawKind::Signed => {
+                let shift = 64 - self.size;
+                (((raw << shift) as i64) >> shift) as f64
+            }
+            RawKind::Float32 => f64::from(f32::from_bits(raw as u32)),
+            RawKind::Float64 => f64::from_bits(raw),
+        };
+        Some(number * self.factor + self.offset)
+    }
+
+    /// The raw integer for a physical value: `(value − offset)/factor`, rounded half to even
+    /// as cantools does, and checked to fit.
+    pub fn raw_for(&self, value: f64) -> Result<u64, EncodeError> {
+        if !value.is_finite() {
+            return Err(EncodeError::NotFinite {
+                signal: self.name.clone(),
+                value,
+            });
+        }
+        let scaled = (value - self.offset) / self.factor;
+        let out_of_range = || EncodeError::OutOfRange {
+            signal: self.name.clone(),
+            value,
+            size: self.size,
+        };
+        Ok(match self.kind {
+            RawKind::Float32 => u64::from((scaled as f32).to_bits()),
+            RawKind::Float64 => scaled.to_bits(),
+            RawKind::Unsigned => {
+                let r = scaled.round_ties_even();
+                let max = if self.size == 64 {
+                    u64::MAX as f64
+                } else {
+                    ((1u64 << self.size) - 1) as f64
+                };
+                if !(0.0..=max).contains(&r) {
+                    return Err(out_of_range());
+                }
+                r as u64
+            }
+            RawKind::Signed => {
+                let r = scaled.round_ties_even();
+                let half = 2f64.powi(self.size as i32 - 1);
+                if r < -half || r > half - 1.0 {
+                    return Err(out_of_range());
+                }
+                let mask = if self.size == 64 {
+                    u64::MAX
+                } else {
+                    (1u64 << self.size) - 1
+                };
+                (r as i64 as u64) & mask
+            }
+        })
+    }
+
+    /// Writes a physical value into the payload, leaving other bits alone.
+    pub fn encode(&self, value: f64, data: &mut [u8]) -> Result<(), EncodeError> {
+        let raw = self.raw_for(value)?;
+        self.write_raw(raw, data)
+    }
+
+    pub fn write_raw(&self, raw: u64, data: &mut [u8]) -> Result<(), EncodeError> {
+        if self.raw(data).is_none() {
+            return Err(EncodeError::PayloadTooShort {
+                signal: self.name.clone(),
+                len: data.len(),
+            });
+        }
+        let mut set = |index: u32, on: bool| {
+            let (byte, b) = ((index / 8) as usize, index % 8);
+            if on {
+                data[byte] |= 1 << b;
+            } else {
+                data[byte] &= !(1 << b);
+            }
+        };
+        if self.little_endian {
+            for i in 0..self.size {
+                set(self.start_bit + i, (raw >> i) & 1 == 1);
+            }
+        } else {
+            let msb = 8 * (self.start_bit / 8) + 7 - self.start_bit % 8;
+            for i in 0..self.size {
+                let j = msb + i;
+                set(
+                    8 * (j / 8) + 7 - j % 8,
+                    (raw >> (self.size - 1 - i)) & 1 == 1,
+                );
+            }
+        }
+        Ok(())
+    }
+}
+
+impl MessageDef {
+    /// True when signal `index` is present in this payload (always, unless multiplexed).
+    pub fn signal_present(&self, index: usize, data: &[u8]) -> bool {
+        match (self.signals[index].multiplexed_by, self.multiplexor) {
+            (Some(value), Some(m)) => self.signals[m].raw(data) == Some(value),
+            _ => true,
+        }
+    }
+
+    pub fn signal_index(&self, name: &str) -> Option<usize> {
+        self.signals.iter().position(|s| s.name == name)
+    }
+}
+
+impl fmt::Display for MessageDef {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{} ({})", self.name, id_text(self.id, self.extended))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const HEAD: &str = "VERSION \"\"\n\nNS_ :\n\nBS_:\n\nBU_: ECU\n\n";
+
+    fn db(body: &str) -> Result<Database, String> {
+        Database::parse(&format!("{HEAD}{body}"))
+    }
+
+    #[test]
+    fn rejects_zero_size_and_overlong_signals() {
+        let e = db("BO_ 100 M: 8 ECU\n SG_ S : 0|0@1+ (1,0) [0|0] \"\" ECU\n").unwrap_err();
+        assert!(
+            e.contains("message M (0x064)") && e.contains("signal S") && e.contains("size 0"),
+            "{e}"
+        );
+        let e = db("BO_ 100 M: 8 ECU\n SG_ S : 60|8@1+ (1,0) [0|0] \"\" ECU\n").unwrap_err();
+        assert!(e.contains("past the end"), "{e}");
+        let e = db("BO_ 100 M: 2 ECU\n SG_ S : 7|16@0+ (1,0) [0|0] \"\" ECU\n");
+        assert!(e.is_ok(), "a Motorola signal filling both bytes fits");
+        let e = db("BO_ 100 M: 2 ECU\n SG_ S : 0|16@0+ (1,0) [0|0] \"\" ECU\n").unwrap_err();
+        assert!(e.contains("past the end"), "{e}");
+    }
+
+    #[test]
+    fn rejects_truncated_and_duplicate_ids_and_bad_factors() {
+        let e = db("BO_ 74565 M: 8 ECU\n").unwrap_err();
+        assert!(
+            e.contains("line 9") && e.contains("0x12345") && e.contains("extended"),
+            "{e}"
+        );
+        let e = db("BO_ 100 A: 8 ECU\n\nBO_ 100 B: 8 ECU\n").unwrap_err();
+        assert!(
+            e.contains("message B") && e.contains("same ID as message A"),
+            "{e}"
+        );
+        let e = db("BO_ 100 M: 8 ECU\n SG_ S : 0|8@1+ (1e400,0) [0|0] \"\" ECU\n").unwrap_err();
+        assert!(e.contains("factor"), "{e}");
+    }
+
+    #[test]
+    fn syntax_errors_name_the_line() {
+        let e = db("BO_ 100 M: 8 ECU\n SG_ S : 0|8@1+ (1,0 [0|0] \"\" ECU\n").unwrap_err();
+        assert!(e.contains("line 10"), "{e}");
+    }
+
+    #[test]
+    fn motorola_signal_crossing_bytes() {
+        // Toyota's STEER_ANGLE: 3|12@0- (1.5,0): MSB is bit 3 of byte 0, then all of byte 1.
+        let d =
+            db("BO_ 37 STEER: 8 ECU\n SG_ A : 3|12@0- (1.5,0) [-1500|1500] \"deg\" ECU\n").unwrap();
+        let s = &d.messages[0].signals[0];
+        let mut data = [0u8; 8];
+        s.encode(-45.0, &mut data).unwrap();
+        // -30 raw in 12 bits = 0xFE2: byte0 low nibble 0xF, byte1 0xE2.
+        assert_eq!(&data[..2], &[0x0F, 0xE2]);
+        assert_eq!(s.decode(&data), Some(-45.0));
+    }
+}

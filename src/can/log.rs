@@ -1,0 +1,371 @@
+//! The candump log format (`candump -l` / `-L`), read as `canplayer` reads it.
+//!
+//! A line is `(SECONDS.FRACTION) IFACE FRAME [R|T]`. Everything `canplayer` accepts is
+//! accepted: any number of fraction digits (6, or 9 with `candump -N`), interface names padded
+//! with extra spaces, the `R`/`T` direction suffix of `candump -x`, CAN FD (`ID##F…`), remote
+//! frames (`ID#R`, `ID#R7`), a raw DLC above 8 (`ID#…_9`…`_F`), error frames (the 0x20000000
+//! flag on an 8-digit ID), `.` between data bytes, and CAN XL (`…#VCID:SDT:AF#…`, recognised
+//! and reported, not decoded). Lines that do not start with `(` are not frames; `canplayer`
+//! skips them, and so does this reader, but it says so.
+//!
+//! Parsing allocates nothing per line.
+
+use std::fmt;
+
+/// The error-frame flag of a CAN ID.
+pub const CAN_ERR_FLAG: u32 = 0x2000_0000;
+
+/// What kind of frame a line holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FrameKind {
+    Data,
+    Remote,
+    Error,
+    Fd,
+    Xl,
+}
+
+/// A frame from a log line.
+#[derive(Clone, Copy)]
+pub struct LogFrame {
+    /// The CAN ID without flags.
+    pub id: u32,
+    pub extended: bool,
+    pub kind: FrameKind,
+    /// FD flags nibble (BRS = 1, ESI = 2, FDF = 4), 0 for classic frames.
+    pub fd_flags: u8,
+    /// DLC of a remote frame, or the raw DLC of a classic frame given with `_D`.
+    pub dlc: u8,
+    len: usize,
+    data: [u8; 64],
+}
+
+impl LogFrame {
+    pub fn data(&self) -> &[u8] {
+        &self.data[..self.len]
+    }
+}
+
+impl fmt::Debug for LogFrame {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("LogFrame")
+            .field("id", &format_args!("0x{:X}", self.id))
+            .field("extended", &self.extended)
+            .field("kind", &self.kind)
+            .field("data", &self.data())
+            .finish()
+    }
+}
+
+/// One parsed line.
+#[derive(Debug, Clone, Copy)]
+pub struct LogRecord<'a> {
+    /// Seconds, as written.
+    pub time: f64,
+    pub interface: &'a str,
+    pub frame: LogFrame,
+}
+
+/// The outcome of one line.
+#[derive(Debug, Clone, Copy)]
+pub enum LogLine<'a> {
+    Frame(LogRecord<'a>),
+    /// Not a frame line (canplayer skips it too): blank, a comment, `DROPCOUNT: …`.
+    NotAFrame,
+}
+
+/// Why a line that looks like a frame could not be read.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LogError(pub &'static str);
+
+impl fmt::Display for LogError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.0)
+    }
+}
+
+/// Parses one line of a candump log.
+pub fn parse_line(line: &str) -> Result<LogLine<'_>, LogError> {
+    let line = line.trim_end_matches(['\r', '\n']);
+    if !line.starts_with('(') {
+        return Ok(LogLine::NotAFrame);
+    }
+    let close = line
+        .find(')')
+        .ok_or(LogError("no ')' after the timestamp"))?;
+    let time = parse_time(&line[1..close])?;
+    let mut fields = line[close + 1..].split_ascii_whitespace();
+    let interface = fields.next().ok_or(LogError("no interface name"))?;
+    let frame_text = fields
+        .next()
+        .ok_or(LogError("no frame after the interface"))?;
+    match fields.next() {
+        None | Some("R") | Some("T") => {}
+        Some(_) => return Err(LogError("unexpected text after the frame")),
+    }
+    if fields.next().is_some() {
+        return Err(LogError("unexpected text after the frame"));
+    }
+    Ok(LogLine::Frame(LogRecord {
+        time,
+        interface,
+        frame: parse_frame(frame_text)?,
+    }))
+}
+
+fn parse_time(text: &str) -> Result<f64, LogError> {
+    let (secs, frac) = text
+        .split_once('.')
+        .ok_or(LogError("timestamp without a '.'"))?;
+    let digits = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
+    if !digits(secs) || !digits(frac) || frac.len() > 9 {
+        return Err(LogError("timestamp is not SECONDS.FRACTION"));
+    }
+    text.parse::<f64>()
+        .map_err(|_| LogError("timestamp is not a number"))
+}
+
+fn hex_nibble(b: u8) -> Option<u8> {
+    match b {
+        b'0'..=b'9' => Some(b - b'0'),
+        b'a'..=b'f' => Some(b - b'a' + 10),
+        b'A'..=b'F' => Some(b - b'A' + 10),
+        _ => None,
+    }
+}
+
+fn parse_hex_u32(s: &str) -> Option<u32> {
+    if s.is_empty() || s.len() > 8 {
+        return None;
+    }
+    s.bytes()
+        .try_fold(0u32, |acc, b| Some((acc << 4) | u32::from(hex_nibble(b)?)))
+}
+
+/// The frame part, as can-utils' `parse_canframe` reads it.
+pub fn parse_frame(text: &str) -> Result<LogFrame, LogError> {
+    let hash = text.find('#').ok_or(LogError("no '#' in the frame"))?;
+    let id_text = &text[..hash];
+    let rest = &text[hash + 1..];
+    // CAN XL: PRIO#VCID:SDT:AF#DATA (the ID part is a 3-digit priority).
+    if rest.contains(':') {
+        return Ok(LogFrame {
+            id: parse_hex_u32(id_text).ok_or(LogError("bad CAN XL priority"))?,
+            extended: false,
+            kind: FrameKind::Xl,
+            fd_flags: 0,
+            dlc: 0,
+            len: 0,
+            data: [0; 64],
+        });
+    }
+    let extended = match id_text.len() {
+        3 => false,
+        8 => true,
+        _ => {
+            return Err(LogError(
+                "CAN ID must have 3 (standard) or 8 (extended) hex digits",
+            ));
+        }
+    };
+    let raw_id = parse_hex_u32(id_text).ok_or(LogError("CAN ID is not hexadecimal"))?;
+    let mut frame = LogFrame {
+        id: raw_id,
+        extended,
+        kind: FrameKind::Data,
+        fd_flags: 0,
+        dlc: 0,
+        len: 0,
+        data: [0; 64],
+    };
+    if extended {
+        if raw_id & CAN_ERR_FLAG != 0 {
+            frame.kind = FrameKind::Error;
+            frame.id = raw_id & 0x1FFF_FFFF;
+        } else if raw_id > 0x1FFF_FFFF {
+            return Err(LogError("extended CAN ID above 0x1FFFFFFF"));
+        }
+    } else if raw_id > 0x7FF {
+        return Err(LogError("standard CAN ID above 0x7FF"));
+    }
+    let (payload, max_len) = if let Some(fd) = rest.strip_prefix('#') {
+        let flags = fd.as_bytes().first().and_then(|&b| hex_nibble(b));
+        let flags = flags.ok_or(LogError("CAN FD frame without its flags digit"))?;
+        frame.kind = FrameKind::Fd;
+        frame.fd_flags = flags;
+        (&fd[1..], 64)
+    } else if let Some(remote) = rest.strip_prefix(['R', 'r']) {
+        if frame.kind == FrameKind::Error {
+            return Err(LogError("an error frame cannot be a remote frame"));
+        }
+        frame.kind = FrameKind::Remote;
+        frame.dlc = match remote.as_bytes() {
+            [] => 0,
+            [d] => hex_nibble(*d)
+                .filter(|&d| d <= 8)
+                .ok_or(LogError("remote frame DLC must be 0 to 8"))?,
+            _ => return Err(LogError("remote frame DLC must be one digit")),
+        };
+        return Ok(frame);
+    } else {
+        (rest, 8)
+    };
+    // Classic frames may end in _D, a raw DLC 9..F for an 8-byte payload.
+    let (payload, raw_dlc) = match payload.rsplit_once('_') {
+        Some((p, d)) if frame.kind != FrameKind::Fd => {
+            let dlc = match d.as_bytes() {
+                [b] => hex_nibble(*b).filter(|&v| v > 8),
+                _ => None,
+            };
+            (
+                p,
+                Some(dlc.ok_or(LogError("raw DLC after '_' must be 9 to F"))?),
+            )
+        }
+        _ => (payload, None),
+    };
+    let bytes = payload.as_bytes();
+    let mut i = 0;
+    while i < bytes.len() {
+        if bytes[i] == b'.' {
+            i += 1;
+            continue;
+        }
+        let (hi, lo) = match (
+            hex_nibble(bytes[i]),
+            bytes.get(i + 1).copied().and_then(hex_nibble),
+        ) {
+            (Some(h), Some(l)) => (h, l),
+            _ => return Err(LogError("data is not pairs of hex digits")),
+        };
+        if frame.len == max_len {
+            return Err(LogError("too many data bytes for the frame type"));
+        }
+        frame.data[frame.len] = (hi << 4) | lo;
+        frame.len += 1;
+        i += 2;
+    }
+    if frame.kind == FrameKind::Fd && !matches!(frame.len, 0..=8 | 12 | 16 | 20 | 24 | 32 | 48 | 64)
+    {
+        return Err(LogError(
+            "CAN FD length must be 0-8, 12, 16, 20, 24, 32, 48 or 64",
+        ));
+    }
+    if let Some(dlc) = raw_dlc {
+        if frame.len != 8 {
+            return Err(LogError("a raw DLC above 8 needs 8 data bytes"));
+        }
+        frame.dlc = dlc;
+    } else {
+        frame.dlc = frame.len.min(8) as u8;
+    }
+    Ok(frame)
+}
+
+/// What a reader of a whole log saw; the counts add up to `lines`.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct LogCounts {
+    pub lines: u64,
+    /// Frames of a mapped message, decoded.
+    pub decoded: u64,
+    /// Well-formed lines not used: unmapped IDs, remote, error and XL frames, non-frame lines.
+    pub ignored: u64,
+    /// Lines that look like frames but are malformed, or frames of a mapped ID that do not fit
+    /// its message (wrong length).
+    pub rejected: u64,
+    /// The first few rejections: (line number, reason).
+    pub first_rejections: Vec<(u64, String)>,
+}
+
+impl LogCounts {
+    pub const KEPT_REJECTIONS: usize = 5;
+
+    pub fn reject(&mut self, line: u64, reason: impl Into<String>) {
+        self.rejected += 1;
+        if self.first_rejections.len() < Self::KEPT_REJECTIONS {
+            self.first_rejections.push((line, reason.into()));
+        }
+    }
+
+    pub fn add_up(&self) -> bool {
+        self.decoded + self.ignored + self.rejected == self.lines
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn frame(line: &str) -> LogRecord<'_> {
+        match parse_line(line).unwrap() {
+            LogLine::Frame(r) => r,
+            LogLine::NotAFrame => panic!("not a frame: {line}"),
+        }
+    }
+
+    #[test]
+    fn reads_what_candump_writes() {
+        let r = frame("(1436509052.249713) vcan0 044#2A366C2BBA");
+        assert_eq!(r.interface, "vcan0");
+        assert!((r.time - 1436509052.249713).abs() < 1e-6);
+        assert_eq!((r.frame.id, r.frame.extended), (0x44, false));
+        assert_eq!(r.frame.data(), &[0x2A, 0x36, 0x6C, 0x2B, 0xBA]);
+        // Nine fraction digits, padded interface name, direction suffix.
+        let r = frame("(1436509052.249713123)   can1 12345678#DEADBEEF R");
+        assert_eq!((r.frame.id, r.frame.extended), (0x1234_5678, true));
+        assert_eq!(r.interface, "can1");
+    }
+
+    #[test]
+    fn fd_remote_error_rawdlc_xl() {
+        let r = frame("(0.000001) vcan1 1A0##5000102030405060708090A0B");
+        assert_eq!(r.frame.kind, FrameKind::Fd);
+        assert_eq!(r.frame.fd_flags, 5);
+        assert_eq!(r.frame.data().len(), 12);
+        let r = frame("(0.000001) vcan0 123#R7");
+        assert_eq!((r.frame.kind, r.frame.dlc), (FrameKind::Remote, 7));
+        let r = frame("(0.000001) vcan0 20000080#0000000000000000");
+        assert_eq!(r.frame.kind, FrameKind::Error);
+        let r = frame("(0.000001) vcan0 123#1122334455667788_C");
+        assert_eq!(r.frame.dlc, 0xC);
+        let r = frame("(0.000001) vcan0 45123#81:00:12345678#11223344");
+        assert_eq!(r.frame.kind, FrameKind::Xl);
+        let r = frame("(0.000001) vcan0 123#11.22.33");
+        assert_eq!(r.frame.data(), &[0x11, 0x22, 0x33]);
+    }
+
+    #[test]
+    fn non_frames_are_skipped_and_malformed_frames_explained() {
+        for l in ["", "# comment", "DROPCOUNT: 3", "  (1.0) x 123#00"] {
+            assert!(matches!(parse_line(l), Ok(LogLine::NotAFrame)), "{l}");
+        }
+        for (l, why) in [
+            ("(1.0 vcan0 123#00", "')'"),
+            ("(1.0) vcan0 12#00", "3 (standard)"),
+            ("(1.0) vcan0 800#00", "above 0x7FF"),
+            ("(1.0) vcan0 123#0", "pairs"),
+            ("(1.0) vcan0 123#112233445566778899", "too many"),
+            ("(1.0) vcan0 123##1000000000000000000", "CAN FD length"),
+            ("(abc) vcan0 123#00", "timestamp"),
+            ("(1.0) vcan0", "no frame"),
+            ("(1.0) vcan0 123#00 X", "unexpected"),
+            ("(1.0) vcan0 123#R9", "0 to 8"),
+        ] {
+            let e = parse_line(l).unwrap_err();
+            assert!(e.0.contains(why), "{l}: {e}");
+        }
+    }
+
+    #[test]
+    fn real_log_lines_parse() {
+        let text = std::fs::read_to_string("../shared/data/logs/comma2k19_rav4_seg40.log")
+            .expect("the shared RAV4 log sits beside the repo");
+        let mut frames = 0;
+        for line in text.lines() {
+            if let LogLine::Frame(_) = parse_line(line).unwrap() {
+                frames += 1;
+            }
+        }
+        assert_eq!(frames, 98_800);
+    }
+}

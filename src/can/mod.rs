@@ -1,0 +1,4 @@
+//! CAN side: the DBC codec and the candump log format. No sockets here; the daemon owns those.
+
+pub mod dbc;
+pub mod log;
