@@ -16,6 +16,155 @@ pub struct Config {
     pub vehicle: VehicleParams,
     #[serde(default)]
     pub tire: TireParams,
+    /// The bus side; needed by `run` and `replay`, not by `simulate`/`estimate`.
+    pub can: Option<CanConfig>,
+    #[serde(default)]
+    pub estimator: EstimatorConfig,
+    #[serde(default)]
+    pub inputs: Inputs,
+    #[serde(default)]
+    pub output: OutputConfig,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CanConfig {
+    /// SocketCAN interface, e.g. `can0`.
+    pub interface: String,
+    /// The DBC; a relative path is taken from the config file's folder.
+    pub dbc: std::path::PathBuf,
+}
+
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EstimatorConfig {
+    pub method: crate::estimator::Method,
+    /// Estimator steps per second (driven by frame timestamps).
+    pub rate_hz: f64,
+}
+
+impl Default for EstimatorConfig {
+    fn default() -> Self {
+        EstimatorConfig {
+            method: crate::estimator::Method::Hierarchical,
+            rate_hz: 100.0,
+        }
+    }
+}
+
+/// Where each quantity comes from. Speed, steering, yaw rate and lateral acceleration are
+/// required by `run` and `replay`; longitudinal acceleration is optional (0 without it).
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Inputs {
+    pub speed: Option<InputSignal>,
+    pub steering_wheel_angle: Option<InputSignal>,
+    pub yaw_rate: Option<InputSignal>,
+    pub lateral_acceleration: Option<InputSignal>,
+    pub longitudinal_acceleration: Option<InputSignal>,
+}
+
+/// One quantity: a message, one or more of its signals, and how to turn them into SI with
+/// ISO 8855 signs.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InputSignal {
+    pub message: String,
+    /// One signal, or several combined by `combine` (Toyota's angle + fraction: `sum`; four
+    /// wheel speeds: `mean`).
+    pub signals: Vec<String>,
+    #[serde(default)]
+    pub combine: Combine,
+    /// The unit the DBC signal is in.
+    pub unit: Unit,
+    /// +1 or −1, to turn the car's convention into ISO 8855 (left turn positive).
+    #[serde(default = "one")]
+    pub sign: f64,
+    /// A signal of the same message whose value 1 means negative (VW's sign bits).
+    pub sign_signal: Option<String>,
+    /// Extra factor after the unit conversion.
+    #[serde(default = "one")]
+    pub scale: f64,
+    /// The value is stale this long after its last frame.
+    #[serde(default = "default_timeout_ms")]
+    pub timeout_ms: u64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+fn default_timeout_ms() -> u64 {
+    100
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Combine {
+    #[default]
+    Sum,
+    Mean,
+}
+
+/// Units a DBC signal may carry, converted to SI.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+pub enum Unit {
+    #[serde(rename = "m/s")]
+    MetresPerSecond,
+    #[serde(rename = "km/h")]
+    KilometresPerHour,
+    #[serde(rename = "rad")]
+    Radians,
+    #[serde(rename = "deg")]
+    Degrees,
+    #[serde(rename = "rad/s")]
+    RadiansPerSecond,
+    #[serde(rename = "deg/s")]
+    DegreesPerSecond,
+    #[serde(rename = "m/s^2")]
+    MetresPerSecondSquared,
+    #[serde(rename = "g")]
+    StandardGravity,
+}
+
+impl Unit {
+    pub fn to_si(self) -> f64 {
+        match self {
+            Unit::MetresPerSecond | Unit::Radians | Unit::RadiansPerSecond => 1.0,
+            Unit::MetresPerSecondSquared => 1.0,
+            Unit::KilometresPerHour => 1.0 / 3.6,
+            Unit::Degrees | Unit::DegreesPerSecond => std::f64::consts::PI / 180.0,
+            Unit::StandardGravity => 9.80665,
+        }
+    }
+}
+
+/// The friction frame for the ADAS ECU.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OutputConfig {
+    /// The message that carries the estimate.
+    pub message: String,
+    /// The DBC that defines it, when it is not the input DBC (a real car's DBC has no friction
+    /// message: point this at frictiond.dbc). Relative to the config file's folder.
+    pub dbc: Option<std::path::PathBuf>,
+    /// Override of the message's CAN ID (standard IDs only).
+    pub id: Option<u32>,
+    pub period_ms: u64,
+    /// The E2E data ID that enters the CRC; default: the CAN ID.
+    pub data_id: Option<u16>,
+}
+
+impl Default for OutputConfig {
+    fn default() -> Self {
+        OutputConfig {
+            message: "FRICTION_ESTIMATE".into(),
+            dbc: None,
+            id: None,
+            period_ms: 100,
+            data_id: None,
+        }
+    }
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -46,11 +195,73 @@ impl Config {
         let config: Config = toml::from_str(text).map_err(|e| e.to_string().trim().to_string())?;
         config.vehicle.validate()?;
         validate_tire(&config.tire)?;
+        let rate = config.estimator.rate_hz;
+        if !(rate.is_finite() && (1.0..=1000.0).contains(&rate)) {
+            return Err(format!("estimator.rate_hz must be 1 to 1000, got {rate}"));
+        }
+        if !(10..=10_000).contains(&config.output.period_ms) {
+            return Err(format!(
+                "output.period_ms must be 10 to 10000, got {}",
+                config.output.period_ms
+            ));
+        }
+        for (name, input) in config.inputs.iter() {
+            if input.signals.is_empty() {
+                return Err(format!(
+                    "inputs.{name}.signals must name at least one signal"
+                ));
+            }
+            if input.sign != 1.0 && input.sign != -1.0 {
+                return Err(format!(
+                    "inputs.{name}.sign must be 1 or -1, got {}",
+                    input.sign
+                ));
+            }
+            if !(input.scale.is_finite() && input.scale != 0.0) {
+                return Err(format!("inputs.{name}.scale must be finite and non-zero"));
+            }
+            if input.timeout_ms == 0 {
+                return Err(format!("inputs.{name}.timeout_ms must be positive"));
+            }
+        }
         Ok(config)
+    }
+
+    /// The input DBC's path, relative to the config file's folder when relative.
+    pub fn dbc_path(&self, config_path: &Path) -> Option<std::path::PathBuf> {
+        Some(relative_to(config_path, &self.can.as_ref()?.dbc))
+    }
+
+    /// The output DBC's path, if it has its own.
+    pub fn output_dbc_path(&self, config_path: &Path) -> Option<std::path::PathBuf> {
+        Some(relative_to(config_path, self.output.dbc.as_ref()?))
     }
 
     pub fn estimator_params(&self) -> EstimatorParams {
         EstimatorParams::new(self.vehicle.clone(), self.tire.clone())
+    }
+}
+
+fn relative_to(config_path: &Path, path: &Path) -> std::path::PathBuf {
+    if path.is_absolute() {
+        path.to_path_buf()
+    } else {
+        config_path.parent().unwrap_or(Path::new(".")).join(path)
+    }
+}
+
+impl Inputs {
+    /// The configured inputs with their config names.
+    pub fn iter(&self) -> impl Iterator<Item = (&'static str, &InputSignal)> {
+        [
+            ("speed", &self.speed),
+            ("steering_wheel_angle", &self.steering_wheel_angle),
+            ("yaw_rate", &self.yaw_rate),
+            ("lateral_acceleration", &self.lateral_acceleration),
+            ("longitudinal_acceleration", &self.longitudinal_acceleration),
+        ]
+        .into_iter()
+        .filter_map(|(n, s)| s.as_ref().map(|s| (n, s)))
     }
 }
 

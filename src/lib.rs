@@ -10,6 +10,8 @@
 pub mod can;
 pub mod config;
 pub mod estimator;
+pub mod gateway;
+pub mod plot;
 pub mod reproduce;
 pub mod sim;
 pub mod trace;

@@ -7,7 +7,6 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use frictiond::estimator::Method;
-use frictiond::sim::ScenarioKind;
 
 /// Road friction estimation on the CAN bus: the hierarchical S-MHE + inverse tire model method.
 #[derive(Parser)]
@@ -37,6 +36,15 @@ enum Command {
         #[arg(long)]
         stats: bool,
     },
+    /// Replay a candump log through the gateway pipeline, on the log's timestamps.
+    Replay(commands::replay::Args),
+    /// Print each frame's signals, decoded with frictiond's codec.
+    Decode(commands::decode::Args),
+    /// Validate a config against its DBC and print the resolved mapping.
+    Check {
+        #[arg(long)]
+        config: PathBuf,
+    },
     /// Run the paper's tests with both methods and print the results beside the paper's.
     Reproduce {
         /// Seed of the sensor noise.
@@ -60,6 +68,9 @@ fn main() -> ExitCode {
             stats,
         } => commands::estimate::run(&input, method, config.as_deref(), &csv, stats),
         Command::Reproduce { seed, no_noise } => commands::reproduce::run(seed, !no_noise),
+        Command::Replay(args) => commands::replay::run(&args),
+        Command::Decode(args) => commands::decode::run(&args),
+        Command::Check { config } => commands::check::run(&config),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -69,6 +80,3 @@ fn main() -> ExitCode {
         }
     }
 }
-
-#[allow(dead_code)]
-fn _scenario_kind_is_used(_: ScenarioKind) {}

@@ -7,7 +7,10 @@ use std::path::Path;
 
 use frictiond::can::dbc::Database;
 
-fn vectors() -> (Database, Vec<(String, Vec<u8>, BTreeMap<String, f64>)>) {
+/// One vector: message name, payload, signal values.
+type Vector = (String, Vec<u8>, BTreeMap<String, f64>);
+
+fn vectors() -> (Database, Vec<Vector>) {
     let db = Database::load(Path::new("tests/vectors/codec.dbc")).expect("codec.dbc loads");
     let text = std::fs::read_to_string("tests/vectors/codec.csv").unwrap();
     let rows = text

@@ -37,8 +37,15 @@ pub struct Args {
     #[arg(long)]
     config: Option<PathBuf>,
     /// Where to write the samples.
+    #[arg(long, required_unless_present = "candump")]
+    csv: Option<PathBuf>,
+    /// Also (or instead) write the sensor signals as CAN frames of dbc/frictiond.dbc, at each
+    /// message's rate, as a candump log that canplayer can play.
     #[arg(long)]
-    csv: PathBuf,
+    candump: Option<PathBuf>,
+    /// Interface name written into the candump log.
+    #[arg(long, default_value = "vcan0")]
+    can_interface: String,
 }
 
 #[derive(serde::Deserialize)]
@@ -106,14 +113,37 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         seed: a.seed,
         ..Default::default()
     };
-    let samples = simulate(&scenario, &truth, &sensors);
-    write_rows(&a.csv, super::create(&a.csv)?, &samples)?;
-    eprintln!(
-        "frictiond: simulated {} ({:.1} s, {} samples) into {}",
-        scenario.kind,
-        scenario.duration,
-        samples.len(),
-        a.csv.display()
+    anyhow::ensure!(
+        (sensors.rate - 100.0).abs() < 1e-9,
+        "the candump encoding assumes 100 Hz sensors"
     );
+    let samples = simulate(&scenario, &truth, &sensors);
+    if let Some(csv) = &a.csv {
+        write_rows(csv, super::create(csv)?, &samples)?;
+        eprintln!(
+            "frictiond: simulated {} ({:.1} s, {} samples) into {}",
+            scenario.kind,
+            scenario.duration,
+            samples.len(),
+            csv.display()
+        );
+    }
+    if let Some(path) = &a.candump {
+        let db = frictiond::can::dbc::Database::parse(frictiond::gateway::PROJECT_DBC)
+            .map_err(|e| anyhow::anyhow!("built-in frictiond.dbc: {e}"))?;
+        let mut out = super::create(path)?;
+        let frames = frictiond::gateway::candump::encode_samples(
+            &db,
+            &samples,
+            config.vehicle.steering_ratio,
+            config.vehicle.track_width,
+            1_700_000_000.0,
+            &a.can_interface,
+            &mut out,
+        )
+        .with_context(|| format!("writing {}", path.display()))?;
+        std::io::Write::flush(&mut out)?;
+        eprintln!("frictiond: wrote {frames} frames into {}", path.display());
+    }
     Ok(())
 }

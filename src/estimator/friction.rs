@@ -34,6 +34,12 @@ pub struct FrictionTuning {
     /// Nonlinearity `1 − F/(K_y α)` below which a sample is ignored: the tire is still in its
     /// linear range, where model error (relaxation, load transfer) swamps what μ explains.
     pub nonlinearity_min: f64,
+    /// Uncertainty of the slip angle (rad) beyond the `V_y` observer's own: steering-sensor
+    /// zero and the single-track simplification. A sample must look nonlinear even with its
+    /// slip angle this much smaller, and the force error it implies, `∂F/∂α · σ_α`, counts
+    /// against its weight. Without it, tiny forces at slip angles that are mostly error pass
+    /// for saturation (seen on the real RAV4 drive: μ 0.1 "valid" on a dry road).
+    pub slip_uncertainty: f64,
     /// Memory of the mean, s.
     pub memory: f64,
     /// Information (in units of a fully informative sample's) at which confidence reaches half.
@@ -57,6 +63,7 @@ impl Default for FrictionTuning {
             model_error: 0.02,
             excitation_min: 0.2,
             nonlinearity_min: 0.12,
+            slip_uncertainty: 0.15_f64.to_radians(),
             memory: 0.5,
             information_half: 5.0,
             excitation_smoothing: 0.2,
@@ -71,6 +78,8 @@ impl Default for FrictionTuning {
 #[derive(Debug, Clone, Copy)]
 pub struct AxleSample {
     pub slip_angle: f64,
+    /// Standard deviation of the slip angle from the `V_y` observer, rad.
+    pub slip_sigma: f64,
     pub force: f64,
     pub load: f64,
     /// The axle's tire model at this step's loads.
@@ -168,10 +177,13 @@ impl AxleFriction {
 
     pub fn step(&mut self, t: &FrictionTuning, s: &AxleSample, dt: f64) {
         let mut excitation = 0.0;
+        let slip_sigma = (s.slip_sigma.powi(2) + t.slip_uncertainty.powi(2)).sqrt();
         let usable = s.load > 0.0
             && s.force.is_finite()
             && s.slip_angle.is_finite()
-            && s.terms.nonlinearity(s.slip_angle, s.force) >= t.nonlinearity_min;
+            && s.terms
+                .nonlinearity(shrunk(s.slip_angle, slip_sigma), s.force)
+                >= t.nonlinearity_min;
         if usable {
             let sol = s
                 .terms
@@ -182,7 +194,9 @@ impl AxleFriction {
             }
             self.observability.advance(t, dt, excitation);
             if excitation >= t.excitation_min {
-                self.absorb(t, sol.mu, sample_weight(t, sensitivity, s.force));
+                let alpha_noise = sol.point.dfy_dalpha * slip_sigma;
+                let weight = sample_weight(t, sensitivity, s.force, alpha_noise);
+                self.absorb(t, sol.mu, weight);
             }
         } else {
             self.observability.advance(t, dt, 0.0);
@@ -208,10 +222,17 @@ impl AxleFriction {
     }
 }
 
-/// Information of one sample: `(∂F/∂μ)² / (σ_F² + (ε F)²)`, the inverse variance of the μ it
-/// gives under force noise `σ_F` and relative model error `ε`.
-pub fn sample_weight(t: &FrictionTuning, sensitivity: f64, force: f64) -> f64 {
-    sensitivity.powi(2) / (t.force_noise.powi(2) + (t.model_error * force).powi(2))
+/// Information of one sample: `(∂F/∂μ)² / (σ_F² + (ε F)² + (∂F/∂α σ_α)²)`, the inverse
+/// variance of the μ it gives under force noise `σ_F`, relative model error `ε` and slip-angle
+/// uncertainty `σ_α`.
+pub fn sample_weight(t: &FrictionTuning, sensitivity: f64, force: f64, alpha_noise: f64) -> f64 {
+    sensitivity.powi(2)
+        / (t.force_noise.powi(2) + (t.model_error * force).powi(2) + alpha_noise.powi(2))
+}
+
+/// A slip angle made smaller in magnitude by `sigma` (towards zero, not past it).
+pub fn shrunk(alpha: f64, sigma: f64) -> f64 {
+    alpha.signum() * (alpha.abs() - sigma).max(0.0)
 }
 
 /// Load fusion (Eq. 32), with each axle's load weighted by its confidence so that an axle that
@@ -245,6 +266,7 @@ mod tests {
                 &t,
                 &AxleSample {
                     slip_angle: alpha_deg * DEG,
+                    slip_sigma: 0.0,
                     force,
                     load,
                     terms,

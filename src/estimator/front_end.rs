@@ -44,6 +44,11 @@ impl FrontEnd {
         self.vy.vy()
     }
 
+    /// Standard deviation of the slip angles from the `V_y` uncertainty, rad.
+    pub fn slip_sigma(&self, speed: f64) -> f64 {
+        self.vy.vy_sigma() / speed.max(1.0)
+    }
+
     /// Everything up to the forces. None when this sample cannot be used: non-finite values,
     /// the first sample, a gap or time going backwards, or a speed too low for slip angles.
     /// The dynamic states restart after such a sample.

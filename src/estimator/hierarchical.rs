@@ -53,10 +53,12 @@ impl FrictionEstimator for Hierarchical {
         let p = &self.p;
         let alpha = self.front_end.slip_angles(p, &s);
         let loads = s.models.loads;
+        let slip_sigma = self.front_end.slip_sigma(s.m.speed);
         self.front.step(
             &p.friction,
             &AxleSample {
                 slip_angle: alpha.front,
+                slip_sigma,
                 force: s.forces.front,
                 load: loads.front,
                 terms: s.models.front,
@@ -67,6 +69,7 @@ impl FrictionEstimator for Hierarchical {
             &p.friction,
             &AxleSample {
                 slip_angle: alpha.rear,
+                slip_sigma,
                 force: s.forces.rear,
                 load: loads.rear,
                 terms: s.models.rear,

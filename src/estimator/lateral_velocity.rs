@@ -91,6 +91,11 @@ impl LateralVelocityObserver {
         self.vy
     }
 
+    /// Standard deviation of `V_y`, m/s.
+    pub fn vy_sigma(&self) -> f64 {
+        self.p[0][0].max(0.0).sqrt()
+    }
+
     /// The observer's own road friction state.
     pub fn mu(&self) -> f64 {
         self.mu

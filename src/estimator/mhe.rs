@@ -26,7 +26,7 @@
 
 use std::collections::VecDeque;
 
-use super::friction::{Observability, sample_weight};
+use super::friction::{Observability, sample_weight, shrunk};
 use super::front_end::FrontEnd;
 use super::mhe_qp::{QpRows, QpWorkspace};
 use super::tire::AxleTerms;
@@ -353,9 +353,14 @@ impl FrictionEstimator for TraditionalMhe {
         let f = s.models.front.force(alpha.front, mu);
         let r = s.models.rear.force(alpha.rear, mu);
         let total = f.fy.abs() + r.fy.abs();
-        let nonlinear = s.models.front.nonlinearity(alpha.front, s.forces.front)
-            >= p.friction.nonlinearity_min
-            || s.models.rear.nonlinearity(alpha.rear, s.forces.rear) >= p.friction.nonlinearity_min;
+        let slip_sigma = (self.front_end.slip_sigma(s.m.speed).powi(2)
+            + p.friction.slip_uncertainty.powi(2))
+        .sqrt();
+        let nonlinear_at = |terms: &crate::estimator::tire::AxleTerms, alpha: f64, force: f64| {
+            terms.nonlinearity(shrunk(alpha, slip_sigma), force) >= p.friction.nonlinearity_min
+        };
+        let nonlinear = nonlinear_at(&s.models.front, alpha.front, s.forces.front)
+            || nonlinear_at(&s.models.rear, alpha.rear, s.forces.rear);
         let excitation = if total > 1e-9 && nonlinear {
             mu * (f.dfy_dmu.abs() + r.dfy_dmu.abs()) / total
         } else {
@@ -363,8 +368,8 @@ impl FrictionEstimator for TraditionalMhe {
         };
         self.observability.advance(&p.friction, s.dt, excitation);
         if excitation >= p.friction.excitation_min {
-            let weight = sample_weight(&p.friction, f.dfy_dmu, f.fy)
-                + sample_weight(&p.friction, r.dfy_dmu, r.fy);
+            let weight = sample_weight(&p.friction, f.dfy_dmu, f.fy, f.dfy_dalpha * slip_sigma)
+                + sample_weight(&p.friction, r.dfy_dmu, r.fy, r.dfy_dalpha * slip_sigma);
             self.observability.add_information(weight);
         }
         let confidence = self

@@ -1,0 +1,37 @@
+//! `frictiond check`: validates a config against its DBC and prints the resolved mapping.
+
+use std::path::Path;
+
+pub fn run(config_path: &Path) -> anyhow::Result<()> {
+    let (config, pipeline) = super::load_gateway(config_path)?;
+    let db = pipeline.database();
+    println!("{}: ok", config_path.display());
+    if let Some(can) = &config.can {
+        println!("interface: {}", can.interface);
+    }
+    println!(
+        "estimator: {:?} at {} Hz",
+        config.estimator.method, config.estimator.rate_hz
+    );
+    for (name, input) in config.inputs.iter() {
+        let (_, m) = db
+            .message_by_name(&input.message)
+            .expect("resolved by the pipeline");
+        println!(
+            "input {name}: {m} signals {} ({:?}) unit {:?} sign {:+} scale {} timeout {} ms",
+            input.signals.join("+"),
+            input.combine,
+            input.unit,
+            input.sign,
+            input.scale,
+            input.timeout_ms
+        );
+    }
+    println!(
+        "output: {} as 0x{:03X} every {} ms",
+        config.output.message,
+        pipeline.output_id(),
+        config.output.period_ms
+    );
+    Ok(())
+}

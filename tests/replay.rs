@@ -1,0 +1,143 @@
+//! The gateway pipeline offline: synthetic drives and the real RAV4 log through `replay`,
+//! with the output frames checked by cantools (tests/tools/check_friction_frames.py).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_frictiond"))
+}
+
+fn temp(name: &str) -> PathBuf {
+    std::env::temp_dir().join(format!("frictiond-replay-{}-{name}", std::process::id()))
+}
+
+fn python() -> Command {
+    // Straight to an interpreter that has cantools (see .ci/run), not a slow shim.
+    Command::new(std::env::var("PYTHON").unwrap_or_else(|_| "python3".into()))
+}
+
+/// Runs the cantools checker over a candump log of output frames.
+pub fn check_frames(log: &Path) -> serde_json::Value {
+    let o = python()
+        .arg("tests/tools/check_friction_frames.py")
+        .arg(log)
+        .output()
+        .expect("python3 with cantools is needed (pip install cantools)");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+fn replay_json(args: &[&str]) -> serde_json::Value {
+    let o = bin()
+        .arg("replay")
+        .args(args)
+        .arg("--json")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+#[test]
+fn a_simulated_drive_replayed_converges_and_its_frames_check_out() {
+    let log = temp("ramp.log");
+    let out = temp("ramp-out.log");
+    let s = bin()
+        .args(["simulate", "--scenario", "ramp", "--candump"])
+        .arg(&log)
+        .status()
+        .unwrap();
+    assert!(s.success());
+    let summary = replay_json(&[
+        log.to_str().unwrap(),
+        "--config",
+        "examples/frictiond.toml",
+        "--candump-out",
+        out.to_str().unwrap(),
+    ]);
+    let c = &summary["counts"];
+    let total = c["decoded"].as_u64().unwrap()
+        + c["ignored"].as_u64().unwrap()
+        + c["rejected"].as_u64().unwrap();
+    assert_eq!(total, c["lines"].as_u64().unwrap());
+    assert_eq!(c["rejected"], 0);
+
+    let checked = check_frames(&out);
+    assert_eq!(checked["crc_bad"], 0);
+    assert_eq!(checked["counter_bad"], 0);
+    let frames = checked["frames"].as_array().unwrap();
+    assert!(frames.len() >= 100, "{} frames", frames.len());
+    // The last 2 s: valid, status ok, μ within 0.01 of the truth 0.4.
+    let t_end = frames.last().unwrap()["t"].as_f64().unwrap();
+    for f in frames
+        .iter()
+        .filter(|f| f["t"].as_f64().unwrap() >= t_end - 2.0)
+    {
+        assert_eq!(f["VALID"], 1.0, "{f}");
+        assert_eq!(f["STATUS"], 0.0, "{f}");
+        assert!((f["MU"].as_f64().unwrap() - 0.4).abs() <= 0.01, "{f}");
+    }
+    // Before any steering: not excited or stale, never valid.
+    for f in frames
+        .iter()
+        .filter(|f| f["t"].as_f64().unwrap() < frames[0]["t"].as_f64().unwrap() + 1.0)
+    {
+        assert_eq!(f["VALID"], 0.0, "{f}");
+    }
+}
+
+#[test]
+fn the_real_rav4_drive_replays_without_inventing_friction() {
+    let summary = replay_json(&[
+        "../shared/data/logs/comma2k19_rav4_seg40.log",
+        "--config",
+        "examples/toyota-rav4.toml",
+    ]);
+    let c = &summary["counts"];
+    assert_eq!(c["lines"], 98_800);
+    assert_eq!(c["rejected"], 0);
+    // KINEMATICS, STEER_ANGLE_SENSOR (4974 each) and SPEED (2487) on can0.
+    assert_eq!(c["decoded"], 4974 * 2 + 2487);
+    let steps = summary["steps"].as_u64().unwrap();
+    let valid = summary["valid_steps"].as_u64().unwrap();
+    assert!(steps > 5000, "{steps}");
+    assert!(
+        valid * 20 <= steps,
+        "{valid} of {steps} valid: gentle dry driving"
+    );
+}
+
+#[test]
+fn malformed_lines_are_counted_with_their_line_numbers() {
+    let log = temp("bad.log");
+    std::fs::write(
+        &log,
+        "(1700000000.000000) vcan0 101#0800D8FF00000000\n\
+         # a comment\n\
+         (1700000000.010000) vcan0 101#0800D8\n\
+         (1700000000.020000) vcan0 1G1#00\n\
+         (1700000000.030000) vcan0 7FF#00\n",
+    )
+    .unwrap();
+    let o = bin()
+        .arg("replay")
+        .arg(&log)
+        .args(["--config", "examples/frictiond.toml"])
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("5 lines: 1 decoded, 2 ignored") && err.contains("2 rejected"),
+        "{err}"
+    );
+    assert!(
+        err.contains("bad.log:3: VEHICLE_DYNAMICS (0x101): 3 bytes, the DBC says 8"),
+        "{err}"
+    );
+    assert!(
+        err.contains("bad.log:4: CAN ID is not hexadecimal"),
+        "{err}"
+    );
+}
