@@ -307,6 +307,7 @@ mod tests {
             let terms = AxleTerms::new(&tire, fz, 0.0);
             let sample = AxleSample {
                 slip_angle: a,
+                slip_sigma: f64::NAN,
                 force: fy,
                 load: fz,
                 terms,

@@ -64,7 +64,7 @@ pub fn encode_samples(
     let mut frames = 0;
     for (k, s) in samples.iter().enumerate() {
         for (name, period) in PERIODS {
-            if (k as u32 * 10) % period != 0 {
+            if !(k as u32 * 10).is_multiple_of(period) {
                 continue;
             }
             let m = find(name)?;
