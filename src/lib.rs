@@ -9,6 +9,7 @@
 
 pub mod can;
 pub mod config;
+pub mod daemon;
 pub mod estimator;
 pub mod gateway;
 pub mod plot;

@@ -36,6 +36,14 @@ enum Command {
         #[arg(long)]
         stats: bool,
     },
+    /// Run the gateway on the configured SocketCAN interface until SIGTERM.
+    Run {
+        #[arg(long)]
+        config: PathBuf,
+        /// Override the config's can.interface.
+        #[arg(long)]
+        interface: Option<String>,
+    },
     /// Replay a candump log through the gateway pipeline, on the log's timestamps.
     Replay(commands::replay::Args),
     /// Print each frame's signals, decoded with frictiond's codec.
@@ -68,6 +76,7 @@ fn main() -> ExitCode {
             stats,
         } => commands::estimate::run(&input, method, config.as_deref(), &csv, stats),
         Command::Reproduce { seed, no_noise } => commands::reproduce::run(seed, !no_noise),
+        Command::Run { config, interface } => commands::run::run(&config, interface.as_deref()),
         Command::Replay(args) => commands::replay::run(&args),
         Command::Decode(args) => commands::decode::run(&args),
         Command::Check { config } => commands::check::run(&config),

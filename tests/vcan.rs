@@ -205,3 +205,171 @@ fn tempfile(name: &str) -> (std::path::PathBuf, std::fs::File) {
     let f = std::fs::File::create(&path).unwrap();
     (path, f)
 }
+
+// ---- The gateway on vcan: frictiond run, fed by canplayer, watched by candump. ----
+
+use std::process::{Command, Stdio};
+
+fn frictiond() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_frictiond"))
+}
+
+fn python() -> Command {
+    // scripts/test passes the interpreter itself: under QEMU a pyenv shim takes seconds.
+    Command::new(std::env::var("PYTHON").unwrap_or_else(|_| "python3".into()))
+}
+
+/// Decodes FRICTION_ESTIMATE frames of a candump log with cantools, checking CRC and counter.
+fn check_frames(log: &std::path::Path) -> serde_json::Value {
+    let o = python()
+        .arg("tests/tools/check_friction_frames.py")
+        .arg(log)
+        .output()
+        .expect("python3 with cantools");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+fn mean_mu_after(frames: &[serde_json::Value], from: f64) -> f64 {
+    let v: Vec<f64> = frames
+        .iter()
+        .filter(|f| f["t"].as_f64().unwrap() >= from)
+        .map(|f| f["MU"].as_f64().unwrap())
+        .collect();
+    v.iter().sum::<f64>() / v.len() as f64
+}
+
+/// `frictiond run` on vcan0, once it says it is running (its socket is open then).
+fn start_daemon() -> Process {
+    let p = Process::spawn(
+        frictiond()
+            .args([
+                "run",
+                "--config",
+                "examples/frictiond.toml",
+                "--interface",
+                VCAN,
+            ])
+            .stderr(Stdio::piped()),
+    );
+    p.wait_for_stderr("running", TIMEOUT);
+    p
+}
+
+#[test]
+fn a_synthetic_drive_through_the_daemon_converges_and_goes_stale_when_inputs_stop() {
+    let drive = tempfile("drive.log").0;
+    let s = frictiond()
+        .args([
+            "simulate",
+            "--scenario",
+            "ramp",
+            "--duration",
+            "7",
+            "--candump",
+        ])
+        .arg(&drive)
+        .status()
+        .unwrap();
+    assert!(s.success());
+
+    let mut daemon = start_daemon();
+    require_tool("candump");
+    let mut dump = Process::spawn(
+        Command::new("candump")
+            .args(["-L", VCAN])
+            .stdout(Stdio::piped()),
+    );
+    std::thread::sleep(SPAWN_SETTLE);
+    assert!(canplayer(&[], &drive).success());
+    // Inputs have stopped: let the daemon report it, then stop everything.
+    std::thread::sleep(Duration::from_millis(800));
+    let status = daemon.terminate(TIMEOUT);
+    let log = daemon.stderr_text();
+    assert!(
+        status.success(),
+        "frictiond run exited with {status}: {log}"
+    );
+    assert!(log.contains("SIGTERM") && log.contains("stopped"), "{log}");
+    dump.terminate(TIMEOUT);
+    let captured = dump.stdout_text();
+    let capture = tempfile("capture.log");
+    std::fs::write(&capture.0, &captured).unwrap();
+
+    let checked = check_frames(&capture.0);
+    assert_eq!(checked["crc_bad"], 0, "CRC errors");
+    assert_eq!(checked["counter_bad"], 0, "counter jumps");
+    let frames = checked["frames"].as_array().unwrap().clone();
+    assert!(frames.len() >= 60, "{} output frames", frames.len());
+
+    // The last input frame's time, from the same capture.
+    let last_input = captured
+        .lines()
+        .filter(|l| l.contains(" 101#"))
+        .filter_map(|l| l[1..l.find(')')?].parse::<f64>().ok())
+        .fold(f64::NAN, f64::max);
+    // Converged while driving: the 2 s before the inputs stopped.
+    let driving: Vec<_> = frames
+        .iter()
+        .filter(|f| f["t"].as_f64().unwrap() <= last_input)
+        .cloned()
+        .collect();
+    let mu = mean_mu_after(&driving, last_input - 2.0);
+    assert!((mu - 0.4).abs() <= 0.015, "live mu {mu}");
+    assert!(
+        driving
+            .iter()
+            .rev()
+            .take(10)
+            .all(|f| f["VALID"] == 1.0 && f["STATUS"] == 0.0),
+        "the last frames while driving are valid"
+    );
+    // Stale within two timeouts (50 ms) plus one output period, and never valid after.
+    let after: Vec<_> = frames
+        .iter()
+        .filter(|f| f["t"].as_f64().unwrap() > last_input + 0.2)
+        .collect();
+    assert!(!after.is_empty(), "frames after the inputs stopped");
+    for f in &after {
+        assert_eq!(f["STATUS"], 2.0, "input stale: {f}");
+        assert_eq!(f["VALID"], 0.0, "{f}");
+    }
+
+    // Offline replay of the same drive gives the same estimate.
+    let offline = tempfile("offline.log").0;
+    let s = frictiond()
+        .arg("replay")
+        .arg(&drive)
+        .args(["--config", "examples/frictiond.toml", "--candump-out"])
+        .arg(&offline)
+        .status()
+        .unwrap();
+    assert!(s.success());
+    let offline_frames = check_frames(&offline)["frames"].as_array().unwrap().clone();
+    let t_end = offline_frames.last().unwrap()["t"].as_f64().unwrap();
+    let offline_mu = mean_mu_after(&offline_frames, t_end - 2.0);
+    assert!(
+        (offline_mu - mu).abs() <= 0.01,
+        "offline {offline_mu} vs live {mu}"
+    );
+}
+
+#[test]
+fn bad_frames_are_counted_and_do_not_stop_the_daemon() {
+    let mut daemon = start_daemon();
+    // Wrong length for a mapped ID, an unmapped ID (filtered by the kernel), and good ones.
+    for frame in ["101#00", "101#0011", "555#00112233", "101#0000000000000000"] {
+        cansend(VCAN, frame);
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    let status = daemon.terminate(TIMEOUT);
+    let log = daemon.stderr_text();
+    assert!(status.success(), "{log}");
+    assert!(log.contains("frame rejected"), "{log}");
+    assert!(log.contains("1 bytes, the DBC says 8"), "{log}");
+    assert!(log.contains("rejected: 2"), "{log}");
+    assert!(
+        log.contains("decoded: 1"),
+        "the good frame still decodes: {log}"
+    );
+}

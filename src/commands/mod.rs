@@ -5,6 +5,7 @@ pub mod decode;
 pub mod estimate;
 pub mod replay;
 pub mod reproduce;
+pub mod run;
 pub mod simulate;
 
 use std::fs::File;

@@ -104,19 +104,81 @@ pub fn collect_fd(socket: &CanFdSocket, count: usize, timeout: Duration) -> Vec<
     out
 }
 
-/// A child process that is stopped with SIGTERM (and killed if it does not stop).
+/// A child process that is stopped with SIGTERM (and killed if it does not stop). Its piped
+/// stdout and stderr are read on threads as they come, so a chatty child never blocks on a
+/// full pipe (candump would then not even see its SIGTERM).
 pub struct Process {
     pub child: Child,
     name: String,
+    stdout: Option<Captured>,
+    stderr: Option<Captured>,
+}
+
+/// Lines of one stream, collected on a thread.
+struct Captured {
+    lines: std::sync::Arc<std::sync::Mutex<Vec<String>>>,
+    done: Option<thread::JoinHandle<()>>,
+}
+
+impl Captured {
+    fn start(stream: impl Read + Send + 'static) -> Captured {
+        let lines = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let sink = lines.clone();
+        let done = thread::spawn(move || {
+            for line in BufReader::new(stream).lines().map_while(Result::ok) {
+                sink.lock().unwrap().push(line);
+            }
+        });
+        Captured {
+            lines,
+            done: Some(done),
+        }
+    }
+
+    fn text(&mut self) -> String {
+        if let Some(d) = self.done.take() {
+            let _ = d.join();
+        }
+        self.lines.lock().unwrap().join("\n")
+    }
+
+    fn contains(&self, pattern: &str) -> bool {
+        self.lines
+            .lock()
+            .unwrap()
+            .iter()
+            .any(|l| l.contains(pattern))
+    }
 }
 
 impl Process {
     pub fn spawn(command: &mut Command) -> Process {
         let name = format!("{command:?}");
-        let child = command
+        let mut child = command
             .spawn()
             .unwrap_or_else(|e| panic!("cannot start {name}: {e}"));
-        Process { child, name }
+        let stdout = child.stdout.take().map(Captured::start);
+        let stderr = child.stderr.take().map(Captured::start);
+        Process {
+            child,
+            name,
+            stdout,
+            stderr,
+        }
+    }
+
+    /// Waits until a line of stderr contains `pattern` (the child is up), or fails the test.
+    pub fn wait_for_stderr(&self, pattern: &str, timeout: Duration) {
+        let deadline = Instant::now() + timeout;
+        let err = self.stderr.as_ref().expect("stderr piped");
+        while !err.contains(pattern) {
+            assert!(
+                Instant::now() < deadline,
+                "{} did not print {pattern:?} within {timeout:?}",
+                self.name
+            );
+            thread::sleep(Duration::from_millis(20));
+        }
     }
 
     /// Sends SIGTERM and waits up to `grace` for the exit.
@@ -145,12 +207,14 @@ impl Process {
         }
     }
 
+    /// All of stdout (after the exit: it waits for the stream to close).
     pub fn stdout_text(&mut self) -> String {
-        let mut s = String::new();
-        if let Some(out) = self.child.stdout.as_mut() {
-            out.read_to_string(&mut s).expect("read child stdout");
-        }
-        s
+        self.stdout.as_mut().map(Captured::text).unwrap_or_default()
+    }
+
+    /// All of stderr (after the exit).
+    pub fn stderr_text(&mut self) -> String {
+        self.stderr.as_mut().map(Captured::text).unwrap_or_default()
     }
 }
 
@@ -217,20 +281,6 @@ pub fn cansend(iface: &str, frame: &str) {
         .status()
         .unwrap_or_else(|e| panic!("cannot run cansend: {e}"));
     assert!(status.success(), "cansend {iface} {frame}: {status}");
-}
-
-/// Lines of a child's stdout as they come, on a thread.
-pub fn stream_lines(child: &mut Child) -> std::sync::mpsc::Receiver<String> {
-    let out = child.stdout.take().expect("stdout piped");
-    let (tx, rx) = std::sync::mpsc::channel();
-    thread::spawn(move || {
-        for line in BufReader::new(out).lines().map_while(Result::ok) {
-            if tx.send(line).is_err() {
-                break;
-            }
-        }
-    });
-    rx
 }
 
 /// The candump text of a classic frame: `123#DEADBEEF`, `12345678#…`, `123#R4`.

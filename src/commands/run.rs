@@ -1,0 +1,21 @@
+//! `frictiond run`: the daemon.
+
+use std::path::Path;
+
+pub fn run(config_path: &Path, interface: Option<&str>) -> anyhow::Result<()> {
+    // Logs go to stderr, which systemd puts in the journal; RUST_LOG overrides the level.
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(false)
+        .init();
+    let (config, pipeline) = super::load_gateway(config_path)?;
+    let iface = interface
+        .map(str::to_string)
+        .or_else(|| config.can.as_ref().map(|c| c.interface.clone()))
+        .ok_or_else(|| anyhow::anyhow!("{}: no can.interface", config_path.display()))?;
+    frictiond::daemon::run(config_path, &iface, pipeline, config.estimator.rate_hz)?;
+    Ok(())
+}
