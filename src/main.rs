@@ -18,6 +18,13 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// The main job on its default: simulate a drive on a road whose friction steps, replay it
+    /// as CAN traffic through the gateway, and plot μ against the truth.
+    Demo {
+        /// Folder for drive.csv, drive.log, estimate.csv, friction.log and mu.svg.
+        #[arg(long, default_value = "frictiond-demo")]
+        out: PathBuf,
+    },
     /// Simulate a drive on the truth model and write its sensor samples (and truth) as CSV.
     Simulate(commands::simulate::Args),
     /// Run an estimator over a CSV of sensor samples.
@@ -67,6 +74,7 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Demo { out } => commands::demo::run(&out),
         Command::Simulate(args) => commands::simulate::run(&args),
         Command::Estimate {
             input,

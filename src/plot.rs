@@ -66,11 +66,30 @@ pub fn mu_over_time(estimates: &[Estimate], truth: Option<&[(f64, f64)]>) -> Str
             );
         }
     }
+    // Time ticks, relative to the first estimate (logs carry epoch or boot seconds).
+    let span = t1 - t0;
+    let step = [0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 30.0, 60.0, 120.0, 300.0, 600.0]
+        .into_iter()
+        .find(|s| span / s <= 12.0)
+        .unwrap_or(3600.0);
+    let mut tick = 0.0;
+    while tick <= span + 1e-9 {
+        let _ = writeln!(
+            svg,
+            r##"<line x1="{0:.1}" x2="{0:.1}" y1="{1:.1}" y2="{2:.1}" stroke="#999"/><text x="{0:.1}" y="{3:.1}" text-anchor="middle">{4}</text>"##,
+            x(t0 + tick),
+            H - BOTTOM,
+            H - BOTTOM + 4.0,
+            H - BOTTOM + 16.0,
+            tick
+        );
+        tick += step;
+    }
     let _ = writeln!(
         svg,
-        r#"<text x="{:.1}" y="{:.1}" text-anchor="middle">time (s), {t0:.1} to {t1:.1}; shaded: valid</text>"#,
+        r#"<text x="{:.1}" y="{:.1}" text-anchor="middle">seconds from {t0:.3}; shaded: valid</text>"#,
         W / 2.0,
-        H - 10.0
+        H - 6.0
     );
     let line = |points: &mut dyn Iterator<Item = (f64, f64)>, colour: &str, name: &str| {
         let mut d = String::new();
