@@ -68,10 +68,12 @@ pub fn mu_over_time(estimates: &[Estimate], truth: Option<&[(f64, f64)]>) -> Str
     }
     // Time ticks, relative to the first estimate (logs carry epoch or boot seconds).
     let span = t1 - t0;
-    let step = [0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 30.0, 60.0, 120.0, 300.0, 600.0]
-        .into_iter()
-        .find(|s| span / s <= 12.0)
-        .unwrap_or(3600.0);
+    let step = [
+        0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 30.0, 60.0, 120.0, 300.0, 600.0,
+    ]
+    .into_iter()
+    .find(|s| span / s <= 12.0)
+    .unwrap_or(3600.0);
     let mut tick = 0.0;
     while tick <= span + 1e-9 {
         let _ = writeln!(

@@ -373,3 +373,60 @@ fn bad_frames_are_counted_and_do_not_stop_the_daemon() {
         "the good frame still decodes: {log}"
     );
 }
+
+fn ip_link(args: &[&str]) {
+    let s = Command::new("ip")
+        .arg("link")
+        .args(args)
+        .status()
+        .expect("ip");
+    assert!(s.success(), "ip link {args:?}: {s}");
+}
+
+/// Waits for a FRICTION_ESTIMATE frame on a fresh socket; returns how long it took.
+fn first_output_within(timeout: Duration) -> Option<Duration> {
+    let start = std::time::Instant::now();
+    let socket = open(VCAN);
+    let got = collect(&socket, with_id(0x3A0), 1, timeout);
+    (!got.is_empty()).then(|| start.elapsed())
+}
+
+#[test]
+fn the_daemon_survives_the_interface_going_down_and_up_and_error_frames() {
+    let mut daemon = start_daemon();
+    assert!(
+        first_output_within(TIMEOUT).is_some(),
+        "no output before the test"
+    );
+
+    ip_link(&["set", VCAN, "down"]);
+    std::thread::sleep(Duration::from_millis(1000));
+    ip_link(&["set", VCAN, "up"]);
+    let resumed = first_output_within(Duration::from_secs(3));
+    let resumed = resumed.expect("output frames did not come back after the link came up");
+    assert!(
+        resumed <= Duration::from_secs(1),
+        "frames resumed after {resumed:?}"
+    );
+
+    // An error frame on the bus: counted, logged, not fatal.
+    let tx = open(VCAN);
+    let err = socketcan::CanErrorFrame::new_error(0x004, &[0, 0x08, 0, 0, 0, 0, 0, 0]).unwrap();
+    tx.write_frame(&CanFrame::Error(err)).unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    assert!(
+        first_output_within(TIMEOUT).is_some(),
+        "output stopped after an error frame"
+    );
+
+    let status = daemon.terminate(TIMEOUT);
+    let log = daemon.stderr_text();
+    assert!(status.success(), "{log}");
+    assert!(
+        log.contains("reopening with backoff") || log.contains("cannot transmit"),
+        "{log}"
+    );
+    assert!(log.contains("error_frames: 1"), "{log}");
+    // Logged once per episode, not once per failed write or read.
+    assert!(log.matches("cannot transmit").count() <= 2, "{log}");
+}

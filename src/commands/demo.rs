@@ -20,8 +20,10 @@ const EXAMPLE_CONFIG: &str = include_str!("../../examples/frictiond.toml");
 pub fn run(out: &Path) -> anyhow::Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let path = |name: &str| -> PathBuf { out.join(name) };
-    let config = Config::parse(EXAMPLE_CONFIG).map_err(|e| anyhow::anyhow!("built-in config: {e}"))?;
-    let db = Database::parse(gateway::PROJECT_DBC).map_err(|e| anyhow::anyhow!("built-in DBC: {e}"))?;
+    let config =
+        Config::parse(EXAMPLE_CONFIG).map_err(|e| anyhow::anyhow!("built-in config: {e}"))?;
+    let db =
+        Database::parse(gateway::PROJECT_DBC).map_err(|e| anyhow::anyhow!("built-in DBC: {e}"))?;
 
     let scenario = Scenario::new(ScenarioKind::MuSteps, &Overrides::default());
     let truth = TruthParams::default();
@@ -55,7 +57,10 @@ pub fn run(out: &Path) -> anyhow::Result<()> {
         .filter_map(|s| s.mu_true.map(|m| (s.t + 1_700_000_000.0, m)))
         .collect();
     let plot = path("mu.svg");
-    std::fs::write(&plot, frictiond::plot::mu_over_time(&result.estimates, Some(&truth_points)))?;
+    std::fs::write(
+        &plot,
+        frictiond::plot::mu_over_time(&result.estimates, Some(&truth_points)),
+    )?;
 
     // How close the valid estimates came to the truth at the same instant.
     let mut errors = Vec::new();
