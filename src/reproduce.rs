@@ -76,12 +76,14 @@ impl Run {
             .iter()
             .map(|s| s.mu_true.unwrap_or(f64::NAN))
             .collect();
-        // Segment starts: where the truth first leaves a settled value.
+        // A step starts where the truth first leaves its settled value (the front wheels
+        // reach the new surface); the new value is the truth a second later, once all four
+        // wheels are on it.
         let mut steps = Vec::new();
         let mut settled = truth.first().copied().unwrap_or(f64::NAN);
-        for (i, &m) in truth.iter().enumerate() {
-            if (m - settled).abs() > 1e-9 {
-                // Find the value it settles on: the truth a second later.
+        let mut i = 0;
+        while i < truth.len() {
+            if (truth[i] - settled).abs() > 1e-9 {
                 let later_t = self.samples[i].t + 1.0;
                 let j = self
                     .samples
@@ -89,13 +91,13 @@ impl Run {
                     .min(truth.len() - 1);
                 steps.push((i, settled, truth[j]));
                 settled = truth[j];
+                // Past the crossing: on to where all four wheels are on the new surface.
+                while i < truth.len() && (truth[i] - settled).abs() > 1e-9 {
+                    i += 1;
+                }
             }
-            if (m - settled).abs() < 1e-9 {
-                continue;
-            }
+            i += 1;
         }
-        // Collapse: a crossing spans several samples; keep the first index per new value.
-        steps.dedup_by(|b, a| (a.2 - b.2).abs() < 1e-9);
         let mut out = Vec::new();
         for (k, &(i, old, new)) in steps.iter().enumerate() {
             let end = steps

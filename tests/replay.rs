@@ -1,8 +1,12 @@
 //! The gateway pipeline offline: synthetic drives and the real RAV4 log through `replay`,
 //! with the output frames checked by cantools (tests/tools/check_friction_frames.py).
 
-use std::path::{Path, PathBuf};
+mod support;
+
+use std::path::PathBuf;
 use std::process::Command;
+
+use support::check_frames;
 
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_frictiond"))
@@ -10,22 +14,6 @@ fn bin() -> Command {
 
 fn temp(name: &str) -> PathBuf {
     std::env::temp_dir().join(format!("frictiond-replay-{}-{name}", std::process::id()))
-}
-
-fn python() -> Command {
-    // Straight to an interpreter that has cantools (see .ci/run), not a slow shim.
-    Command::new(std::env::var("PYTHON").unwrap_or_else(|_| "python3".into()))
-}
-
-/// Runs the cantools checker over a candump log of output frames.
-pub fn check_frames(log: &Path) -> serde_json::Value {
-    let o = python()
-        .arg("tests/tools/check_friction_frames.py")
-        .arg(log)
-        .output()
-        .expect("python3 with cantools is needed (pip install cantools)");
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    serde_json::from_slice(&o.stdout).unwrap()
 }
 
 fn replay_json(args: &[&str]) -> serde_json::Value {

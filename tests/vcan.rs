@@ -169,7 +169,7 @@ fn can_fd_frames_round_trip_on_the_fd_interface() {
     let mut dump = candump(VCAN_FD, 2, &[]);
     tx.write_frame(&fd).unwrap();
     tx.write_frame(&fd_ext).unwrap();
-    let got = collect_fd(&rx, 2, TIMEOUT);
+    let got = collect(&rx, |_| true, 2, TIMEOUT);
     assert_eq!(got.len(), 2);
     match &got[0] {
         CanAnyFrame::Fd(f) => {
@@ -212,22 +212,6 @@ use std::process::{Command, Stdio};
 
 fn frictiond() -> Command {
     Command::new(env!("CARGO_BIN_EXE_frictiond"))
-}
-
-fn python() -> Command {
-    // scripts/test passes the interpreter itself: under QEMU a pyenv shim takes seconds.
-    Command::new(std::env::var("PYTHON").unwrap_or_else(|_| "python3".into()))
-}
-
-/// Decodes FRICTION_ESTIMATE frames of a candump log with cantools, checking CRC and counter.
-fn check_frames(log: &std::path::Path) -> serde_json::Value {
-    let o = python()
-        .arg("tests/tools/check_friction_frames.py")
-        .arg(log)
-        .output()
-        .expect("python3 with cantools");
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    serde_json::from_slice(&o.stdout).unwrap()
 }
 
 fn mean_mu_after(frames: &[serde_json::Value], from: f64) -> f64 {

@@ -322,24 +322,67 @@ impl AxleTerms {
     /// the force depends on μ. When no μ in the bracket reproduces the force, the nearest end
     /// is returned with `bracketed = false`.
     pub fn solve_mu(&self, alpha: f64, fy: f64, mu_start: f64, lo: f64, hi: f64) -> MuSolution {
-        // Newton from the previous estimate, safeguarded by a bracket that each evaluation
-        // narrows (the force grows in magnitude with μ at a fixed slip). Starting from the last
-        // estimate, two or three evaluations are the usual cost.
-        let (mut a, mut b) = (lo, hi);
-        let mut mu = if mu_start.is_finite() {
+        let start = if mu_start.is_finite() {
             mu_start.clamp(lo, hi)
         } else {
             0.5 * (lo + hi)
         };
+        // Fast path: the force grows in magnitude with μ at a fixed slip, so the local slope
+        // tells which side the root is on. From the last estimate two or three evaluations
+        // are the usual cost. 1e-7 is four orders below the noise of one sample's μ.
+        let (mu, point) = self.newton(alpha, fy, start, lo, hi, 1e-7, |p| p.dfy_dmu > 0.0);
+        if (point.fy - fy).abs() <= 1e-6 * fy.abs().max(1.0) {
+            return MuSolution {
+                mu,
+                point,
+                bracketed: true,
+            };
+        }
+        // Far past the peak the force is not monotone in μ: evaluate both ends, to tell an
+        // unreachable force, and take the orientation from them.
+        let (f_lo, f_hi) = (self.force(alpha, lo).fy, self.force(alpha, hi).fy);
+        let (ra, rb) = (f_lo - fy, f_hi - fy);
+        if !(ra.is_finite() && rb.is_finite()) || ra.signum() == rb.signum() {
+            let mu = if ra.abs() < rb.abs() { lo } else { hi };
+            return MuSolution {
+                mu,
+                point: self.force(alpha, mu),
+                bracketed: false,
+            };
+        }
+        let increasing = rb > ra;
+        let (mu, point) = self.newton(alpha, fy, start, lo, hi, 1e-10, |_| increasing);
+        MuSolution {
+            mu,
+            point,
+            bracketed: true,
+        }
+    }
+
+    /// Newton's method on `F(α, μ) = fy`, kept inside a bracket `[lo, hi]` that every
+    /// evaluation narrows, falling back to bisection when a step would leave it.
+    /// `increasing(point)` says whether the force grows with μ there.
+    #[allow(clippy::too_many_arguments)]
+    fn newton(
+        &self,
+        alpha: f64,
+        fy: f64,
+        start: f64,
+        lo: f64,
+        hi: f64,
+        tolerance: f64,
+        increasing: impl Fn(&ForcePoint) -> bool,
+    ) -> (f64, ForcePoint) {
+        let (mut a, mut b) = (lo, hi);
+        let mut mu = start;
         let mut point = self.force(alpha, mu);
-        for _ in 0..60 {
+        for _ in 0..80 {
             let r = point.fy - fy;
             let dr = point.dfy_dmu;
             if !(r.is_finite() && dr.is_finite()) {
                 break;
             }
-            // Where the force is too large in magnitude, the root has a smaller μ.
-            if (r > 0.0) == (dr > 0.0) {
+            if (r > 0.0) == increasing(&point) {
                 b = mu;
             } else {
                 a = mu;
@@ -350,74 +393,14 @@ impl AxleTerms {
             } else {
                 0.5 * (a + b)
             };
-            // 1e-7 is four orders below the noise of one sample's μ.
-            let done = (next - mu).abs() < 1e-7 || b - a < 1e-7;
+            let done = (next - mu).abs() < tolerance || b - a < tolerance;
             mu = next;
             point = self.force(alpha, mu);
             if done {
                 break;
             }
         }
-        if (point.fy - fy).abs() <= 1e-6 * fy.abs().max(1.0) {
-            return MuSolution {
-                mu,
-                point,
-                bracketed: true,
-            };
-        }
-        self.solve_mu_bracketed(alpha, fy, mu_start, lo, hi)
-    }
-
-    /// The robust path of [`Self::solve_mu`]: both ends evaluated, so a force that no μ in the
-    /// bracket reproduces is recognised, and the orientation is taken from the ends rather
-    /// than from the local slope (far past the peak the force is not monotone in μ).
-    fn solve_mu_bracketed(
-        &self,
-        alpha: f64,
-        fy: f64,
-        mu_start: f64,
-        lo: f64,
-        hi: f64,
-    ) -> MuSolution {
-        let residual = |mu: f64| self.force(alpha, mu).fy - fy;
-        let (ra, rb) = (residual(lo), residual(hi));
-        if !(ra.is_finite() && rb.is_finite()) || ra.signum() == rb.signum() {
-            let mu = if ra.abs() < rb.abs() { lo } else { hi };
-            return MuSolution {
-                mu,
-                point: self.force(alpha, mu),
-                bracketed: false,
-            };
-        }
-        let increasing = rb > ra;
-        let (mut a, mut b) = (lo, hi);
-        let mut mu = mu_start.clamp(lo, hi);
-        let mut point = self.force(alpha, mu);
-        for _ in 0..80 {
-            let r = point.fy - fy;
-            if (r > 0.0) == increasing {
-                b = mu;
-            } else {
-                a = mu;
-            }
-            let newton = mu - r / point.dfy_dmu;
-            let next = if point.dfy_dmu != 0.0 && newton > a && newton < b {
-                newton
-            } else {
-                0.5 * (a + b)
-            };
-            let done = (next - mu).abs() < 1e-10 || b - a < 1e-10;
-            mu = next;
-            point = self.force(alpha, mu);
-            if done {
-                break;
-            }
-        }
-        MuSolution {
-            mu,
-            point,
-            bracketed: true,
-        }
+        (mu, point)
     }
 }
 

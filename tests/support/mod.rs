@@ -12,9 +12,7 @@ use std::process::{Child, Command, ExitStatus, Stdio};
 use std::thread;
 use std::time::{Duration, Instant};
 
-use socketcan::{
-    CanAnyFrame, CanFdSocket, CanFrame, CanSocket, EmbeddedFrame, Frame, Socket, SocketOptions,
-};
+use socketcan::{CanFdSocket, CanFrame, CanSocket, EmbeddedFrame, Frame, Socket, SocketOptions};
 
 /// The classic-CAN interface of the bench.
 pub const VCAN: &str = "vcan0";
@@ -57,13 +55,13 @@ pub fn send_at_rate(socket: &CanSocket, frames: &[CanFrame], rate: f64) {
 }
 
 /// Reads frames until `count` of them satisfy `accept`, or `timeout` passes. Returns those
-/// that did, in arrival order.
-pub fn collect(
-    socket: &CanSocket,
-    accept: impl Fn(&CanFrame) -> bool,
+/// that did, in arrival order. Works for classic and FD sockets alike.
+pub fn collect<S: Socket>(
+    socket: &S,
+    accept: impl Fn(&S::FrameType) -> bool,
     count: usize,
     timeout: Duration,
-) -> Vec<CanFrame> {
+) -> Vec<S::FrameType> {
     let deadline = Instant::now() + timeout;
     let mut out = Vec::new();
     while out.len() < count {
@@ -87,21 +85,22 @@ pub fn with_id(id: u32) -> impl Fn(&CanFrame) -> bool {
     move |f| f.raw_id() == id
 }
 
-/// Like [`collect`], for an FD socket.
-pub fn collect_fd(socket: &CanFdSocket, count: usize, timeout: Duration) -> Vec<CanAnyFrame> {
-    let deadline = Instant::now() + timeout;
-    let mut out = Vec::new();
-    while out.len() < count {
-        let left = deadline.saturating_duration_since(Instant::now());
-        if left.is_zero() {
-            break;
-        }
-        match socket.read_frame_timeout(left) {
-            Ok(f) => out.push(f),
-            Err(_) => break,
-        }
-    }
-    out
+/// The interpreter that has cantools. scripts/test passes the interpreter itself: under QEMU a
+/// pyenv shim takes seconds to start.
+pub fn python() -> Command {
+    Command::new(std::env::var("PYTHON").unwrap_or_else(|_| "python3".into()))
+}
+
+/// Decodes the FRICTION_ESTIMATE frames of a candump log with cantools
+/// (tests/tools/check_friction_frames.py), which also checks the CRC and the counter.
+pub fn check_frames(log: &Path) -> serde_json::Value {
+    let o = python()
+        .arg("tests/tools/check_friction_frames.py")
+        .arg(log)
+        .output()
+        .expect("python3 with cantools is needed (pip install cantools)");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).expect("the checker prints JSON")
 }
 
 /// A child process that is stopped with SIGTERM (and killed if it does not stop). Its piped
