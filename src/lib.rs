@@ -11,6 +11,8 @@ pub mod can;
 pub mod config;
 pub mod daemon;
 pub mod estimator;
+#[doc(hidden)]
+pub mod fuzzing;
 pub mod gateway;
 pub mod plot;
 pub mod reproduce;

@@ -49,11 +49,12 @@ impl FrontEnd {
         self.vy.vy_sigma() / speed.max(1.0)
     }
 
-    /// Everything up to the forces. None when this sample cannot be used: non-finite values,
-    /// the first sample, a gap or time going backwards, or a speed too low for slip angles.
-    /// The dynamic states restart after such a sample.
+    /// Everything up to the forces. None when this sample cannot be used: values that are not
+    /// finite or not plausible (see [`Measurement::is_plausible`]), the first sample, a gap or
+    /// time going backwards, or a speed too low for slip angles. The dynamic states restart
+    /// after such a sample.
     pub fn begin(&mut self, p: &EstimatorParams, raw: &Measurement) -> Option<Prepared> {
-        if !raw.is_finite() {
+        if !raw.is_plausible() {
             return None;
         }
         let previous = self.previous.replace(*raw);

@@ -71,6 +71,17 @@ impl Measurement {
         .iter()
         .all(|x| x.is_finite())
     }
+
+    /// Finite and within what a road vehicle can do: a sample outside is a sensor or decoding
+    /// fault, and it is not used (the estimate is held, not valid).
+    pub fn is_plausible(&self) -> bool {
+        self.is_finite()
+            && (-10.0..=120.0).contains(&self.speed)
+            && self.steer.abs() <= 1.2
+            && self.yaw_rate.abs() <= 5.0
+            && self.ay.abs() <= 40.0
+            && self.ax.abs() <= 40.0
+    }
 }
 
 /// One step's output; the same for both methods.

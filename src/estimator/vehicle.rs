@@ -81,9 +81,11 @@ impl VehicleParams {
     pub fn axle_loads(&self, ax: f64) -> Axles {
         let k = self.mass * GRAVITY / self.wheelbase();
         let shift = self.cg_height * ax / GRAVITY;
+        // A load cannot pull: past the tip-over point the whole weight is on one axle.
+        let front = (k * (self.lr - shift)).clamp(0.0, self.mass * GRAVITY);
         Axles {
-            front: k * (self.lr - shift),
-            rear: k * (self.lf + shift),
+            front,
+            rear: self.mass * GRAVITY - front,
         }
     }
 

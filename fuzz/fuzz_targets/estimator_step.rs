@@ -1,0 +1,5 @@
+//! See `frictiond::fuzzing::estimator_step` for what this target checks.
+#![no_main]
+use libfuzzer_sys::fuzz_target;
+
+fuzz_target!(|data: &[u8]| frictiond::fuzzing::estimator_step(data));

@@ -1,0 +1,5 @@
+//! See `frictiond::fuzzing::log_line` for what this target checks.
+#![no_main]
+use libfuzzer_sys::fuzz_target;
+
+fuzz_target!(|data: &[u8]| frictiond::fuzzing::log_line(data));

@@ -1,0 +1,126 @@
+//! The bodies of the fuzz targets (`fuzz/`), here so that every crash the fuzzer finds can be
+//! replayed as a regression test on stable Rust (`tests/fuzz_regressions.rs`) with the very
+//! same code. Each function panics exactly when the property it checks fails.
+
+use std::sync::LazyLock;
+
+use crate::can::dbc::Database;
+use crate::estimator::{self, EstimatorParams, Measurement, Method, TireParams, VehicleParams};
+
+/// DBC text into can-dbc and our validation; whatever validates must decode and re-encode.
+pub fn dbc(data: &[u8]) {
+    let Ok(text) = std::str::from_utf8(data) else {
+        return;
+    };
+    let Ok(db) = Database::parse(text) else {
+        return;
+    };
+    for m in &db.messages {
+        let payload = vec![0xA5u8; m.size];
+        for (i, s) in m.signals.iter().enumerate() {
+            let _ = m.signal_present(i, &payload);
+            if let Some(v) = s.decode(&payload) {
+                let mut out = vec![0u8; m.size];
+                let _ = s.encode(v, &mut out);
+            }
+        }
+    }
+}
+
+/// candump log lines: parsed or refused.
+pub fn log_line(data: &[u8]) {
+    let text = String::from_utf8_lossy(data);
+    for line in text.lines() {
+        if let Ok(crate::can::log::LogLine::Frame(r)) = crate::can::log::parse_line(line) {
+            assert!(r.frame.data().len() <= 64);
+        }
+    }
+}
+
+static DBS: LazyLock<Vec<Database>> = LazyLock::new(|| {
+    [
+        crate::gateway::PROJECT_DBC,
+        include_str!("../tests/vectors/codec.dbc"),
+    ]
+    .iter()
+    .map(|t| Database::parse(t).expect("the built-in DBCs are valid"))
+    .collect()
+});
+
+/// Payloads of any length against real DBCs: every raw value read re-encodes to itself.
+pub fn frame_decode(data: &[u8]) {
+    let Some((&selector, payload)) = data.split_first() else {
+        return;
+    };
+    let db = &DBS[usize::from(selector) % DBS.len()];
+    let m = &db.messages[usize::from(selector / 2) % db.messages.len()];
+    for (i, s) in m.signals.iter().enumerate() {
+        let _ = m.signal_present(i, payload);
+        let Some(raw) = s.raw(payload) else { continue };
+        let mut out = vec![0u8; payload.len()];
+        s.write_raw(raw, &mut out)
+            .expect("a raw value read from a payload fits it");
+        assert_eq!(s.raw(&out), Some(raw));
+        let _ = s.decode(payload).map(|v| s.encode(v, &mut out));
+    }
+}
+
+/// TOML configs: refused with a message, or accepted and then usable.
+pub fn config(data: &[u8]) {
+    let Ok(text) = std::str::from_utf8(data) else {
+        return;
+    };
+    if let Ok(c) = crate::config::Config::parse(text) {
+        let _ = c.estimator_params();
+        let db = Database::parse(crate::gateway::PROJECT_DBC).expect("built-in DBC");
+        let _ = crate::gateway::pipeline::Pipeline::new(&c, db, None);
+    }
+}
+
+/// The estimator fed arbitrary samples (48 bytes each: dt, speed, steer, yaw rate, a_y, a_x
+/// as little-endian f64), finite or not: the estimate stays finite, the confidence in [0, 1].
+pub fn estimator_step(data: &[u8]) {
+    let Some((&which, rest)) = data.split_first() else {
+        return;
+    };
+    // The MHE is a thousand times slower; it gets the short inputs.
+    let method = if which % 4 == 0 && rest.len() < 48 * 20 {
+        Method::Mhe
+    } else {
+        Method::Hierarchical
+    };
+    let mut est = estimator::build(
+        method,
+        EstimatorParams::new(VehicleParams::default(), TireParams::default()),
+    );
+    let mut t = 0.0;
+    for chunk in rest.chunks_exact(48) {
+        let f = |i: usize| {
+            let mut b = [0u8; 8];
+            b.copy_from_slice(&chunk[8 * i..8 * i + 8]);
+            f64::from_le_bytes(b)
+        };
+        // Mostly plausible times (so the dynamics run), sometimes anything.
+        let dt = f(0);
+        t = if dt.is_finite() && dt.abs() < 1.0 {
+            t + dt.abs()
+        } else {
+            dt
+        };
+        let m = Measurement {
+            t,
+            speed: f(1),
+            steer: f(2),
+            yaw_rate: f(3),
+            ay: f(4),
+            ax: f(5),
+        };
+        let e = est.step(&m);
+        assert!(
+            e.mu.is_finite() && e.mu_front.is_finite() && e.mu_rear.is_finite(),
+            "{e:?}"
+        );
+        assert!((0.0..=1.0).contains(&e.confidence), "{e:?}");
+        assert!(!(e.valid && e.confidence < 0.5), "{e:?}");
+    }
+}
