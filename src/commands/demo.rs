@@ -44,10 +44,15 @@ pub fn run(out: &Path) -> anyhow::Result<()> {
     w.flush()?;
 
     let mut pipeline = Pipeline::new(&config, db, None).map_err(|e| anyhow::anyhow!(e))?;
+    let log = std::io::BufReader::new(std::fs::File::open(&drive_log)?);
+    let mut result = gateway::replay::Collect::default();
+    let mut summary = gateway::replay::ReplaySummary::default();
+    gateway::replay::replay(&mut pipeline, log, None, 0.0, &mut result, &mut summary)?;
     let friction_log = path("friction.log");
     let mut fw = super::create(&friction_log)?;
-    let log = std::io::BufReader::new(std::fs::File::open(&drive_log)?);
-    let result = gateway::replay::replay(&mut pipeline, log, None, Some((&mut fw, "vcan0")))?;
+    for o in &result.outputs {
+        gateway::candump::write_frame(&mut fw, o.time, "vcan0", o.id, false, &o.data[..o.len])?;
+    }
     fw.flush()?;
     let estimate_csv = path("estimate.csv");
     let rows: Vec<EstimateRow> = result.estimates.iter().map(EstimateRow::from).collect();

@@ -1,11 +1,15 @@
 //! `frictiond replay`: a candump log through the daemon's pipeline, on the log's timestamps.
 
 use std::fs::File;
-use std::io::{BufReader, Write};
+use std::io::{self, BufReader, BufWriter, Write};
 use std::path::PathBuf;
 
 use anyhow::Context;
-use frictiond::trace::{EstimateRow, write_rows};
+use frictiond::estimator::Estimate;
+use frictiond::gateway::candump::write_frame;
+use frictiond::gateway::pipeline::OutputFrame;
+use frictiond::gateway::replay::{ReplaySink, ReplaySummary, replay};
+use frictiond::trace::EstimateRow;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -30,12 +34,51 @@ pub struct Args {
     /// A CSV with t and mu_true columns (from `simulate`) to draw in the plot.
     #[arg(long)]
     truth: Option<PathBuf>,
-    /// Print the summary as one JSON object on stdout.
+    /// Play the log this many times in a row, each after the last (a soak).
+    #[arg(long = "loop", default_value_t = 1)]
+    loops: u32,
+    /// Print the summary as one JSON object on stdout, with the resident memory after each
+    /// loop.
     #[arg(long)]
     json: bool,
 }
 
+/// Streams what the replay makes to the files asked for.
+struct Files {
+    csv: Option<csv::Writer<BufWriter<File>>>,
+    candump: Option<(BufWriter<File>, String)>,
+    plot: Option<Vec<Estimate>>,
+}
+
+impl ReplaySink for Files {
+    fn estimate(&mut self, e: &Estimate) -> io::Result<()> {
+        if let Some(w) = self.csv.as_mut() {
+            w.serialize(EstimateRow::from(e))
+                .map_err(io::Error::other)?;
+        }
+        if let Some(p) = self.plot.as_mut() {
+            p.push(*e);
+        }
+        Ok(())
+    }
+
+    fn output(&mut self, o: &OutputFrame) -> io::Result<()> {
+        if let Some((w, iface)) = self.candump.as_mut() {
+            write_frame(w, o.time, iface, o.id, false, &o.data[..o.len])?;
+        }
+        Ok(())
+    }
+}
+
+/// Resident memory of this process, KiB (Linux).
+fn rss_kib() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmRSS:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
+}
+
 pub fn run(a: &Args) -> anyhow::Result<()> {
+    anyhow::ensure!(a.loops >= 1, "--loop must be at least 1");
     let (config, mut pipeline) = super::load_gateway(&a.config)?;
     let default_iface = config.can.as_ref().map(|c| c.interface.clone());
     let iface = match a.interface.as_deref() {
@@ -43,54 +86,76 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         Some(i) => Some(i.to_string()),
         None => default_iface,
     };
-    let log = File::open(&a.log).with_context(|| format!("cannot open {}", a.log.display()))?;
-    let mut candump = a
-        .candump_out
-        .as_ref()
-        .map(|p| super::create(p))
-        .transpose()?;
     let out_iface = config
         .can
         .as_ref()
         .map(|c| c.interface.clone())
         .unwrap_or_else(|| "can0".into());
-    let result = frictiond::gateway::replay::replay(
-        &mut pipeline,
-        BufReader::new(log),
-        iface.as_deref(),
-        candump
-            .as_mut()
-            .map(|w| (w as &mut dyn Write, out_iface.as_str())),
-    )
-    .with_context(|| format!("reading {}", a.log.display()))?;
-    if let Some(mut w) = candump {
+    let mut files = Files {
+        csv: a
+            .csv
+            .as_ref()
+            .map(|p| super::create(p).map(csv::Writer::from_writer))
+            .transpose()?,
+        candump: a
+            .candump_out
+            .as_ref()
+            .map(|p| super::create(p).map(|w| (w, out_iface.clone())))
+            .transpose()?,
+        plot: a.plot.as_ref().map(|_| Vec::new()),
+    };
+    let mut summary = ReplaySummary::default();
+    let mut rss = Vec::new();
+    let mut offset = 0.0;
+    for _ in 0..a.loops {
+        let log = File::open(&a.log).with_context(|| format!("cannot open {}", a.log.display()))?;
+        replay(
+            &mut pipeline,
+            BufReader::new(log),
+            iface.as_deref(),
+            offset,
+            &mut files,
+            &mut summary,
+        )
+        .with_context(|| format!("reading {}", a.log.display()))?;
+        // The next loop starts one second after this one ended: the log's first timestamp,
+        // moved to there.
+        if let (Some(first), Some(last)) = (summary.first_time, summary.last_time) {
+            offset = last - first + 1.0;
+        }
+        rss.extend(rss_kib());
+    }
+    if let Some(w) = files.csv.as_mut() {
         w.flush()?;
     }
-    if let Some(path) = &a.csv {
-        let rows: Vec<EstimateRow> = result.estimates.iter().map(EstimateRow::from).collect();
-        write_rows(path, super::create(path)?, &rows)?;
+    if let Some((w, _)) = files.candump.as_mut() {
+        w.flush()?;
     }
-    if let Some(path) = &a.plot {
+    if let (Some(path), Some(estimates)) = (&a.plot, &files.plot) {
         let truth = a.truth.as_deref().map(super::read_truth).transpose()?;
-        let svg = frictiond::plot::mu_over_time(&result.estimates, truth.as_deref());
+        let svg = frictiond::plot::mu_over_time(estimates, truth.as_deref());
         std::fs::write(path, svg).with_context(|| format!("cannot write {}", path.display()))?;
     }
-    let c = &result.counts;
-    let valid = result.estimates.iter().filter(|e| e.valid).count();
-    let share = valid as f64 / result.estimates.len().max(1) as f64;
+    let c = &summary.counts;
     if a.json {
         let out = serde_json::json!({
             "counts": c,
-            "steps": result.estimates.len(),
-            "valid_steps": valid,
-            "output_frames": result.outputs.len(),
+            "steps": summary.steps,
+            "valid_steps": summary.valid_steps,
+            "output_frames": summary.output_frames,
+            "rss_kib_after_each_loop": rss,
         });
         println!("{out}");
     }
     eprintln!(
-        "frictiond: replay of {}: {} lines: {} decoded, {} ignored (unmapped IDs, other \
+        "frictiond: replay of {}{}: {} lines: {} decoded, {} ignored (unmapped IDs, other \
          interfaces, remote/error frames, non-frame lines), {} rejected",
         a.log.display(),
+        if a.loops > 1 {
+            format!(" ×{}", a.loops)
+        } else {
+            String::new()
+        },
         c.lines,
         c.decoded,
         c.ignored,
@@ -107,10 +172,10 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
     }
     eprintln!(
         "frictiond: {} estimator steps, {} valid ({:.1} %), {} output frames",
-        result.estimates.len(),
-        valid,
-        100.0 * share,
-        result.outputs.len()
+        summary.steps,
+        summary.valid_steps,
+        100.0 * summary.valid_steps as f64 / summary.steps.max(1) as f64,
+        summary.output_frames
     );
     debug_assert!(c.add_up());
     Ok(())

@@ -1,41 +1,73 @@
 //! Replay of a candump log through the same pipeline as the daemon, on the log's timestamps.
+//!
+//! Estimates and output frames are handed to a [`ReplaySink`] as they are made, so a replay
+//! of any length runs in constant memory (the soak test relies on it).
 
-use std::io::{self, BufRead, IsTerminal, Write};
+use std::io::{self, BufRead, IsTerminal};
 
 use crate::can::log::{FrameKind, LogCounts, LogLine, parse_line};
 use crate::estimator::Estimate;
 
-use super::candump::write_frame;
 use super::pipeline::{FrameOutcome, OutputFrame, Pipeline};
 
-/// What a replay produced.
-pub struct ReplayResult {
-    pub counts: LogCounts,
-    /// One estimate per estimator step.
+/// Where a replay's results go.
+pub trait ReplaySink {
+    fn estimate(&mut self, e: &Estimate) -> io::Result<()>;
+    fn output(&mut self, o: &OutputFrame) -> io::Result<()>;
+}
+
+/// A sink that keeps everything, for short logs.
+#[derive(Default)]
+pub struct Collect {
     pub estimates: Vec<Estimate>,
     pub outputs: Vec<OutputFrame>,
 }
 
-/// Feeds every line of `log` to `pipeline`. Only frames from `interface` are used (None: any).
-/// Output frames go to `candump_out` as a candump log on `out_iface`.
+impl ReplaySink for Collect {
+    fn estimate(&mut self, e: &Estimate) -> io::Result<()> {
+        self.estimates.push(*e);
+        Ok(())
+    }
+
+    fn output(&mut self, o: &OutputFrame) -> io::Result<()> {
+        self.outputs.push(*o);
+        Ok(())
+    }
+}
+
+/// What a replay saw and made.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct ReplaySummary {
+    pub counts: LogCounts,
+    pub steps: u64,
+    pub valid_steps: u64,
+    pub output_frames: u64,
+    /// Timestamp of the last frame used, s (with the offset applied).
+    pub last_time: Option<f64>,
+    pub first_time: Option<f64>,
+}
+
+/// Feeds every line of `log` to `pipeline`, with `time_offset` added to the log's timestamps
+/// (to play a log again after itself). Only frames from `interface` are used (None: any).
+/// Counts go into `summary`, which may carry on from an earlier replay.
 pub fn replay(
     pipeline: &mut Pipeline,
     log: impl BufRead,
     interface: Option<&str>,
-    mut candump_out: Option<(&mut dyn Write, &str)>,
-) -> io::Result<ReplayResult> {
-    let mut counts = LogCounts::default();
-    let mut estimates = Vec::new();
-    let mut outputs = Vec::new();
-    let mut due = Vec::new();
+    time_offset: f64,
+    sink: &mut dyn ReplaySink,
+    summary: &mut ReplaySummary,
+) -> io::Result<()> {
     let progress = io::stderr().is_terminal();
+    let counts = &mut summary.counts;
     let mut steps = pipeline.steps;
-    let mut last_time = f64::NEG_INFINITY;
+    let mut last_time = summary.last_time.unwrap_or(f64::NEG_INFINITY);
+    let mut due = Vec::new();
     for line in log.lines() {
         let line = line?;
         counts.lines += 1;
         let n = counts.lines;
-        if progress && n % 200_000 == 0 {
+        if progress && n % 500_000 == 0 {
             eprint!("\rfrictiond: replay: {n} lines");
         }
         let record = match parse_line(&line) {
@@ -49,46 +81,43 @@ pub fn replay(
                 continue;
             }
         };
-        if interface.is_some_and(|i| i != record.interface) {
+        if interface.is_some_and(|i| i != record.interface)
+            || !matches!(record.frame.kind, FrameKind::Data | FrameKind::Fd)
+        {
             counts.ignored += 1;
             continue;
         }
-        if !matches!(record.frame.kind, FrameKind::Data | FrameKind::Fd) {
-            counts.ignored += 1;
-            continue;
-        }
-        if record.time < last_time {
+        let time = record.time + time_offset;
+        if time < last_time {
             counts.reject(n, "timestamp goes backwards");
             continue;
         }
-        last_time = record.time;
+        last_time = time;
+        summary.first_time.get_or_insert(time);
         let f = &record.frame;
-        match pipeline.on_frame(record.time, f.id, f.extended, f.data()) {
+        match pipeline.on_frame(time, f.id, f.extended, f.data()) {
             FrameOutcome::Decoded => counts.decoded += 1,
             FrameOutcome::Unmapped => counts.ignored += 1,
             FrameOutcome::Rejected(why) => counts.reject(n, why),
         }
         due.clear();
-        pipeline.advance(record.time, &mut due);
+        pipeline.advance(time, &mut due);
         if pipeline.steps != steps {
             steps = pipeline.steps;
             if let Some(e) = pipeline.last_estimate() {
-                estimates.push(*e);
+                summary.steps += 1;
+                summary.valid_steps += u64::from(e.valid);
+                sink.estimate(e)?;
             }
         }
         for o in &due {
-            if let Some((out, iface)) = candump_out.as_mut() {
-                write_frame(out, o.time, iface, o.id, false, &o.data[..o.len])?;
-            }
+            summary.output_frames += 1;
+            sink.output(o)?;
         }
-        outputs.extend_from_slice(&due);
     }
-    if progress && counts.lines >= 200_000 {
+    if progress && counts.lines >= 500_000 {
         eprintln!();
     }
-    Ok(ReplayResult {
-        counts,
-        estimates,
-        outputs,
-    })
+    summary.last_time = last_time.is_finite().then_some(last_time);
+    Ok(())
 }

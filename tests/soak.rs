@@ -1,0 +1,100 @@
+//! Soak: long replays in constant memory, with every frame accounted for.
+//!
+//! `replay --loop N` plays a log N times in a row on one pipeline and reports the resident
+//! memory after each loop; after the first loop it must not grow.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_frictiond"))
+}
+
+fn replay_json(args: &[&str]) -> serde_json::Value {
+    let o = bin()
+        .arg("replay")
+        .args(args)
+        .arg("--json")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).unwrap()
+}
+
+fn assert_flat(rss: &[serde_json::Value]) {
+    let kib: Vec<u64> = rss.iter().map(|v| v.as_u64().unwrap()).collect();
+    let after_warm_up = kib[1..].iter().max().unwrap();
+    assert!(
+        *after_warm_up <= kib[0] + 256,
+        "resident memory grew: {kib:?} KiB"
+    );
+}
+
+fn assert_counts_add_up(summary: &serde_json::Value) {
+    let c = &summary["counts"];
+    let sum: u64 = ["decoded", "ignored", "rejected"]
+        .iter()
+        .map(|k| c[k].as_u64().unwrap())
+        .sum();
+    assert_eq!(sum, c["lines"].as_u64().unwrap(), "{c}");
+}
+
+#[test]
+fn the_rav4_drive_looped_for_ten_minutes_runs_in_flat_memory() {
+    let s = replay_json(&[
+        "../shared/data/logs/comma2k19_rav4_seg40.log",
+        "--config",
+        "examples/toyota-rav4.toml",
+        "--loop",
+        "10",
+    ]);
+    assert_counts_add_up(&s);
+    assert_eq!(s["counts"]["lines"], 98_800 * 10);
+    assert_eq!(s["counts"]["rejected"], 0);
+    assert_eq!(
+        s["output_frames"],
+        600 * 10,
+        "one frame per 100 ms for 10 minutes"
+    );
+    assert_eq!(s["valid_steps"], 0);
+    assert_flat(s["rss_kib_after_each_loop"].as_array().unwrap());
+}
+
+#[test]
+fn an_hour_of_synthetic_driving_runs_in_flat_memory() {
+    let log: PathBuf =
+        std::env::temp_dir().join(format!("frictiond-soak-{}.log", std::process::id()));
+    let s = bin()
+        .args([
+            "simulate",
+            "--scenario",
+            "sine",
+            "--steer-deg",
+            "3",
+            "--duration",
+            "600",
+        ])
+        .arg("--candump")
+        .arg(&log)
+        .status()
+        .unwrap();
+    assert!(s.success());
+    let s = replay_json(&[
+        log.to_str().unwrap(),
+        "--config",
+        "examples/frictiond.toml",
+        "--loop",
+        "6",
+    ]);
+    assert_counts_add_up(&s);
+    assert_eq!(s["counts"]["rejected"], 0);
+    assert_eq!(s["steps"], 360_000, "100 Hz for an hour");
+    let frames = s["output_frames"].as_u64().unwrap();
+    assert!(
+        (36_000..=36_010).contains(&frames),
+        "{frames} output frames"
+    );
+    assert!(s["valid_steps"].as_u64().unwrap() > 0);
+    assert_flat(s["rss_kib_after_each_loop"].as_array().unwrap());
+    let _ = std::fs::remove_file(&log);
+}
