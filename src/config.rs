@@ -24,6 +24,58 @@ pub struct Config {
     pub inputs: Inputs,
     #[serde(default)]
     pub output: OutputConfig,
+    /// Alive counters and checksums of input messages, verified on every frame.
+    #[serde(default)]
+    pub checks: Vec<MessageCheck>,
+}
+
+/// Integrity of one input message, as openpilot's CAN parser checks it: a frame whose
+/// checksum is wrong, or whose alive counter did not move on, is rejected; after `max_bad`
+/// bad frames in a row the message is faulted (output status "fault") until `recover_good`
+/// good frames in a row.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MessageCheck {
+    pub message: String,
+    /// The checksum signal, and how it is computed.
+    pub checksum: Option<String>,
+    #[serde(default)]
+    pub algorithm: ChecksumAlgorithm,
+    /// The alive-counter signal.
+    pub counter: Option<String>,
+    /// The counter may advance by 1 up to this many steps (frames lost on the way).
+    #[serde(default = "one_u64")]
+    pub counter_max_step: u64,
+    #[serde(default = "default_max_bad")]
+    pub max_bad: u32,
+    #[serde(default = "default_recover_good")]
+    pub recover_good: u32,
+}
+
+fn one_u64() -> u64 {
+    1
+}
+
+fn default_max_bad() -> u32 {
+    3
+}
+
+fn default_recover_good() -> u32 {
+    5
+}
+
+/// Checksum algorithms.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
+pub enum ChecksumAlgorithm {
+    /// Toyota's: the low and high byte of the CAN ID, the length, and every byte but the
+    /// checksum's, summed modulo 256 (as opendbc computes it).
+    #[default]
+    #[serde(rename = "toyota")]
+    Toyota,
+    /// CRC-8/SAE-J1850 over the CAN ID (low, high byte) and every byte but the checksum's,
+    /// as frictiond's own output frame (AUTOSAR E2E profile 1 style).
+    #[serde(rename = "crc8-j1850")]
+    Crc8J1850,
 }
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -204,6 +256,20 @@ impl Config {
                 "output.period_ms must be 10 to 10000, got {}",
                 config.output.period_ms
             ));
+        }
+        for c in &config.checks {
+            if c.checksum.is_none() && c.counter.is_none() {
+                return Err(format!(
+                    "checks for {}: name a checksum, a counter or both",
+                    c.message
+                ));
+            }
+            if c.max_bad == 0 || c.recover_good == 0 || c.counter_max_step == 0 {
+                return Err(format!(
+                    "checks for {}: max_bad, recover_good and counter_max_step must be positive",
+                    c.message
+                ));
+            }
         }
         for (name, input) in config.inputs.iter() {
             if input.signals.is_empty() {

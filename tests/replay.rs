@@ -129,3 +129,53 @@ fn malformed_lines_are_counted_with_their_line_numbers() {
         "{err}"
     );
 }
+
+#[test]
+fn corrupted_checksums_on_the_real_drive_fault_the_output_and_it_recovers() {
+    // The RAV4 drive with the checksum of 20 SPEED frames in a row flipped (ID 0x3A0 is free
+    // on that bus).
+    let text = std::fs::read_to_string("../shared/data/logs/comma2k19_rav4_seg40.log").unwrap();
+    let mut k = 0;
+    let corrupted: Vec<String> = text
+        .lines()
+        .map(|l| {
+            if !l.contains(" can0 0B4#") {
+                return l.to_string();
+            }
+            k += 1;
+            if !(1000..1020).contains(&(k - 1)) {
+                return l.to_string();
+            }
+            let (head, data) = l.split_once('#').unwrap();
+            let last = u8::from_str_radix(&data[14..16], 16).unwrap() ^ 0xFF;
+            format!("{head}#{}{last:02X}", &data[..14])
+        })
+        .collect();
+    let log = temp("rav4-corrupt.log");
+    let out = temp("rav4-corrupt-out.log");
+    std::fs::write(&log, corrupted.join("\n") + "\n").unwrap();
+    let summary = replay_json(&[
+        log.to_str().unwrap(),
+        "--config",
+        "examples/toyota-rav4.toml",
+        "--candump-out",
+        out.to_str().unwrap(),
+    ]);
+    // 20 bad checksums, and the 4 good frames that are still recovering (recover_good = 5).
+    assert_eq!(summary["counts"]["rejected"], 24);
+    let frames = check_frames(&out);
+    let status: Vec<f64> = frames["frames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f["STATUS"].as_f64().unwrap())
+        .collect();
+    let first_fault = status
+        .iter()
+        .position(|&s| s == 3.0)
+        .expect("a fault was reported");
+    let last_fault = status.iter().rposition(|&s| s == 3.0).unwrap();
+    assert!(last_fault < status.len() - 10, "the fault cleared");
+    assert!(first_fault > 0 && status[..first_fault].iter().all(|&s| s != 3.0));
+    assert!(status[last_fault + 1..].iter().all(|&s| s != 3.0));
+}

@@ -59,30 +59,27 @@ impl Measurement {
         }
     }
 
-    fn is_finite(&self) -> bool {
-        [
-            self.t,
-            self.speed,
-            self.steer,
-            self.yaw_rate,
-            self.ay,
-            self.ax,
-        ]
-        .iter()
-        .all(|x| x.is_finite())
-    }
-
-    /// Finite and within what a road vehicle can do: a sample outside is a sensor or decoding
-    /// fault, and it is not used (the estimate is held, not valid).
+    /// Finite and within what a road vehicle can do ([`PLAUSIBLE`]): a sample outside is a
+    /// sensor or decoding fault, and it is not used (the estimate is held, not valid).
     pub fn is_plausible(&self) -> bool {
-        self.is_finite()
-            && (-10.0..=120.0).contains(&self.speed)
-            && self.steer.abs() <= 1.2
-            && self.yaw_rate.abs() <= 5.0
-            && self.ay.abs() <= 40.0
-            && self.ax.abs() <= 40.0
+        let values = [self.speed, self.steer, self.yaw_rate, self.ay, self.ax];
+        self.t.is_finite()
+            && values
+                .iter()
+                .zip(PLAUSIBLE)
+                .all(|(v, (_, lo, hi))| (lo..=hi).contains(v))
     }
 }
+
+/// What a road vehicle can do, per input (SI units; steer is the road-wheel angle):
+/// (name, lowest, highest). Speed, steer, yaw rate, lateral and longitudinal acceleration.
+pub const PLAUSIBLE: [(&str, f64, f64); 5] = [
+    ("speed", -10.0, 120.0),
+    ("steer", -1.2, 1.2),
+    ("yaw_rate", -5.0, 5.0),
+    ("ay", -40.0, 40.0),
+    ("ax", -40.0, 40.0),
+];
 
 /// One step's output; the same for both methods.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

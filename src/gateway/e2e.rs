@@ -18,7 +18,12 @@ fn crc8_j1850_update(mut crc: u8, bytes: &[u8]) -> u8 {
 }
 
 pub fn crc8_j1850(bytes: &[u8]) -> u8 {
-    crc8_j1850_update(0xFF, bytes) ^ 0xFF
+    crc8_j1850_parts(&[bytes])
+}
+
+/// CRC-8/SAE-J1850 over several slices in a row.
+pub fn crc8_j1850_parts(parts: &[&[u8]]) -> u8 {
+    parts.iter().fold(0xFF, |crc, p| crc8_j1850_update(crc, p)) ^ 0xFF
 }
 
 /// The CRC of an output frame: data ID, then bytes 1..len (byte 0 holds the CRC).

@@ -6,6 +6,7 @@
 //! is what makes offline and live replay agree.
 
 pub mod e2e;
+pub mod integrity;
 pub mod pipeline;
 
 pub mod candump;

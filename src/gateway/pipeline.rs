@@ -13,6 +13,7 @@ use crate::config::{Combine, Config, InputSignal};
 use crate::estimator::{self, Estimate, FrictionEstimator, Measurement};
 
 use super::e2e::frame_crc;
+use super::integrity::Integrity;
 
 /// Index of each quantity in the held values.
 const SPEED: usize = 0;
@@ -74,6 +75,8 @@ pub struct Pipeline {
     inputs: Vec<Resolved>,
     /// For each message of the DBC, which of `inputs` it carries.
     by_message: Vec<Vec<usize>>,
+    /// For each message of the DBC, its counter and checksum check, if configured.
+    checks: Vec<Option<Integrity>>,
     held: [Held; QUANTITIES],
     estimator: Box<dyn FrictionEstimator + Send>,
     step_period: f64,
@@ -128,6 +131,16 @@ impl Pipeline {
         let mut by_message = vec![Vec::new(); db.messages.len()];
         for (i, r) in inputs.iter().enumerate() {
             by_message[r.message].push(i);
+        }
+        let mut checks: Vec<Option<Integrity>> = vec![None; db.messages.len()];
+        for c in &config.checks {
+            let (index, m) = db
+                .message_by_name(&c.message)
+                .ok_or_else(|| format!("checks: message {} is not in the DBC", c.message))?;
+            if by_message[index].is_empty() {
+                return Err(format!("checks: message {m} carries no configured input"));
+            }
+            checks[index] = Some(Integrity::new(c, m)?);
         }
         let out = &config.output;
         let (_, message) = output_db
@@ -187,6 +200,7 @@ impl Pipeline {
             db,
             inputs,
             by_message,
+            checks,
             held: [Held::default(); QUANTITIES],
             next_step: None,
             last: None,
@@ -223,6 +237,11 @@ impl Pipeline {
         self.output.id
     }
 
+    /// Frames rejected by counter and checksum checks so far.
+    pub fn integrity_failures(&self) -> u64 {
+        self.checks.iter().flatten().map(|c| c.failures).sum()
+    }
+
     /// A frame received at `time` (s).
     pub fn on_frame(&mut self, time: f64, id: u32, extended: bool, data: &[u8]) -> FrameOutcome {
         let Some(index) = self.db.message_index(id, extended) else {
@@ -239,6 +258,17 @@ impl Pipeline {
                 m.size
             ));
         }
+        if let Some(check) = self.checks[index].as_mut() {
+            match check.check(m.id, data) {
+                Ok(true) => {}
+                Ok(false) => {
+                    return FrameOutcome::Rejected(format!("{m}: recovering from a fault"));
+                }
+                Err(why) => return FrameOutcome::Rejected(format!("{m}: {why}")),
+            }
+        }
+        // Decode everything first, so that one implausible signal rejects the whole frame.
+        let mut values = [f64::NAN; QUANTITIES];
         for &i in &self.by_message[index] {
             let r = &self.inputs[i];
             let mut sum = 0.0;
@@ -255,11 +285,18 @@ impl Pipeline {
                 sum = -sum;
             }
             let value = sum * r.factor;
-            if !value.is_finite() {
-                return FrameOutcome::Rejected(format!("{m}: a non-finite value"));
+            let (name, lo, hi) = estimator::PLAUSIBLE[r.quantity];
+            if !(lo..=hi).contains(&value) {
+                return FrameOutcome::Rejected(format!(
+                    "{m}: {name} {value} is outside [{lo}, {hi}]"
+                ));
             }
-            self.held[r.quantity] = Held {
-                value,
+            values[r.quantity] = value;
+        }
+        for &i in &self.by_message[index] {
+            let q = self.inputs[i].quantity;
+            self.held[q] = Held {
+                value: values[q],
                 time: Some(time),
             };
         }
@@ -318,7 +355,9 @@ impl Pipeline {
 
     fn output_frame(&mut self, time: f64) -> OutputFrame {
         let o = &self.output;
+        let faulted = self.checks.iter().flatten().any(Integrity::faulted);
         let (status, e) = match (&self.last, self.stale) {
+            _ if faulted => (Status::Fault, self.last),
             (_, true) => (Status::InputStale, self.last),
             (Some(e), false) if e.valid => (Status::Ok, Some(*e)),
             (e, false) => (Status::NotExcited, *e),

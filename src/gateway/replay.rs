@@ -67,7 +67,7 @@ pub fn replay(
         let line = line?;
         counts.lines += 1;
         let n = counts.lines;
-        if progress && n % 500_000 == 0 {
+        if progress && n.is_multiple_of(500_000) {
             eprint!("\rfrictiond: replay: {n} lines");
         }
         let record = match parse_line(&line) {
