@@ -414,3 +414,159 @@ fn the_daemon_survives_the_interface_going_down_and_up_and_error_frames() {
     // Logged once per episode, not once per failed write or read.
     assert!(log.matches("cannot transmit").count() <= 2, "{log}");
 }
+
+/// Output frames captured while `during` runs, as (time, STATUS, VALID, COUNTER) from
+/// cantools, and the time of the first input frame (0x101) seen on the bus.
+fn outputs_while(during: impl FnOnce()) -> (Vec<(f64, f64, f64, f64)>, Option<f64>) {
+    require_tool("candump");
+    let mut dump = Process::spawn(
+        Command::new("candump")
+            .args(["-L", VCAN])
+            .stdout(Stdio::piped()),
+    );
+    std::thread::sleep(SPAWN_SETTLE);
+    during();
+    dump.terminate(TIMEOUT);
+    let text = dump.stdout_text();
+    let first_input = text
+        .lines()
+        .find(|l| l.contains(" 101#"))
+        .and_then(|l| l[1..l.find(')')?].parse::<f64>().ok());
+    let capture = tempfile("outputs.log");
+    std::fs::write(&capture.0, &text).unwrap();
+    let frames = check_frames(&capture.0)["frames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| {
+            let g = |k: &str| f[k].as_f64().unwrap();
+            (g("t"), g("STATUS"), g("VALID"), g("COUNTER"))
+        })
+        .collect();
+    (frames, first_input)
+}
+
+#[test]
+fn a_flood_of_mapped_and_unmapped_ids_leaves_the_output_period_intact() {
+    require_tool("cangen");
+    let mut daemon = start_daemon();
+    let (frames, _) = outputs_while(|| {
+        // As fast as the bus takes them: an unmapped ID, then a mapped one with random data.
+        for args in [["-I", "555"], ["-I", "101"]] {
+            let mut flood = Process::spawn(
+                Command::new("cangen")
+                    .arg(VCAN)
+                    .args(["-g", "0", "-L", "8", "-D", "r"])
+                    .args(args),
+            );
+            std::thread::sleep(Duration::from_secs(3));
+            flood.terminate(TIMEOUT);
+        }
+    });
+    let status = daemon.terminate(TIMEOUT);
+    let log = daemon.stderr_text();
+    assert!(status.success(), "{log}");
+    let gaps: Vec<f64> = frames.windows(2).map(|w| w[1].0 - w[0].0).collect();
+    assert!(
+        gaps.len() >= 40,
+        "{} output frames in 6 s of flood",
+        frames.len()
+    );
+    let mut sorted = gaps.clone();
+    sorted.sort_by(f64::total_cmp);
+    let median = sorted[sorted.len() / 2];
+    assert!(
+        (0.09..=0.11).contains(&median),
+        "median output period {median} s"
+    );
+    let mean = gaps.iter().sum::<f64>() / gaps.len() as f64;
+    assert!((0.09..=0.11).contains(&mean), "mean output period {mean} s");
+    // Random payloads on a mapped ID are decoded or rejected, never fatal, never valid.
+    assert!(
+        frames.iter().all(|f| f.2 == 0.0),
+        "no valid estimate from random data"
+    );
+    assert!(log.contains("stopped"), "{log}");
+}
+
+#[test]
+fn inputs_that_stop_and_return_go_stale_then_valid_again() {
+    let drive = tempfile("gap.log").0;
+    let s = frictiond()
+        .args([
+            "simulate",
+            "--scenario",
+            "ramp",
+            "--duration",
+            "9",
+            "--candump",
+        ])
+        .arg(&drive)
+        .status()
+        .unwrap();
+    assert!(s.success());
+    // Cut the frames of 5.0 s ≤ t < 6.0 s: the inputs stop for a second.
+    let text = std::fs::read_to_string(&drive).unwrap();
+    let kept: Vec<&str> = text
+        .lines()
+        .filter(|l| {
+            let t: f64 = l[1..l.find(')').unwrap()].parse().unwrap();
+            !(1_700_000_005.0..1_700_000_006.0).contains(&t)
+        })
+        .collect();
+    std::fs::write(&drive, kept.join("\n") + "\n").unwrap();
+
+    let mut daemon = start_daemon();
+    let (frames, first_input) = outputs_while(|| assert!(canplayer(&[], &drive).success()));
+    assert!(daemon.terminate(TIMEOUT).success());
+    // The drive's own clock: its first frame is at 0 s.
+    let t0 = first_input.expect("the drive was captured");
+    let phase = |from: f64, to: f64| -> Vec<(f64, f64)> {
+        frames
+            .iter()
+            .filter(|f| (from..to).contains(&(f.0 - t0)))
+            .map(|f| (f.1, f.2))
+            .collect()
+    };
+    // Valid before the gap, "input stale" (2) in it, valid again within 2 s after.
+    assert!(
+        phase(4.0, 4.9).iter().all(|&(s, v)| s == 0.0 && v == 1.0),
+        "{:?}",
+        phase(4.0, 4.9)
+    );
+    let gap = phase(5.3, 5.9);
+    assert!(
+        !gap.is_empty() && gap.iter().all(|&(s, v)| s == 2.0 && v == 0.0),
+        "{gap:?}"
+    );
+    let after = phase(8.0, 8.9);
+    assert!(
+        !after.is_empty() && after.iter().all(|&(s, v)| s == 0.0 && v == 1.0),
+        "{after:?}"
+    );
+}
+
+#[test]
+fn after_sigkill_a_restart_starts_a_fresh_counter_and_reports_nothing_valid() {
+    let mut first = start_daemon();
+    std::thread::sleep(Duration::from_millis(500));
+    // SIGKILL: no clean-up at all, as after a crash; systemd would restart it.
+    first.child.kill().unwrap();
+    let _ = first.child.wait();
+    let mut second = None;
+    let (frames, _) = outputs_while(|| {
+        second = Some(start_daemon());
+        std::thread::sleep(Duration::from_millis(500));
+    });
+    let mut second = second.unwrap();
+    assert!(second.terminate(TIMEOUT).success());
+    assert!(!frames.is_empty(), "the restarted daemon sends");
+    assert_eq!(
+        frames[0].3, 0.0,
+        "the first frame after a restart has counter 0"
+    );
+    assert!(
+        frames.iter().all(|f| f.2 == 0.0),
+        "no estimate is valid without inputs"
+    );
+}
