@@ -415,9 +415,12 @@ fn the_daemon_survives_the_interface_going_down_and_up_and_error_frames() {
     assert!(log.matches("cannot transmit").count() <= 2, "{log}");
 }
 
-/// Output frames captured while `during` runs, as (time, STATUS, VALID, COUNTER) from
-/// cantools, and the time of the first input frame (0x101) seen on the bus.
-fn outputs_while(during: impl FnOnce()) -> (Vec<(f64, f64, f64, f64)>, Option<f64>) {
+/// An output frame as cantools decoded it: (time, STATUS, VALID, COUNTER).
+type Output = (f64, f64, f64, f64);
+
+/// Output frames captured while `during` runs, and the time of the first input frame (0x101)
+/// seen on the bus.
+fn outputs_while(during: impl FnOnce()) -> (Vec<Output>, Option<f64>) {
     require_tool("candump");
     let mut dump = Process::spawn(
         Command::new("candump")
