@@ -101,3 +101,27 @@ fn help_lists_the_subcommands() {
         assert!(text.contains(cmd), "{text}");
     }
 }
+
+#[test]
+fn a_config_whose_output_collides_with_an_input_is_refused() {
+    let example = std::fs::read_to_string("examples/frictiond.toml").unwrap();
+    let cfg = std::path::Path::new("examples").join(format!("collide-{}.toml", std::process::id()));
+    std::fs::write(&cfg, example.replace("period_ms = 100", "period_ms = 100\nid = 0x101")).unwrap();
+    let o = bin().args(["check", "--config"]).arg(&cfg).output().unwrap();
+    let _ = std::fs::remove_file(&cfg);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("collides with input message VEHICLE_DYNAMICS (0x101)"), "{err}");
+}
+
+#[test]
+fn check_prints_the_resolved_mapping() {
+    let o = bin()
+        .args(["check", "--config", "examples/toyota-rav4.toml"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("input steering_wheel_angle: STEER_ANGLE_SENSOR (0x025) signals STEER_ANGLE+STEER_FRACTION"), "{text}");
+    assert!(text.contains("output: FRICTION_ESTIMATE as 0x3A0"), "{text}");
+}

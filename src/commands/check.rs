@@ -27,6 +27,18 @@ pub fn run(config_path: &Path) -> anyhow::Result<()> {
             input.timeout_ms
         );
     }
+    for c in &config.checks {
+        println!(
+            "check {}: checksum {} ({:?}), counter {} (step up to {}), fault after {} bad, recover after {} good",
+            c.message,
+            c.checksum.as_deref().unwrap_or("none"),
+            c.algorithm,
+            c.counter.as_deref().unwrap_or("none"),
+            c.counter_max_step,
+            c.max_bad,
+            c.recover_good
+        );
+    }
     println!(
         "output: {} as 0x{:03X} every {} ms",
         config.output.message,
