@@ -106,12 +106,23 @@ fn help_lists_the_subcommands() {
 fn a_config_whose_output_collides_with_an_input_is_refused() {
     let example = std::fs::read_to_string("examples/frictiond.toml").unwrap();
     let cfg = std::path::Path::new("examples").join(format!("collide-{}.toml", std::process::id()));
-    std::fs::write(&cfg, example.replace("period_ms = 100", "period_ms = 100\nid = 0x101")).unwrap();
-    let o = bin().args(["check", "--config"]).arg(&cfg).output().unwrap();
+    std::fs::write(
+        &cfg,
+        example.replace("period_ms = 100", "period_ms = 100\nid = 0x101"),
+    )
+    .unwrap();
+    let o = bin()
+        .args(["check", "--config"])
+        .arg(&cfg)
+        .output()
+        .unwrap();
     let _ = std::fs::remove_file(&cfg);
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("collides with input message VEHICLE_DYNAMICS (0x101)"), "{err}");
+    assert!(
+        err.contains("collides with input message VEHICLE_DYNAMICS (0x101)"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -123,5 +134,8 @@ fn check_prints_the_resolved_mapping() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(text.contains("input steering_wheel_angle: STEER_ANGLE_SENSOR (0x025) signals STEER_ANGLE+STEER_FRACTION"), "{text}");
-    assert!(text.contains("output: FRICTION_ESTIMATE as 0x3A0"), "{text}");
+    assert!(
+        text.contains("output: FRICTION_ESTIMATE as 0x3A0"),
+        "{text}"
+    );
 }

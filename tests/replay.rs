@@ -6,7 +6,7 @@ mod support;
 use std::path::PathBuf;
 use std::process::Command;
 
-use support::check_frames;
+use support::{check_frames, replay_json, simulate_candump};
 
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_frictiond"))
@@ -16,27 +16,11 @@ fn temp(name: &str) -> PathBuf {
     std::env::temp_dir().join(format!("frictiond-replay-{}-{name}", std::process::id()))
 }
 
-fn replay_json(args: &[&str]) -> serde_json::Value {
-    let o = bin()
-        .arg("replay")
-        .args(args)
-        .arg("--json")
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    serde_json::from_slice(&o.stdout).unwrap()
-}
-
 #[test]
 fn a_simulated_drive_replayed_converges_and_its_frames_check_out() {
     let log = temp("ramp.log");
     let out = temp("ramp-out.log");
-    let s = bin()
-        .args(["simulate", "--scenario", "ramp", "--candump"])
-        .arg(&log)
-        .status()
-        .unwrap();
-    assert!(s.success());
+    simulate_candump("ramp", 10, &[], &log);
     let summary = replay_json(&[
         log.to_str().unwrap(),
         "--config",

@@ -3,23 +3,11 @@
 //! `replay --loop N` plays a log N times in a row on one pipeline and reports the resident
 //! memory after each loop; after the first loop it must not grow.
 
+mod support;
+
 use std::path::PathBuf;
-use std::process::Command;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_frictiond"))
-}
-
-fn replay_json(args: &[&str]) -> serde_json::Value {
-    let o = bin()
-        .arg("replay")
-        .args(args)
-        .arg("--json")
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    serde_json::from_slice(&o.stdout).unwrap()
-}
+use support::{replay_json, simulate_candump};
 
 fn assert_flat(rss: &[serde_json::Value]) {
     let kib: Vec<u64> = rss.iter().map(|v| v.as_u64().unwrap()).collect();
@@ -64,21 +52,7 @@ fn the_rav4_drive_looped_for_ten_minutes_runs_in_flat_memory() {
 fn an_hour_of_synthetic_driving_runs_in_flat_memory() {
     let log: PathBuf =
         std::env::temp_dir().join(format!("frictiond-soak-{}.log", std::process::id()));
-    let s = bin()
-        .args([
-            "simulate",
-            "--scenario",
-            "sine",
-            "--steer-deg",
-            "3",
-            "--duration",
-            "600",
-        ])
-        .arg("--candump")
-        .arg(&log)
-        .status()
-        .unwrap();
-    assert!(s.success());
+    simulate_candump("sine", 600, &["--steer-deg", "3"], &log);
     let s = replay_json(&[
         log.to_str().unwrap(),
         "--config",

@@ -210,10 +210,6 @@ fn tempfile(name: &str) -> (std::path::PathBuf, std::fs::File) {
 
 use std::process::{Command, Stdio};
 
-fn frictiond() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_frictiond"))
-}
-
 fn mean_mu_after(frames: &[serde_json::Value], from: f64) -> f64 {
     let v: Vec<f64> = frames
         .iter()
@@ -243,19 +239,7 @@ fn start_daemon() -> Process {
 #[test]
 fn a_synthetic_drive_through_the_daemon_converges_and_goes_stale_when_inputs_stop() {
     let drive = tempfile("drive.log").0;
-    let s = frictiond()
-        .args([
-            "simulate",
-            "--scenario",
-            "ramp",
-            "--duration",
-            "7",
-            "--candump",
-        ])
-        .arg(&drive)
-        .status()
-        .unwrap();
-    assert!(s.success());
+    simulate_candump("ramp", 7, &[], &drive);
 
     let mut daemon = start_daemon();
     require_tool("candump");
@@ -495,19 +479,7 @@ fn a_flood_of_mapped_and_unmapped_ids_leaves_the_output_period_intact() {
 #[test]
 fn inputs_that_stop_and_return_go_stale_then_valid_again() {
     let drive = tempfile("gap.log").0;
-    let s = frictiond()
-        .args([
-            "simulate",
-            "--scenario",
-            "ramp",
-            "--duration",
-            "9",
-            "--candump",
-        ])
-        .arg(&drive)
-        .status()
-        .unwrap();
-    assert!(s.success());
+    simulate_candump("ramp", 9, &[], &drive);
     // Cut the frames of 5.0 s ≤ t < 6.0 s: the inputs stop for a second.
     let text = std::fs::read_to_string(&drive).unwrap();
     let kept: Vec<&str> = text

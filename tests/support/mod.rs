@@ -85,6 +85,41 @@ pub fn with_id(id: u32) -> impl Fn(&CanFrame) -> bool {
     move |f| f.raw_id() == id
 }
 
+/// The frictiond binary under test.
+pub fn frictiond() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_frictiond"))
+}
+
+/// `frictiond simulate --scenario SCENARIO --duration SECONDS --candump LOG` (plus `extra`).
+pub fn simulate_candump(scenario: &str, seconds: u32, extra: &[&str], log: &Path) {
+    let s = frictiond()
+        .args([
+            "simulate",
+            "--scenario",
+            scenario,
+            "--duration",
+            &seconds.to_string(),
+        ])
+        .args(extra)
+        .arg("--candump")
+        .arg(log)
+        .status()
+        .expect("frictiond simulate");
+    assert!(s.success(), "frictiond simulate: {s}");
+}
+
+/// `frictiond replay ARGS --json`, parsed.
+pub fn replay_json(args: &[&str]) -> serde_json::Value {
+    let o = frictiond()
+        .arg("replay")
+        .args(args)
+        .arg("--json")
+        .output()
+        .expect("frictiond replay");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice(&o.stdout).expect("replay --json prints JSON")
+}
+
 /// The interpreter that has cantools. scripts/test passes the interpreter itself: under QEMU a
 /// pyenv shim takes seconds to start.
 pub fn python() -> Command {
