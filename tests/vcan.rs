@@ -403,12 +403,18 @@ fn the_daemon_survives_the_interface_going_down_and_up_and_error_frames() {
 type Output = (f64, f64, f64, f64);
 
 /// Output frames captured while `during` runs, and the time of the first input frame (0x101)
-/// seen on the bus.
-fn outputs_while(during: impl FnOnce()) -> (Vec<Output>, Option<f64>) {
+/// seen on the bus. candump's kernel filter takes only those IDs: under a flood an unfiltered
+/// candump overflows its receive buffer and drops frames, ours among them.
+fn outputs_while(inputs_too: bool, during: impl FnOnce()) -> (Vec<Output>, Option<f64>) {
     require_tool("candump");
+    let filter = if inputs_too {
+        format!("{VCAN},3A0:7FF,101:7FF")
+    } else {
+        format!("{VCAN},3A0:7FF")
+    };
     let mut dump = Process::spawn(
         Command::new("candump")
-            .args(["-L", VCAN])
+            .args(["-L", &filter])
             .stdout(Stdio::piped()),
     );
     std::thread::sleep(SPAWN_SETTLE);
@@ -437,7 +443,7 @@ fn outputs_while(during: impl FnOnce()) -> (Vec<Output>, Option<f64>) {
 fn a_flood_of_mapped_and_unmapped_ids_leaves_the_output_period_intact() {
     require_tool("cangen");
     let mut daemon = start_daemon();
-    let (frames, _) = outputs_while(|| {
+    let (frames, _) = outputs_while(false, || {
         // As fast as the bus takes them: an unmapped ID, then a mapped one with random data.
         for args in [["-I", "555"], ["-I", "101"]] {
             let mut flood = Process::spawn(
@@ -492,7 +498,7 @@ fn inputs_that_stop_and_return_go_stale_then_valid_again() {
     std::fs::write(&drive, kept.join("\n") + "\n").unwrap();
 
     let mut daemon = start_daemon();
-    let (frames, first_input) = outputs_while(|| assert!(canplayer(&[], &drive).success()));
+    let (frames, first_input) = outputs_while(true, || assert!(canplayer(&[], &drive).success()));
     assert!(daemon.terminate(TIMEOUT).success());
     // The drive's own clock: its first frame is at 0 s.
     let t0 = first_input.expect("the drive was captured");
@@ -529,7 +535,7 @@ fn after_sigkill_a_restart_starts_a_fresh_counter_and_reports_nothing_valid() {
     first.child.kill().unwrap();
     let _ = first.child.wait();
     let mut second = None;
-    let (frames, _) = outputs_while(|| {
+    let (frames, _) = outputs_while(false, || {
         second = Some(start_daemon());
         std::thread::sleep(Duration::from_millis(500));
     });
