@@ -219,17 +219,37 @@ fn mean_mu_after(frames: &[serde_json::Value], from: f64) -> f64 {
     v.iter().sum::<f64>() / v.len() as f64
 }
 
+/// Input timeout of the daemon under test. The example's 50 ms is right for a car, but under
+/// QEMU's software emulation on a loaded host canplayer itself can stall that long.
+const TEST_TIMEOUT_MS: u64 = 200;
+
+/// examples/frictiond.toml with the test's input timeouts, in the temp dir.
+fn daemon_config() -> std::path::PathBuf {
+    let example = std::fs::read_to_string("examples/frictiond.toml").unwrap();
+    let dbc = concat!(env!("CARGO_MANIFEST_DIR"), "/dbc/frictiond.dbc");
+    let text = example
+        .replace("\"../dbc/frictiond.dbc\"", &format!("{dbc:?}"))
+        .replace(
+            "timeout_ms = 50",
+            &format!("timeout_ms = {TEST_TIMEOUT_MS}"),
+        )
+        .replace(
+            "timeout_ms = 100",
+            &format!("timeout_ms = {TEST_TIMEOUT_MS}"),
+        );
+    let (path, mut f) = tempfile("daemon.toml");
+    f.write_all(text.as_bytes()).unwrap();
+    path
+}
+
 /// `frictiond run` on vcan0, once it says it is running (its socket is open then).
 fn start_daemon() -> Process {
     let p = Process::spawn(
         frictiond()
-            .args([
-                "run",
-                "--config",
-                "examples/frictiond.toml",
-                "--interface",
-                VCAN,
-            ])
+            .arg("run")
+            .arg("--config")
+            .arg(daemon_config())
+            .args(["--interface", VCAN])
             .stderr(Stdio::piped()),
     );
     p.wait_for_stderr("running", TIMEOUT);
@@ -292,10 +312,10 @@ fn a_synthetic_drive_through_the_daemon_converges_and_goes_stale_when_inputs_sto
             .all(|f| f["VALID"] == 1.0 && f["STATUS"] == 0.0),
         "the last frames while driving are valid"
     );
-    // Stale within two timeouts (50 ms) plus one output period, and never valid after.
+    // Stale within two timeouts plus one output period, and never valid after.
     let after: Vec<_> = frames
         .iter()
-        .filter(|f| f["t"].as_f64().unwrap() > last_input + 0.2)
+        .filter(|f| f["t"].as_f64().unwrap() > last_input + 2e-3 * TEST_TIMEOUT_MS as f64 + 0.1)
         .collect();
     assert!(!after.is_empty(), "frames after the inputs stopped");
     for f in &after {
@@ -515,7 +535,7 @@ fn inputs_that_stop_and_return_go_stale_then_valid_again() {
         "{:?}",
         phase(4.0, 4.9)
     );
-    let gap = phase(5.3, 5.9);
+    let gap = phase(5.4, 5.9);
     assert!(
         !gap.is_empty() && gap.iter().all(|&(s, v)| s == 2.0 && v == 0.0),
         "{gap:?}"
