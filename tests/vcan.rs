@@ -571,3 +571,101 @@ fn after_sigkill_a_restart_starts_a_fresh_counter_and_reports_nothing_valid() {
         "no estimate is valid without inputs"
     );
 }
+
+/// A root qdisc on vcan0 that drops every frame, removed again on drop (even when the test
+/// fails, so the next test has a working bus). A qdisc that drops is what a full transmit queue
+/// is on a real CAN interface: sendmsg returns ENOBUFS.
+struct FullTransmitQueue;
+
+impl FullTransmitQueue {
+    fn on() -> Self {
+        require_tool("tc");
+        tc(&["qdisc", "add", "dev", VCAN, "root", "pfifo", "limit", "0"]);
+        FullTransmitQueue
+    }
+}
+
+impl Drop for FullTransmitQueue {
+    fn drop(&mut self) {
+        let _ = Command::new("tc")
+            .args(["qdisc", "del", "dev", VCAN, "root"])
+            .status();
+    }
+}
+
+fn tc(args: &[&str]) {
+    let s = Command::new("tc").args(args).status().expect("tc");
+    assert!(s.success(), "tc {args:?}: {s}");
+}
+
+/// The number after `name: ` in the daemon's final counters line.
+fn counter(log: &str, name: &str) -> u64 {
+    let key = format!("{name}: ");
+    let at = log
+        .rfind(&key)
+        .unwrap_or_else(|| panic!("no {name} in {log}"));
+    log[at + key.len()..]
+        .split(|c: char| !c.is_ascii_digit())
+        .next()
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("{name} is not a number in {log}"))
+}
+
+#[test]
+fn a_full_transmit_queue_is_counted_logged_once_and_not_fatal() {
+    // The same ENOBUFS a CAN tool sees, so the qdisc does what this test claims.
+    {
+        let _full = FullTransmitQueue::on();
+        let out = Command::new("cansend")
+            .args([VCAN, "123#11"])
+            .output()
+            .expect("cansend");
+        let said = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && said.contains("No buffer space available"),
+            "cansend under the dropping qdisc: {} {said}",
+            out.status
+        );
+    }
+
+    let mut daemon = start_daemon();
+    assert!(
+        first_output_within(TIMEOUT).is_some(),
+        "no output before the test"
+    );
+    let full_for = Duration::from_millis(1500);
+    {
+        let _full = FullTransmitQueue::on();
+        std::thread::sleep(full_for);
+    }
+    let resumed = first_output_within(Duration::from_secs(3))
+        .expect("output frames did not come back after the queue drained");
+    assert!(
+        resumed <= Duration::from_secs(1),
+        "frames resumed after {resumed:?}"
+    );
+    assert!(
+        daemon.child.try_wait().unwrap().is_none(),
+        "the daemon exited"
+    );
+
+    let status = daemon.terminate(TIMEOUT);
+    let log = daemon.stderr_text();
+    assert!(status.success(), "{log}");
+    // 10 Hz for 1.5 s: about 15 frames dropped; fewer than 10 means it was not counted.
+    let dropped = counter(&log, "send_dropped");
+    assert!(
+        (10..=20).contains(&dropped),
+        "send_dropped {dropped}: {log}"
+    );
+    assert!(counter(&log, "sent") > 0, "{log}");
+    assert_eq!(
+        log.matches("cannot transmit").count(),
+        1,
+        "logged once per episode: {log}"
+    );
+    assert!(
+        log.contains(&format!("dropped={dropped}")) && log.contains("transmitting again"),
+        "the end of the episode is logged with its count: {log}"
+    );
+}
