@@ -225,9 +225,16 @@ const TEST_TIMEOUT_MS: u64 = 200;
 
 /// examples/frictiond.toml with the test's input timeouts, in the temp dir.
 fn daemon_config() -> std::path::PathBuf {
-    let example = std::fs::read_to_string("examples/frictiond.toml").unwrap();
     let dbc = concat!(env!("CARGO_MANIFEST_DIR"), "/dbc/frictiond.dbc");
-    let text = example
+    let (path, mut f) = tempfile("daemon.toml");
+    f.write_all(daemon_config_text(dbc).as_bytes()).unwrap();
+    path
+}
+
+/// The text of examples/frictiond.toml with the test's input timeouts and the DBC at `dbc`.
+fn daemon_config_text(dbc: &str) -> String {
+    let example = std::fs::read_to_string("examples/frictiond.toml").unwrap();
+    example
         .replace("\"../dbc/frictiond.dbc\"", &format!("{dbc:?}"))
         .replace(
             "timeout_ms = 50",
@@ -236,10 +243,7 @@ fn daemon_config() -> std::path::PathBuf {
         .replace(
             "timeout_ms = 100",
             &format!("timeout_ms = {TEST_TIMEOUT_MS}"),
-        );
-    let (path, mut f) = tempfile("daemon.toml");
-    f.write_all(text.as_bytes()).unwrap();
-    path
+        )
 }
 
 /// `frictiond run` on vcan0, once it says it is running (its socket is open then).
@@ -547,28 +551,190 @@ fn inputs_that_stop_and_return_go_stale_then_valid_again() {
     );
 }
 
-#[test]
-fn after_sigkill_a_restart_starts_a_fresh_counter_and_reports_nothing_valid() {
-    let mut first = start_daemon();
-    std::thread::sleep(Duration::from_millis(500));
-    // SIGKILL: no clean-up at all, as after a crash; systemd would restart it.
-    first.child.kill().unwrap();
-    let _ = first.child.wait();
-    let mut second = None;
-    let (frames, _) = outputs_while(false, || {
-        second = Some(start_daemon());
-        std::thread::sleep(Duration::from_millis(500));
-    });
-    let mut second = second.unwrap();
-    assert!(second.terminate(TIMEOUT).success());
-    assert!(!frames.is_empty(), "the restarted daemon sends");
-    assert_eq!(
-        frames[0].3, 0.0,
-        "the first frame after a restart has counter 0"
-    );
+// ---- The shipped unit under a real systemd manager (scripts/under-systemd in the VM). ----
+
+/// Where the bench installs the daemon for systemd: a runtime directory, which the unit's
+/// dynamic user can read wherever the repository is checked out (ProtectHome= hides /root).
+const BENCH_DIR: &str = "/run/frictiond-bench";
+const BENCH_UNIT: &str = "frictiond-bench.service";
+/// systemd's runtime unit directory: gone at reboot, so nothing is installed for good.
+const RUNTIME_UNITS: &str = "/run/systemd/system";
+
+fn systemctl(args: &[&str]) -> String {
+    let out = Command::new("systemctl")
+        .args(args)
+        .output()
+        .expect("systemctl");
     assert!(
-        frames.iter().all(|f| f.2 == 0.0),
-        "no estimate is valid without inputs"
+        out.status.success(),
+        "systemctl {args:?}: {} {}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).trim().to_string()
+}
+
+fn unit_property(name: &str) -> String {
+    systemctl(&["show", "--property", name, "--value", BENCH_UNIT])
+}
+
+/// The user and effective capabilities of a process, from /proc/PID/status.
+fn uid_and_capabilities(pid: &str) -> (String, String) {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+    let field = |name: &str| {
+        status
+            .lines()
+            .find_map(|l| l.strip_prefix(name))
+            .map(|v| v.split_whitespace().next().unwrap_or("").to_string())
+            .unwrap_or_else(|| panic!("no {name} in /proc/{pid}/status"))
+    };
+    (field("Uid:"), field("CapEff:"))
+}
+
+/// systemd/frictiond.service, installed as the runtime unit `frictiond-bench.service`: bound
+/// to the bench interface instead of can0, and with a drop-in for where the binary and config
+/// are (as an install under another prefix would have). Everything else, the sandbox
+/// included, is the shipped file. Stopped and removed on drop.
+struct BenchUnit;
+
+impl BenchUnit {
+    fn install() -> Self {
+        require_tool("systemctl");
+        let state = Command::new("systemctl")
+            .arg("is-system-running")
+            .output()
+            .expect("systemctl");
+        let state = String::from_utf8_lossy(&state.stdout).trim().to_string();
+        assert!(
+            matches!(state.as_str(), "running" | "degraded"),
+            "no systemd manager is reachable (systemctl is-system-running: {state:?}): \
+             scripts/test runs these tests under one in the VM (scripts/under-systemd); \
+             natively, systemd must be PID 1 and the tests run as root"
+        );
+        let dir = std::path::Path::new(BENCH_DIR);
+        std::fs::create_dir_all(dir).unwrap();
+        std::fs::copy(env!("CARGO_BIN_EXE_frictiond"), dir.join("frictiond")).unwrap();
+        std::fs::copy(
+            concat!(env!("CARGO_MANIFEST_DIR"), "/dbc/frictiond.dbc"),
+            dir.join("frictiond.dbc"),
+        )
+        .unwrap();
+        std::fs::write(
+            dir.join("frictiond.toml"),
+            daemon_config_text("frictiond.dbc"),
+        )
+        .unwrap();
+
+        let shipped = std::fs::read_to_string("systemd/frictiond.service").unwrap();
+        let device = "sys-subsystem-net-devices-can0.device";
+        assert_eq!(shipped.matches(device).count(), 2, "{shipped}");
+        let unit = shipped.replace(device, &format!("sys-subsystem-net-devices-{VCAN}.device"));
+        let units = std::path::Path::new(RUNTIME_UNITS);
+        std::fs::write(units.join(BENCH_UNIT), unit).unwrap();
+        let dropins = units.join(format!("{BENCH_UNIT}.d"));
+        std::fs::create_dir_all(&dropins).unwrap();
+        std::fs::write(
+            dropins.join("bench.conf"),
+            format!(
+                "[Service]\nExecStart=\n\
+                 ExecStart={BENCH_DIR}/frictiond run --config {BENCH_DIR}/frictiond.toml --interface {VCAN}\n\
+                 ReadOnlyPaths=\nReadOnlyPaths={BENCH_DIR}\n"
+            ),
+        )
+        .unwrap();
+        systemctl(&["daemon-reload"]);
+        BenchUnit
+    }
+}
+
+impl Drop for BenchUnit {
+    fn drop(&mut self) {
+        let units = std::path::Path::new(RUNTIME_UNITS);
+        let _ = Command::new("systemctl")
+            .args(["stop", BENCH_UNIT])
+            .status();
+        let _ = Command::new("systemctl")
+            .args(["reset-failed", BENCH_UNIT])
+            .stderr(Stdio::null())
+            .status();
+        let _ = std::fs::remove_file(units.join(BENCH_UNIT));
+        let _ = std::fs::remove_dir_all(units.join(format!("{BENCH_UNIT}.d")));
+        let _ = Command::new("systemctl").arg("daemon-reload").status();
+        let _ = std::fs::remove_dir_all(BENCH_DIR);
+    }
+}
+
+fn wall_clock() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_secs_f64()
+}
+
+#[test]
+fn under_systemd_a_sigkilled_daemon_is_restarted_with_a_fresh_counter_and_no_stale_valid_mu() {
+    let drive = tempfile("systemd-drive.log").0;
+    simulate_candump("ramp", 14, &[], &drive);
+    let _unit = BenchUnit::install();
+    // Type=notify: this returns once the daemon has told systemd it is ready.
+    systemctl(&["start", BENCH_UNIT]);
+    let first_pid = unit_property("MainPID");
+    let (uid, caps) = uid_and_capabilities(&first_pid);
+    assert_ne!(uid, "0", "the unit runs as a dynamic user, not root");
+    assert_eq!(caps, "0000000000000000", "no effective capabilities");
+
+    let mut killed_at = 0.0;
+    let (frames, _) = outputs_while(true, || {
+        let player = std::thread::spawn(move || canplayer(&[], &drive));
+        // Converged and valid by then (see the stale-inputs test); then a crash.
+        std::thread::sleep(Duration::from_secs(6));
+        systemctl(&["kill", "--signal=KILL", "--kill-who=main", BENCH_UNIT]);
+        // systemd has sent the signal when systemctl returns (under emulation that takes a
+        // while, and the old process goes on sending until then).
+        killed_at = wall_clock();
+        assert!(player.join().unwrap().success());
+    });
+
+    assert_eq!(
+        unit_property("NRestarts"),
+        "1",
+        "Restart=on-failure restarted it"
+    );
+    let second_pid = unit_property("MainPID");
+    assert_ne!(second_pid, first_pid);
+    assert_ne!(uid_and_capabilities(&second_pid).0, "0");
+    assert_eq!(unit_property("ActiveState"), "active");
+
+    let (before, after): (Vec<Output>, Vec<Output>) = frames.iter().partition(|f| f.0 < killed_at);
+    // There was a valid μ to go stale: the last frames before the kill were valid.
+    assert!(
+        before.len() >= 10 && before.iter().rev().take(5).all(|f| f.2 == 1.0),
+        "before the kill: {before:?}"
+    );
+    let restarted = after.first().expect("no output after the restart");
+    // RestartSec=1s: a gap of at least that, so this is a new process, not the old one.
+    let gap = restarted.0 - before.last().unwrap().0;
+    assert!(gap >= 1.0, "output gap {gap} s");
+    assert_eq!(restarted.3, 0.0, "first frame after restart: counter 0");
+    assert_eq!(
+        restarted.2, 0.0,
+        "first frame after restart is not valid: nothing stale carried over"
+    );
+    for (i, f) in after.iter().enumerate() {
+        assert_eq!(
+            f.3,
+            (i % 16) as f64,
+            "counter sequence after restart: {after:?}"
+        );
+    }
+    // Valid again from its own inputs before the drive ended.
+    let valid_again = after
+        .iter()
+        .find(|f| f.2 == 1.0)
+        .unwrap_or_else(|| panic!("never valid after the restart: {after:?}"));
+    eprintln!(
+        "restart: no output for {gap:.2} s; valid again {:.2} s after the first frame",
+        valid_again.0 - restarted.0
     );
 }
 
@@ -668,4 +834,42 @@ fn a_full_transmit_queue_is_counted_logged_once_and_not_fatal() {
         log.contains(&format!("dropped={dropped}")) && log.contains("transmitting again"),
         "the end of the episode is logged with its count: {log}"
     );
+}
+
+#[test]
+fn under_systemd_a_daemon_that_stops_ticking_is_restarted_by_the_watchdog() {
+    let _unit = BenchUnit::install();
+    systemctl(&["start", BENCH_UNIT]);
+    let first_pid = unit_property("MainPID");
+    let mut stopped_at = 0.0;
+    let (frames, _) = outputs_while(false, || {
+        std::thread::sleep(Duration::from_secs(1));
+        // A hung loop: no ticks, so no watchdog pings (WatchdogSec=2s).
+        systemctl(&["kill", "--signal=STOP", "--kill-who=main", BENCH_UNIT]);
+        stopped_at = wall_clock();
+        // systemd follows the watchdog's SIGABRT with a SIGCONT, so even a stopped process
+        // dies; Restart=on-failure starts it again after RestartSec=1s.
+        let deadline = std::time::Instant::now() + Duration::from_secs(20);
+        while unit_property("NRestarts") == "0" && std::time::Instant::now() < deadline {
+            std::thread::sleep(Duration::from_millis(200));
+        }
+        std::thread::sleep(Duration::from_secs(2));
+    });
+    assert_eq!(unit_property("NRestarts"), "1", "the watchdog restarted it");
+    assert_ne!(unit_property("MainPID"), first_pid);
+    let journal = Command::new("journalctl")
+        .args(["--unit", BENCH_UNIT, "--no-pager", "--output", "cat"])
+        .output()
+        .expect("journalctl");
+    let journal = String::from_utf8_lossy(&journal.stdout);
+    assert!(
+        journal.contains("Watchdog timeout"),
+        "systemd says why: {journal}"
+    );
+    let after: Vec<_> = frames.iter().filter(|f| f.0 > stopped_at).collect();
+    let first = after.first().expect("no output after the restart");
+    let silent = first.0 - stopped_at;
+    assert!(silent >= 2.0, "{after:?}");
+    eprintln!("watchdog: no output for {silent:.2} s after the daemon stopped ticking");
+    assert_eq!(first.3, 0.0, "a fresh counter after the restart");
 }
