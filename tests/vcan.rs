@@ -423,6 +423,26 @@ fn the_daemon_survives_the_interface_going_down_and_up_and_error_frames() {
     assert!(log.matches("cannot transmit").count() <= 2, "{log}");
 }
 
+/// User plus system CPU time of a process so far, from /proc/PID/stat.
+fn cpu_seconds(pid: u32) -> f64 {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap();
+    // After the command name in parentheses: state is field 3, utime and stime 14 and 15.
+    let fields: Vec<&str> = stat[stat.rfind(')').unwrap() + 2..].split(' ').collect();
+    let ticks: f64 = fields[11].parse::<f64>().unwrap() + fields[12].parse::<f64>().unwrap();
+    // SAFETY: sysconf has no preconditions.
+    ticks / unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64
+}
+
+/// Resident memory of a process, from /proc/PID/status.
+fn resident_kib(pid: u32) -> u64 {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))
+        .and_then(|v| v.split_whitespace().next()?.parse().ok())
+        .expect("VmRSS")
+}
+
 /// An output frame as cantools decoded it: (time, STATUS, VALID, COUNTER).
 type Output = (f64, f64, f64, f64);
 
@@ -467,6 +487,10 @@ fn outputs_while(inputs_too: bool, during: impl FnOnce()) -> (Vec<Output>, Optio
 fn a_flood_of_mapped_and_unmapped_ids_leaves_the_output_period_intact() {
     require_tool("cangen");
     let mut daemon = start_daemon();
+    let pid = daemon.child.id();
+    let rss_before = resident_kib(pid);
+    // (CPU seconds, wall seconds) of each flood.
+    let mut cpu_used = Vec::new();
     let (frames, _) = outputs_while(false, || {
         // As fast as the bus takes them: an unmapped ID, then a mapped one with random data.
         for args in [["-I", "555"], ["-I", "101"]] {
@@ -476,13 +500,50 @@ fn a_flood_of_mapped_and_unmapped_ids_leaves_the_output_period_intact() {
                     .args(["-g", "0", "-L", "8", "-D", "r"])
                     .args(args),
             );
+            let (cpu0, t0) = (cpu_seconds(pid), std::time::Instant::now());
             std::thread::sleep(Duration::from_secs(3));
+            cpu_used.push((cpu_seconds(pid) - cpu0, t0.elapsed().as_secs_f64()));
             flood.terminate(TIMEOUT);
         }
     });
+    let rss_after = resident_kib(pid);
     let status = daemon.terminate(TIMEOUT);
     let log = daemon.stderr_text();
     assert!(status.success(), "{log}");
+    let received = counter(&log, "received");
+    assert!(
+        received >= 1000,
+        "the mapped flood reached the daemon: {received}"
+    );
+    // cangen on vcan outruns any real bus, so the CPU of the mapped flood is put per frame, and
+    // then at a real bus's ceiling: 1 Mbit/s carries about 8000 8-byte frames a second.
+    let cpu_share: Vec<f64> = cpu_used.iter().map(|(cpu, wall)| cpu / wall).collect();
+    let per_frame = cpu_used[1].0 / received as f64;
+    let at_bus_ceiling = per_frame * 8000.0;
+    eprintln!(
+        "flood: daemon CPU {:.1} % of a core under unmapped IDs (kernel-filtered), {:.1} % under \
+         {received} mapped frames in 3 s ({:.1} µs a frame, {:.1} % at 8000 frames/s); \
+         RSS {rss_before} -> {rss_after} KiB",
+        100.0 * cpu_share[0],
+        100.0 * cpu_share[1],
+        1e6 * per_frame,
+        100.0 * at_bus_ceiling
+    );
+    assert!(
+        cpu_share[0] < 0.2,
+        "CPU under the unmapped flood: {cpu_share:?}"
+    );
+    assert!(
+        at_bus_ceiling < 0.5,
+        "{:.1} µs a mapped frame: {:.0} % of a core at a real bus's ceiling",
+        1e6 * per_frame,
+        100.0 * at_bus_ceiling
+    );
+    // Nothing accumulates per frame.
+    assert!(
+        rss_after <= rss_before + 1024,
+        "RSS grew from {rss_before} to {rss_after} KiB"
+    );
     let gaps: Vec<f64> = frames.windows(2).map(|w| w[1].0 - w[0].0).collect();
     assert!(
         gaps.len() >= 40,
@@ -865,6 +926,13 @@ fn under_systemd_a_daemon_that_stops_ticking_is_restarted_by_the_watchdog() {
     assert!(
         journal.contains("Watchdog timeout"),
         "systemd says why: {journal}"
+    );
+    // The daemon's own lines carry no second timestamp: the journal stamps them.
+    assert!(
+        journal.lines().any(|l| l
+            .trim_start()
+            .starts_with("INFO frictiond::daemon: running")),
+        "{journal}"
     );
     let after: Vec<_> = frames.iter().filter(|f| f.0 > stopped_at).collect();
     let first = after.first().expect("no output after the restart");
