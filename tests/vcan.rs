@@ -904,6 +904,8 @@ fn under_systemd_a_daemon_that_stops_ticking_is_restarted_by_the_watchdog() {
     let first_pid = unit_property("MainPID");
     let mut stopped_at = 0.0;
     let (frames, _) = outputs_while(false, || {
+        // A frame of the wrong length: a warning in the journal.
+        cansend(VCAN, "101#00");
         std::thread::sleep(Duration::from_secs(1));
         // A hung loop: no ticks, so no watchdog pings (WatchdogSec=2s).
         systemctl(&["kill", "--signal=STOP", "--kill-who=main", BENCH_UNIT]);
@@ -918,21 +920,27 @@ fn under_systemd_a_daemon_that_stops_ticking_is_restarted_by_the_watchdog() {
     });
     assert_eq!(unit_property("NRestarts"), "1", "the watchdog restarted it");
     assert_ne!(unit_property("MainPID"), first_pid);
-    let journal = Command::new("journalctl")
-        .args(["--unit", BENCH_UNIT, "--no-pager", "--output", "cat"])
-        .output()
-        .expect("journalctl");
-    let journal = String::from_utf8_lossy(&journal.stdout);
+    let journal = |priority: &str| {
+        let out = Command::new("journalctl")
+            .args(["--unit", BENCH_UNIT, "--no-pager", "--output", "cat"])
+            .args(["--priority", priority])
+            .output()
+            .expect("journalctl");
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    let all = journal("debug");
+    assert!(all.contains("Watchdog timeout"), "systemd says why: {all}");
+    // The daemon's lines carry no second timestamp (the journal stamps them) and their level
+    // as the journal priority: the start-up line is info, the rejected frame a warning.
+    let running = "INFO frictiond::daemon: running";
     assert!(
-        journal.contains("Watchdog timeout"),
-        "systemd says why: {journal}"
+        all.lines().any(|l| l.trim_start().starts_with(running)),
+        "{all}"
     );
-    // The daemon's own lines carry no second timestamp: the journal stamps them.
+    let warnings = journal("warning");
     assert!(
-        journal.lines().any(|l| l
-            .trim_start()
-            .starts_with("INFO frictiond::daemon: running")),
-        "{journal}"
+        warnings.contains("frame rejected") && !warnings.contains(running),
+        "journalctl --priority warning: {warnings}"
     );
     let after: Vec<_> = frames.iter().filter(|f| f.0 > stopped_at).collect();
     let first = after.first().expect("no output after the restart");

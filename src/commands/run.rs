@@ -1,6 +1,12 @@
 //! `frictiond run`: the daemon.
 
+use std::fmt;
 use std::path::Path;
+
+use tracing::{Event, Level, Subscriber};
+use tracing_subscriber::fmt::format::{Format, Writer};
+use tracing_subscriber::fmt::{FmtContext, FormatEvent, FormatFields};
+use tracing_subscriber::registry::LookupSpan;
 
 pub fn run(config_path: &Path, interface: Option<&str>) -> anyhow::Result<()> {
     // Logs go to stderr, which systemd puts in the journal; RUST_LOG overrides the level.
@@ -11,9 +17,10 @@ pub fn run(config_path: &Path, interface: Option<&str>) -> anyhow::Result<()> {
         .with_writer(std::io::stderr)
         .with_ansi(false);
     // systemd sets JOURNAL_STREAM when stderr goes to the journal, which stamps every line
-    // itself: a second timestamp would only take space in `journalctl`.
+    // itself: no second timestamp, and the level as the line's journal priority.
     if std::env::var_os("JOURNAL_STREAM").is_some() {
-        logs.without_time().init();
+        logs.event_format(JournalPriority(Format::default().without_time()))
+            .init();
     } else {
         logs.init();
     }
@@ -24,4 +31,32 @@ pub fn run(config_path: &Path, interface: Option<&str>) -> anyhow::Result<()> {
         .ok_or_else(|| anyhow::anyhow!("{}: no can.interface", config_path.display()))?;
     frictiond::daemon::run(config_path, &iface, pipeline, config.estimator.rate_hz)?;
     Ok(())
+}
+
+/// Starts each line with its syslog priority (`<4>` for a warning): the journal takes that
+/// prefix as the line's priority and strips it (`SyslogLevelPrefix=`, on by default), so
+/// `journalctl -p warning` finds frictiond's warnings.
+struct JournalPriority<F>(F);
+
+impl<S, N, F> FormatEvent<S, N> for JournalPriority<F>
+where
+    S: Subscriber + for<'a> LookupSpan<'a>,
+    N: for<'a> FormatFields<'a> + 'static,
+    F: FormatEvent<S, N>,
+{
+    fn format_event(
+        &self,
+        ctx: &FmtContext<'_, S, N>,
+        mut writer: Writer<'_>,
+        event: &Event<'_>,
+    ) -> fmt::Result {
+        let priority = match *event.metadata().level() {
+            Level::ERROR => 3,
+            Level::WARN => 4,
+            Level::INFO => 6,
+            Level::DEBUG | Level::TRACE => 7,
+        };
+        write!(writer, "<{priority}>")?;
+        self.0.format_event(ctx, writer, event)
+    }
 }
