@@ -366,13 +366,17 @@ fn bad_frames_are_counted_and_do_not_stop_the_daemon() {
     );
 }
 
-fn ip_link(args: &[&str]) {
-    let s = Command::new("ip")
-        .arg("link")
+/// Runs an administration command (`ip`, `tc`) to completion; fails the test if it fails.
+fn run_ok(program: &str, args: &[&str]) {
+    let s = Command::new(program)
         .args(args)
         .status()
-        .expect("ip");
-    assert!(s.success(), "ip link {args:?}: {s}");
+        .unwrap_or_else(|e| panic!("cannot run {program}: {e}"));
+    assert!(s.success(), "{program} {args:?}: {s}");
+}
+
+fn ip_link(args: &[&str]) {
+    run_ok("ip", &[&["link"], args].concat());
 }
 
 /// Waits for a FRICTION_ESTIMATE frame on a fresh socket; returns how long it took.
@@ -433,14 +437,20 @@ fn cpu_seconds(pid: u32) -> f64 {
     ticks / unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64
 }
 
-/// Resident memory of a process, from /proc/PID/status.
-fn resident_kib(pid: u32) -> u64 {
+/// The first word of a field of /proc/PID/status (`VmRSS`, `Uid`, `CapEff`).
+fn proc_status(pid: impl std::fmt::Display, field: &str) -> String {
     let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
     status
         .lines()
-        .find_map(|l| l.strip_prefix("VmRSS:"))
-        .and_then(|v| v.split_whitespace().next()?.parse().ok())
-        .expect("VmRSS")
+        .find_map(|l| l.strip_prefix(field)?.strip_prefix(':'))
+        .and_then(|v| v.split_whitespace().next())
+        .unwrap_or_else(|| panic!("no {field} in /proc/{pid}/status"))
+        .to_string()
+}
+
+/// Resident memory of a process.
+fn resident_kib(pid: u32) -> u64 {
+    proc_status(pid, "VmRSS").parse().expect("VmRSS in KiB")
 }
 
 /// An output frame as cantools decoded it: (time, STATUS, VALID, COUNTER).
@@ -639,19 +649,6 @@ fn unit_property(name: &str) -> String {
     systemctl(&["show", "--property", name, "--value", BENCH_UNIT])
 }
 
-/// The user and effective capabilities of a process, from /proc/PID/status.
-fn uid_and_capabilities(pid: &str) -> (String, String) {
-    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
-    let field = |name: &str| {
-        status
-            .lines()
-            .find_map(|l| l.strip_prefix(name))
-            .map(|v| v.split_whitespace().next().unwrap_or("").to_string())
-            .unwrap_or_else(|| panic!("no {name} in /proc/{pid}/status"))
-    };
-    (field("Uid:"), field("CapEff:"))
-}
-
 /// systemd/frictiond.service, installed as the runtime unit `frictiond-bench.service`: bound
 /// to the bench interface instead of can0, and with a drop-in for where the binary and config
 /// are (as an install under another prefix would have). Everything else, the sandbox
@@ -740,9 +737,16 @@ fn under_systemd_a_sigkilled_daemon_is_restarted_with_a_fresh_counter_and_no_sta
     // Type=notify: this returns once the daemon has told systemd it is ready.
     systemctl(&["start", BENCH_UNIT]);
     let first_pid = unit_property("MainPID");
-    let (uid, caps) = uid_and_capabilities(&first_pid);
-    assert_ne!(uid, "0", "the unit runs as a dynamic user, not root");
-    assert_eq!(caps, "0000000000000000", "no effective capabilities");
+    assert_ne!(
+        proc_status(&first_pid, "Uid"),
+        "0",
+        "the unit runs as a dynamic user, not root"
+    );
+    assert_eq!(
+        proc_status(&first_pid, "CapEff"),
+        "0000000000000000",
+        "no effective capabilities"
+    );
 
     let mut killed_at = 0.0;
     let (frames, _) = outputs_while(true, || {
@@ -763,7 +767,7 @@ fn under_systemd_a_sigkilled_daemon_is_restarted_with_a_fresh_counter_and_no_sta
     );
     let second_pid = unit_property("MainPID");
     assert_ne!(second_pid, first_pid);
-    assert_ne!(uid_and_capabilities(&second_pid).0, "0");
+    assert_ne!(proc_status(&second_pid, "Uid"), "0");
     assert_eq!(unit_property("ActiveState"), "active");
 
     let (before, after): (Vec<Output>, Vec<Output>) = frames.iter().partition(|f| f.0 < killed_at);
@@ -807,7 +811,10 @@ struct FullTransmitQueue;
 impl FullTransmitQueue {
     fn on() -> Self {
         require_tool("tc");
-        tc(&["qdisc", "add", "dev", VCAN, "root", "pfifo", "limit", "0"]);
+        run_ok(
+            "tc",
+            &["qdisc", "add", "dev", VCAN, "root", "pfifo", "limit", "0"],
+        );
         FullTransmitQueue
     }
 }
@@ -818,11 +825,6 @@ impl Drop for FullTransmitQueue {
             .args(["qdisc", "del", "dev", VCAN, "root"])
             .status();
     }
-}
-
-fn tc(args: &[&str]) {
-    let s = Command::new("tc").args(args).status().expect("tc");
-    assert!(s.success(), "tc {args:?}: {s}");
 }
 
 /// The number after `name: ` in the daemon's final counters line.
