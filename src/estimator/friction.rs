@@ -62,7 +62,7 @@ impl Default for FrictionTuning {
             force_noise: 250.0,
             model_error: 0.02,
             excitation_min: 0.2,
-            nonlinearity_min: 0.12,
+            nonlinearity_min: 0.08,
             slip_uncertainty: 0.15_f64.to_radians(),
             memory: 0.5,
             information_half: 5.0,
@@ -189,8 +189,11 @@ impl AxleFriction {
                 .terms
                 .solve_mu(s.slip_angle, s.force, self.mu, t.mu_min, t.mu_max);
             let sensitivity = sol.point.dfy_dmu;
+            // ρ = μ (∂F/∂μ) / F: a ratio of two quantities of the force's sign, so it is the
+            // same in a left and a right turn. A sensitivity of the other sign (far past the
+            // peak, where the curve changes sign) gives ρ < 0: no excitation.
             if s.force.abs() > 1e-9 && sol.bracketed {
-                excitation = (sol.mu * sensitivity / s.force.abs()).clamp(0.0, 1.0);
+                excitation = (sol.mu * sensitivity / s.force).clamp(0.0, 1.0);
             }
             self.observability.advance(t, dt, excitation);
             if excitation >= t.excitation_min {
