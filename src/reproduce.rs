@@ -9,12 +9,18 @@
 //!   the next step;
 //! - **straight**: the share of valid samples, and the largest error among them;
 //! - **compute time** per step: median over the ramp at 2.5°, as the paper reports it.
+//!
+//! Every test runs in both directions ([`Turn`]): the right turn is the left one's mirror
+//! image with the same sensors, so their biases meet it with the other sign. The straight
+//! run, which has no turn, is mirrored by negating its lateral sensor biases instead. Only
+//! the tire's own asymmetry (`p_Ey3`), the biases and the noise keep the two from agreeing
+//! exactly.
 
 use std::fmt;
 use std::time::Instant;
 
 use crate::estimator::{self, Estimate, EstimatorParams, Method};
-use crate::sim::scenario::Overrides;
+use crate::sim::scenario::{Overrides, Turn};
 use crate::sim::vehicle::TruthParams;
 use crate::sim::{Scenario, ScenarioKind, SensorModel, simulate};
 use crate::trace::SensorSample;
@@ -172,32 +178,126 @@ pub fn run_on(method: Method, samples: Vec<SensorSample>, params: EstimatorParam
     }
 }
 
-/// The paper's results, for the table.
-const PAPER_RAMP: [(f64, f64, f64); 3] = [
-    (2.0, 0.431, 0.430),
-    (2.5, 0.423, 0.419),
-    (3.0, 0.412, 0.408),
+/// One value for each method, by name.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ByMethod<T> {
+    pub smhe_itm: T,
+    pub mhe: T,
+}
+
+impl<T> ByMethod<T> {
+    pub fn from_fn(mut f: impl FnMut(Method) -> T) -> Self {
+        ByMethod {
+            smhe_itm: f(Method::Hierarchical),
+            mhe: f(Method::Mhe),
+        }
+    }
+
+    pub fn get(&self, method: Method) -> &T {
+        match method {
+            Method::Hierarchical => &self.smhe_itm,
+            Method::Mhe => &self.mhe,
+        }
+    }
+}
+
+/// One value for each turn direction.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ByTurn<T> {
+    pub left: T,
+    pub right: T,
+}
+
+impl<T> ByTurn<T> {
+    pub fn from_fn(mut f: impl FnMut(Turn) -> T) -> Self {
+        ByTurn {
+            left: f(Turn::Left),
+            right: f(Turn::Right),
+        }
+    }
+
+    pub fn get(&self, turn: Turn) -> &T {
+        match turn {
+            Turn::Left => &self.left,
+            Turn::Right => &self.right,
+        }
+    }
+}
+
+/// The paper's settled μ on one ramp (Table 6).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PaperRamp {
+    pub steer_deg: f64,
+    pub results: ByMethod<f64>,
+}
+
+pub const PAPER_RAMPS: [PaperRamp; 3] = [
+    PaperRamp {
+        steer_deg: 2.0,
+        results: ByMethod {
+            smhe_itm: 0.430,
+            mhe: 0.431,
+        },
+    },
+    PaperRamp {
+        steer_deg: 2.5,
+        results: ByMethod {
+            smhe_itm: 0.419,
+            mhe: 0.423,
+        },
+    },
+    PaperRamp {
+        steer_deg: 3.0,
+        results: ByMethod {
+            smhe_itm: 0.408,
+            mhe: 0.412,
+        },
+    },
 ];
 
+/// What one run of a ramp gives.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RampRun {
+    /// Mean estimate over the last 2 s.
+    pub settled: f64,
+    pub valid_share: f64,
+}
+
 pub struct RampResult {
-    pub steer_deg: f64,
-    pub settled: [f64; 2],
-    pub paper: [f64; 2],
+    pub paper: PaperRamp,
+    pub runs: ByTurn<ByMethod<RampRun>>,
+}
+
+/// One straight run: the share of valid samples and the worst error among them.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StraightRun {
+    pub valid_share: f64,
+    pub worst_valid_error: f64,
+}
+
+pub struct StraightResult {
+    pub mu: f64,
+    pub runs: ByTurn<ByMethod<StraightRun>>,
 }
 
 pub struct Report {
     pub noise: bool,
     pub ramps: Vec<RampResult>,
-    /// Per method.
-    pub mu_steps: Vec<StepsResult>,
-    /// Per μ, per method: (valid share, worst valid error).
-    pub straight: Vec<(f64, [(f64, f64); 2])>,
-    /// Median ns per step on the 2.5° ramp, per method.
-    pub median_ns: [u64; 2],
+    pub mu_steps: ByTurn<ByMethod<StepsResult>>,
+    pub straight: Vec<StraightResult>,
+    /// Median ns per step on the left 2.5° ramp.
+    pub median_ns: ByMethod<u64>,
 }
 
-const METHODS: [Method; 2] = [Method::Hierarchical, Method::Mhe];
 pub const TRUE_MU_RAMP: f64 = 0.4;
+
+/// `scenario` turning the way `turn` says, with the sensors it meets (see the module doc).
+pub fn drive(scenario: &Scenario, sensors: &SensorModel, turn: Turn) -> (Scenario, SensorModel) {
+    match (scenario.kind, turn) {
+        (ScenarioKind::Straight, Turn::Right) => (scenario.clone(), sensors.mirrored()),
+        _ => (scenario.turning(turn), sensors.clone()),
+    }
+}
 
 pub fn run_all(seed: u64, noise: bool) -> Report {
     let sensors = SensorModel {
@@ -205,42 +305,53 @@ pub fn run_all(seed: u64, noise: bool) -> Report {
         seed,
         ..Default::default()
     };
-    let mut ramps = Vec::new();
-    let mut median_ns = [0; 2];
-    for &(deg, mhe, itm) in &PAPER_RAMP {
-        let sc = Scenario::new(
-            ScenarioKind::Ramp,
-            &Overrides {
-                steer_deg: Some(deg),
-                ..Default::default()
-            },
-        );
-        let mut settled = [0.0; 2];
-        for (i, m) in METHODS.iter().enumerate() {
-            let r = run(*m, &sc, &sensors);
-            settled[i] = r.mean_mu_after(sc.duration - 2.0);
-            if deg == 2.5 {
-                median_ns[i] = r.median_ns();
-            }
-        }
-        ramps.push(RampResult {
-            steer_deg: deg,
-            settled,
-            paper: [itm, mhe],
-        });
-    }
-    let sc = Scenario::new(ScenarioKind::MuSteps, &Overrides::default());
-    let mu_steps = METHODS
+    let run_turn = |method: Method, sc: &Scenario, turn: Turn| {
+        let (sc, sensors) = drive(sc, &sensors, turn);
+        run(method, &sc, &sensors)
+    };
+    let mut median_ns = ByMethod::default();
+    let ramps = PAPER_RAMPS
         .iter()
-        .map(|m| {
-            let r = run(*m, &sc, &sensors);
+        .map(|paper| {
+            let sc = Scenario::new(
+                ScenarioKind::Ramp,
+                &Overrides {
+                    steer_deg: Some(paper.steer_deg),
+                    ..Default::default()
+                },
+            );
+            let runs = ByTurn::from_fn(|turn| {
+                ByMethod::from_fn(|method| {
+                    let r = run_turn(method, &sc, turn);
+                    if paper.steer_deg == 2.5 && turn == Turn::Left {
+                        match method {
+                            Method::Hierarchical => median_ns.smhe_itm = r.median_ns(),
+                            Method::Mhe => median_ns.mhe = r.median_ns(),
+                        }
+                    }
+                    RampRun {
+                        settled: r.mean_mu_after(sc.duration - 2.0),
+                        valid_share: r.valid_share(),
+                    }
+                })
+            });
+            RampResult {
+                paper: *paper,
+                runs,
+            }
+        })
+        .collect();
+    let sc = Scenario::new(ScenarioKind::MuSteps, &Overrides::default());
+    let mu_steps = ByTurn::from_fn(|turn| {
+        ByMethod::from_fn(|method| {
+            let r = run_turn(method, &sc, turn);
             StepsResult {
                 mae: r.valid_errors().map(|e| e.0).unwrap_or(f64::NAN),
                 valid_share: r.valid_share(),
                 recoveries: r.recoveries(0.05),
             }
         })
-        .collect();
+    });
     let straight = [0.4, 1.0]
         .iter()
         .map(|&mu| {
@@ -251,14 +362,16 @@ pub fn run_all(seed: u64, noise: bool) -> Report {
                     ..Default::default()
                 },
             );
-            let per = METHODS.map(|m| {
-                let r = run(m, &sc, &sensors);
-                (
-                    r.valid_share(),
-                    r.valid_errors().map(|e| e.1).unwrap_or(0.0),
-                )
+            let runs = ByTurn::from_fn(|turn| {
+                ByMethod::from_fn(|method| {
+                    let r = run_turn(method, &sc, turn);
+                    StraightRun {
+                        valid_share: r.valid_share(),
+                        worst_valid_error: r.valid_errors().map(|e| e.1).unwrap_or(0.0),
+                    }
+                })
             });
-            (mu, per)
+            StraightResult { mu, runs }
         })
         .collect();
     Report {
@@ -282,82 +395,100 @@ impl fmt::Display for Report {
             if self.noise { "on" } else { "off" }
         )?;
         writeln!(f)?;
-        writeln!(f, "Ramp steer, 60 km/h, true mu 0.4: settled mu (accuracy)")?;
         writeln!(
             f,
-            "| steer | S-MHE+ITM (ours) | paper S-MHE+ITM | MHE (ours) | paper MHE |"
+            "Ramp steer, 60 km/h, true mu 0.4: settled mu (accuracy), share of valid samples"
         )?;
-        writeln!(f, "| --- | --- | --- | --- | --- |")?;
+        writeln!(
+            f,
+            "| steer | turn | S-MHE+ITM (ours) | valid | paper S-MHE+ITM | MHE (ours) | valid | paper MHE |"
+        )?;
+        writeln!(f, "| --- | --- | --- | --- | --- | --- | --- | --- |")?;
         for r in &self.ramps {
-            writeln!(
-                f,
-                "| {:.1} deg | {:.4} ({:.2} %) | {:.3} ({:.2} %) | {:.4} ({:.2} %) | {:.3} ({:.2} %) |",
-                r.steer_deg,
-                r.settled[0],
-                accuracy(r.settled[0], TRUE_MU_RAMP),
-                r.paper[0],
-                accuracy(r.paper[0], TRUE_MU_RAMP),
-                r.settled[1],
-                accuracy(r.settled[1], TRUE_MU_RAMP),
-                r.paper[1],
-                accuracy(r.paper[1], TRUE_MU_RAMP),
-            )?;
+            for turn in Turn::BOTH {
+                let runs = r.runs.get(turn);
+                let cell = |mu: f64| format!("{mu:.4} ({:.2} %)", accuracy(mu, TRUE_MU_RAMP));
+                let paper = |mu: f64| format!("{mu:.3} ({:.2} %)", accuracy(mu, TRUE_MU_RAMP));
+                writeln!(
+                    f,
+                    "| {:.1} deg | {turn} | {} | {:.1} % | {} | {} | {:.1} % | {} |",
+                    r.paper.steer_deg,
+                    cell(runs.smhe_itm.settled),
+                    100.0 * runs.smhe_itm.valid_share,
+                    paper(r.paper.results.smhe_itm),
+                    cell(runs.mhe.settled),
+                    100.0 * runs.mhe.valid_share,
+                    paper(r.paper.results.mhe),
+                )?;
+            }
         }
         writeln!(f)?;
         writeln!(f, "mu-steps, 80 km/h, road 0.8 -> 0.5 -> 0.3 -> 0.6")?;
         writeln!(
             f,
-            "| method | mean abs error (valid) | valid share | recovery to 5 % after each step |"
+            "| method | turn | mean abs error (valid) | valid share | recovery to 5 % after each step |"
         )?;
-        writeln!(f, "| --- | --- | --- | --- |")?;
-        let paper = ["paper -0.0033 (mean error)", "paper 0.0062 (mean error)"];
-        for (i, steps) in self.mu_steps.iter().enumerate() {
-            let rec: Vec<String> = steps
-                .recoveries
-                .iter()
-                .map(|r| {
-                    let head = format!("{:.2}->{:.2} at {:.2} s", r.from, r.to, r.t);
-                    match r.after {
-                        Some(after) => format!("{head}: {after:.2} s"),
-                        None => format!("{head}: never"),
-                    }
-                })
-                .collect();
-            writeln!(
-                f,
-                "| {} | {:.4} ({}) | {:.1} % | {} |",
-                ["S-MHE+ITM", "MHE"][i],
-                steps.mae,
-                paper[i],
-                100.0 * steps.valid_share,
-                rec.join("; ")
-            )?;
+        writeln!(f, "| --- | --- | --- | --- | --- |")?;
+        for method in [Method::Hierarchical, Method::Mhe] {
+            let (name, paper) = match method {
+                Method::Hierarchical => ("S-MHE+ITM", "paper -0.0033 (mean error)"),
+                Method::Mhe => ("MHE", "paper 0.0062 (mean error)"),
+            };
+            for turn in Turn::BOTH {
+                let steps = self.mu_steps.get(turn).get(method);
+                let rec: Vec<String> = steps
+                    .recoveries
+                    .iter()
+                    .map(|r| {
+                        let head = format!("{:.2}->{:.2} at {:.2} s", r.from, r.to, r.t);
+                        match r.after {
+                            Some(after) => format!("{head}: {after:.2} s"),
+                            None => format!("{head}: never"),
+                        }
+                    })
+                    .collect();
+                writeln!(
+                    f,
+                    "| {name} | {turn} | {:.4} ({paper}) | {:.1} % | {} |",
+                    steps.mae,
+                    100.0 * steps.valid_share,
+                    rec.join("; ")
+                )?;
+            }
         }
         writeln!(f)?;
         writeln!(
             f,
-            "straight, 60 km/h: share of valid samples (worst valid error)"
+            "straight, 60 km/h: share of valid samples (worst valid error); \"right\": lateral sensor biases negated"
         )?;
-        writeln!(f, "| true mu | S-MHE+ITM | MHE |")?;
-        writeln!(f, "| --- | --- | --- |")?;
-        for (mu, per) in &self.straight {
-            writeln!(
-                f,
-                "| {mu:.1} | {:.2} % ({:.3}) | {:.2} % ({:.3}) |",
-                100.0 * per[0].0,
-                per[0].1,
-                100.0 * per[1].0,
-                per[1].1
-            )?;
+        writeln!(f, "| true mu | biases | S-MHE+ITM | MHE |")?;
+        writeln!(f, "| --- | --- | --- | --- |")?;
+        for s in &self.straight {
+            for turn in Turn::BOTH {
+                let runs = s.runs.get(turn);
+                writeln!(
+                    f,
+                    "| {:.1} | {} | {:.2} % ({:.3}) | {:.2} % ({:.3}) |",
+                    s.mu,
+                    match turn {
+                        Turn::Left => "as is",
+                        Turn::Right => "negated",
+                    },
+                    100.0 * runs.smhe_itm.valid_share,
+                    runs.smhe_itm.worst_valid_error,
+                    100.0 * runs.mhe.valid_share,
+                    runs.mhe.worst_valid_error
+                )?;
+            }
         }
         writeln!(f)?;
         writeln!(
             f,
             "compute time per step, ramp 2.5 deg (median, this machine, unoptimised timing loop): \
              S-MHE+ITM {} ns, MHE {} ns, ratio {:.0}x (paper: 12.6 ms vs 18.3 ms, 1.45x)",
-            self.median_ns[0],
-            self.median_ns[1],
-            self.median_ns[1] as f64 / self.median_ns[0].max(1) as f64
+            self.median_ns.smhe_itm,
+            self.median_ns.mhe,
+            self.median_ns.mhe as f64 / self.median_ns.smhe_itm.max(1) as f64
         )?;
         writeln!(
             f,

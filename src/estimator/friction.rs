@@ -40,6 +40,12 @@ pub struct FrictionTuning {
     /// against its weight. Without it, tiny forces at slip angles that are mostly error pass
     /// for saturation (seen on the real RAV4 drive: μ 0.1 "valid" on a dry road).
     pub slip_uncertainty: f64,
+    /// Share of its grip `μ F_z` that a tire carries at the μ a sample gives, below which the
+    /// sample is not used. The inverse has a root far past the peak for any small force (the
+    /// curve falls towards zero there), but a real tire past its peak still carries most of
+    /// its grip: a force of 1 % of the load "explained" by a μ of 0.2 is a slip-angle error
+    /// (seen on the real RAV4 drive in right-hand bends, as μ 0.1–0.25 on a dry road).
+    pub grip_share_min: f64,
     /// Memory of the mean, s.
     pub memory: f64,
     /// Information (in units of a fully informative sample's) at which confidence reaches half.
@@ -62,8 +68,9 @@ impl Default for FrictionTuning {
             force_noise: 250.0,
             model_error: 0.02,
             excitation_min: 0.2,
-            nonlinearity_min: 0.08,
+            nonlinearity_min: 0.05,
             slip_uncertainty: 0.15_f64.to_radians(),
+            grip_share_min: 0.5,
             memory: 0.5,
             information_half: 5.0,
             excitation_smoothing: 0.2,
@@ -192,7 +199,8 @@ impl AxleFriction {
             // ρ = μ (∂F/∂μ) / F: a ratio of two quantities of the force's sign, so it is the
             // same in a left and a right turn. A sensitivity of the other sign (far past the
             // peak, where the curve changes sign) gives ρ < 0: no excitation.
-            if s.force.abs() > 1e-9 && sol.bracketed {
+            let carries_its_grip = s.force.abs() >= t.grip_share_min * sol.mu * s.load;
+            if s.force.abs() > 1e-9 && sol.bracketed && carries_its_grip {
                 excitation = (sol.mu * sensitivity / s.force).clamp(0.0, 1.0);
             }
             self.observability.advance(t, dt, excitation);
@@ -282,10 +290,37 @@ mod tests {
     }
 
     #[test]
-    fn saturated_axle_converges_and_is_confident() {
-        let (f, c) = run(-3.0, 0.4, 200);
-        assert!((f.mu() - 0.4).abs() < 1e-6, "{}", f.mu());
-        assert!(c > 0.8, "{c}");
+    fn saturated_axle_converges_and_is_confident_in_either_direction() {
+        // −3° is a left turn's front slip (positive force), +3° a right turn's.
+        for alpha_deg in [-3.0, 3.0] {
+            let (f, c) = run(alpha_deg, 0.4, 200);
+            assert!((f.mu() - 0.4).abs() < 1e-6, "{alpha_deg}: {}", f.mu());
+            assert!(c > 0.8, "{alpha_deg}: {c}");
+        }
+    }
+
+    #[test]
+    fn a_small_force_far_past_the_peak_is_not_taken_for_low_friction() {
+        // The falling side of the curve reproduces any small force at some low μ; a tire
+        // carrying 1 % of its load at 5° of slip is a slip-angle error, not ice.
+        let tire = TireParams::default();
+        let t = FrictionTuning::default();
+        let mut f = AxleFriction::new(&t);
+        let load = 6000.0;
+        for alpha_deg in [-5.0, 5.0] {
+            let sample = AxleSample {
+                slip_angle: alpha_deg * DEG,
+                slip_sigma: 0.0,
+                force: -alpha_deg.signum() * 0.01 * load,
+                load,
+                terms: AxleTerms::new(&tire, load, 0.0),
+            };
+            for _ in 0..200 {
+                f.step(&t, &sample, 0.01);
+            }
+            assert_eq!(f.mu(), t.mu_initial, "{alpha_deg}");
+            assert!(f.confidence(&t, load) < 0.01, "{alpha_deg}");
+        }
     }
 
     #[test]

@@ -55,6 +55,40 @@ impl Steering {
     }
 }
 
+impl Steering {
+    /// The same profile steering the other way: the mirror image of the drive.
+    pub fn mirrored(&self) -> Steering {
+        match *self {
+            Steering::Ramp {
+                start,
+                duration,
+                max,
+            } => Steering::Ramp {
+                start,
+                duration,
+                max: -max,
+            },
+            Steering::Step { start, rise, max } => Steering::Step {
+                start,
+                rise,
+                max: -max,
+            },
+            Steering::Sine {
+                start,
+                amplitude,
+                frequency,
+            } => Steering::Sine {
+                start,
+                amplitude: -amplitude,
+                frequency,
+            },
+            Steering::Scripted(ref points) => {
+                Steering::Scripted(points.iter().map(|&(t, a)| (t, -a)).collect())
+            }
+        }
+    }
+}
+
 fn interpolate(points: &[(f64, f64)], t: f64) -> f64 {
     match points {
         [] => 0.0,
@@ -192,6 +226,41 @@ impl Scenario {
     }
 }
 
+/// Which way a drive turns, for running every scenario and its mirror image.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Turn {
+    /// As the scenario is defined: positive steer, a left turn in ISO 8855.
+    Left,
+    /// The mirror image: steer, yaw rate and lateral acceleration negated.
+    Right,
+}
+
+impl Turn {
+    pub const BOTH: [Turn; 2] = [Turn::Left, Turn::Right];
+}
+
+impl fmt::Display for Turn {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Turn::Left => "left",
+            Turn::Right => "right",
+        })
+    }
+}
+
+impl Scenario {
+    /// The scenario turning the way `turn` says (a right turn is the mirror of the left one).
+    pub fn turning(&self, turn: Turn) -> Scenario {
+        match turn {
+            Turn::Left => self.clone(),
+            Turn::Right => Scenario {
+                steering: self.steering.mirrored(),
+                ..self.clone()
+            },
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -211,6 +280,19 @@ mod tests {
         assert!((s.angle(2.0) - 0.0).abs() < 1e-12);
         assert_eq!(s.angle(5.0), -0.1);
         assert_eq!(s.angle(-1.0), 0.0);
+        for profile in [
+            r,
+            s,
+            Steering::Sine {
+                start: 1.0,
+                amplitude: 0.03,
+                frequency: 0.5,
+            },
+        ] {
+            for t in [0.0, 1.3, 2.0, 4.7] {
+                assert_eq!(profile.mirrored().angle(t), -profile.angle(t));
+            }
+        }
     }
 
     #[test]

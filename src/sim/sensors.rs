@@ -67,6 +67,19 @@ impl SensorModel {
         }
     }
 
+    /// The same sensors with the lateral biases (steering wheel, yaw rate, a_y) negated: the
+    /// sensor set of the mirror-image car. With [`Scenario::turning`](super::scenario::Scenario::turning)
+    /// it makes the whole drive a mirror image, so only the tire's own asymmetry remains.
+    pub fn mirrored(&self) -> Self {
+        let flip = |c: Channel| Channel { bias: -c.bias, ..c };
+        SensorModel {
+            steering_wheel: flip(self.steering_wheel),
+            yaw_rate: flip(self.yaw_rate),
+            ay: flip(self.ay),
+            ..self.clone()
+        }
+    }
+
     pub fn reader(&self) -> SensorReader {
         SensorReader {
             model: self.clone(),

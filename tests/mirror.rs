@@ -1,0 +1,172 @@
+//! Mirror symmetry: a right turn is a left turn seen in a mirror, so the estimator must treat
+//! both alike. Three levels:
+//! - exact: random sample streams and their mirror images, with a tire that is itself
+//!   symmetric (`p_Ey3 = 0`), give mirrored forces and lateral velocity and the same μ;
+//! - on the truth simulator, with the paper's asymmetric tire and unmirrored sensor biases:
+//!   the paper's tests agree left and right (asserted in `tests/paper.rs`);
+//! - the real-car path: a right-hand drive as CAN traffic through `replay`.
+
+mod support;
+
+use frictiond::estimator::{self, EstimatorParams, Measurement, Method, TireParams};
+use frictiond::sim::vehicle::TruthParams;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use support::{check_frames, replay_json, simulate_candump};
+
+/// A plausible but random drive: speed, steer, yaw rate and accelerations as random walks,
+/// so that the estimator sees straight stretches, turns both ways and everything between.
+fn random_drive(seed: u64, steps: usize) -> Vec<Measurement> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut m = Measurement {
+        t: 0.0,
+        speed: rng.random_range(12.0..30.0),
+        ..Default::default()
+    };
+    let mut out = Vec::with_capacity(steps);
+    for _ in 0..steps {
+        m.t += 0.01;
+        m.speed = (m.speed + rng.random_range(-0.05..0.05)).clamp(6.0, 40.0);
+        m.steer = (m.steer + rng.random_range(-0.002..0.002)).clamp(-0.08, 0.08);
+        // Yaw rate and a_y loosely follow the steer, with their own wander: the estimator
+        // must not care whether they are consistent, only that the mirror is.
+        let kinematic = m.speed * m.steer / 2.6;
+        m.yaw_rate = kinematic * rng.random_range(0.6..1.1) + rng.random_range(-0.01..0.01);
+        m.ay = m.yaw_rate * m.speed * rng.random_range(0.9..1.05) + rng.random_range(-0.1..0.1);
+        m.ax = (m.ax + rng.random_range(-0.1..0.1)).clamp(-3.0, 2.0);
+        out.push(m);
+    }
+    out
+}
+
+fn mirrored(m: &Measurement) -> Measurement {
+    Measurement {
+        steer: -m.steer,
+        yaw_rate: -m.yaw_rate,
+        ay: -m.ay,
+        ..*m
+    }
+}
+
+fn symmetric_params() -> EstimatorParams {
+    let truth = TruthParams::default();
+    let tire = TireParams {
+        p_ey3: 0.0,
+        ..truth.tires[0].clone()
+    };
+    EstimatorParams::new(truth.vehicle, tire)
+}
+
+#[test]
+fn mirrored_sample_streams_give_mirrored_forces_and_the_same_friction() {
+    // The paper's method: the S-MHE and the inverse tire model are closed forms and
+    // safeguarded Newton iterations, so the mirror holds to rounding. (The MHE baseline solves
+    // its QPs with an interior-point method; on these random, physically inconsistent streams
+    // it jumps apart by 1e-3 in μ at isolated steps. Its mirror is asserted on the truth
+    // simulator's drives in tests/paper.rs.)
+    let mut valid = 0;
+    for seed in 1..=8 {
+        let drive = random_drive(seed, 1500);
+        let mut left = estimator::build(Method::Hierarchical, symmetric_params());
+        let mut right = estimator::build(Method::Hierarchical, symmetric_params());
+        for m in &drive {
+            let (l, r) = (left.step(m), right.step(&mirrored(m)));
+            let close = |a: f64, b: f64| (a - b).abs() <= 1e-6 * a.abs().max(1.0);
+            let what = format!("seed {seed} t {:.2}: {l:?} vs {r:?}", m.t);
+            assert!(close(l.fy_front, -r.fy_front), "{what}");
+            assert!(close(l.fy_rear, -r.fy_rear), "{what}");
+            assert!(close(l.vy, -r.vy), "{what}");
+            assert!(close(l.mu, r.mu), "{what}");
+            assert!(close(l.mu_front, r.mu_front), "{what}");
+            assert!(close(l.mu_rear, r.mu_rear), "{what}");
+            assert!(close(l.confidence, r.confidence), "{what}");
+            assert_eq!(l.valid, r.valid, "{what}");
+            valid += l.valid as usize;
+        }
+    }
+    // The drives must reach the estimates that count, or the equalities say little.
+    assert!(valid > 100, "{valid} valid steps");
+}
+
+#[test]
+fn the_asymmetric_tire_is_the_only_asymmetry_in_a_simulated_turn() {
+    // The paper's tire with p_Ey3 = 0, ideal sensors: the truth simulator's right turn is the
+    // exact mirror of its left, and so must the estimate be (to rounding).
+    use frictiond::reproduce::run;
+    use frictiond::sim::scenario::{Overrides, Turn};
+    use frictiond::sim::{Scenario, ScenarioKind, SensorModel, simulate};
+    let mut truth = TruthParams::default();
+    for t in truth.tires.iter_mut() {
+        t.p_ey3 = 0.0;
+    }
+    let sc = Scenario::new(
+        ScenarioKind::Sine,
+        &Overrides {
+            mu: Some(0.3),
+            steer_deg: Some(3.0),
+            ..Default::default()
+        },
+    );
+    let runs = Turn::BOTH.map(|turn| {
+        let samples = simulate(&sc.turning(turn), &truth, &SensorModel::ideal());
+        frictiond::reproduce::run_on(
+            Method::Hierarchical,
+            samples,
+            EstimatorParams::new(truth.vehicle.clone(), truth.tires[0].clone()),
+        )
+    });
+    let [left, right] = &runs;
+    assert!(left.valid_share() > 0.1, "{}", left.valid_share());
+    for (l, r) in left.estimates.iter().zip(&right.estimates) {
+        assert!((l.mu - r.mu).abs() < 1e-6, "{l:?} vs {r:?}");
+        assert_eq!(l.valid, r.valid, "{l:?} vs {r:?}");
+    }
+    // With the paper's own tire the right turn is not exact, but it is valid and accurate.
+    let sc = sc.turning(Turn::Right);
+    let r = run(Method::Hierarchical, &sc, &SensorModel::default());
+    let (mean, _) = r
+        .valid_errors()
+        .expect("the right-hand sine is valid somewhere");
+    assert!(mean < 0.03, "{mean}");
+    assert!(r.valid_share() > 0.05, "{}", r.valid_share());
+}
+
+#[test]
+fn a_right_hand_drive_replayed_as_can_traffic_converges_like_the_left_one() {
+    let dir = std::env::temp_dir().join(format!("frictiond-mirror-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let settled = ["3", "-3"].map(|steer| {
+        let log = dir.join(format!("ramp{steer}.log"));
+        let out = dir.join(format!("ramp{steer}-out.log"));
+        simulate_candump("ramp", 10, &[&format!("--steer-deg={steer}")], &log);
+        let summary = replay_json(&[
+            log.to_str().unwrap(),
+            "--config",
+            "examples/frictiond.toml",
+            "--candump-out",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(summary["counts"]["rejected"], 0, "{summary}");
+        let checked = check_frames(&out);
+        assert_eq!(checked["crc_bad"], 0);
+        let frames = checked["frames"].as_array().unwrap().clone();
+        let t_end = frames.last().unwrap()["t"].as_f64().unwrap();
+        let last: Vec<_> = frames
+            .iter()
+            .filter(|f| f["t"].as_f64().unwrap() >= t_end - 2.0)
+            .collect();
+        for f in &last {
+            assert_eq!(f["VALID"], 1.0, "steer {steer}: {f}");
+            assert!((f["MU"].as_f64().unwrap() - 0.4).abs() <= 0.01, "{f}");
+        }
+        last.iter().map(|f| f["MU"].as_f64().unwrap()).sum::<f64>() / last.len() as f64
+    });
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(
+        (settled[0] - settled[1]).abs() <= 0.005,
+        "left {} right {}",
+        settled[0],
+        settled[1]
+    );
+}
