@@ -28,8 +28,7 @@ static DRIVE: LazyLock<Vec<Measurement>> = LazyLock::new(|| {
 });
 
 fn params() -> EstimatorParams {
-    let truth = TruthParams::default();
-    EstimatorParams::new(truth.vehicle, truth.tires[0].clone())
+    TruthParams::default().estimator_params()
 }
 
 fn drive(bencher: divan::Bencher, method: Method) {

@@ -20,8 +20,8 @@ use std::fmt;
 use std::time::Instant;
 
 use crate::estimator::{self, Estimate, EstimatorParams, Method};
+use crate::sim::cars::Car;
 use crate::sim::scenario::{Overrides, Turn};
-use crate::sim::vehicle::TruthParams;
 use crate::sim::{Scenario, ScenarioKind, SensorModel, simulate};
 use crate::trace::SensorSample;
 
@@ -148,15 +148,17 @@ pub struct StepsResult {
     pub recoveries: Vec<Recovery>,
 }
 
-/// Simulates `scenario` and runs `method` over it.
+/// Simulates `scenario` on the paper's car and runs `method` over it.
 pub fn run(method: Method, scenario: &Scenario, sensors: &SensorModel) -> Run {
-    let truth = TruthParams::default();
+    run_car(Car::Paper, method, scenario, sensors)
+}
+
+/// Simulates `scenario` on `car` and runs `method` over it, with the car's own vehicle and
+/// tire parameters (as its config would give them).
+pub fn run_car(car: Car, method: Method, scenario: &Scenario, sensors: &SensorModel) -> Run {
+    let truth = car.truth();
     let samples = simulate(scenario, &truth, sensors);
-    run_on(
-        method,
-        samples,
-        EstimatorParams::new(truth.vehicle, truth.tires[0].clone()),
-    )
+    run_on(method, samples, truth.estimator_params())
 }
 
 /// Runs `method` over given samples.
@@ -255,6 +257,41 @@ pub const PAPER_RAMPS: [PaperRamp; 3] = [
     },
 ];
 
+/// One ramp test: a steer held on a uniform road.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RampCase {
+    pub steer_deg: f64,
+    pub mu: f64,
+    pub speed_kph: f64,
+    /// The paper's figures, for its own ramps on its own car.
+    pub paper: Option<ByMethod<f64>>,
+}
+
+/// The ramps every car runs: the paper's three at μ 0.4, the higher friction levels at the
+/// steer that reaches them, and the μ 0.4 ramp at highway speeds, where the driven axle
+/// carries the most drag.
+pub fn ramp_cases() -> Vec<RampCase> {
+    let paper = PAPER_RAMPS.iter().map(|p| RampCase {
+        steer_deg: p.steer_deg,
+        mu: TRUE_MU_RAMP,
+        speed_kph: 60.0,
+        paper: Some(p.results),
+    });
+    let more = [
+        (4.0, 0.6, 60.0),
+        (6.0, 0.8, 60.0),
+        (1.2, 0.4, 100.0),
+        (1.0, 0.4, 120.0),
+    ]
+    .map(|(steer_deg, mu, speed_kph)| RampCase {
+        steer_deg,
+        mu,
+        speed_kph,
+        paper: None,
+    });
+    paper.chain(more).collect()
+}
+
 /// What one run of a ramp gives.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct RampRun {
@@ -264,8 +301,15 @@ pub struct RampRun {
 }
 
 pub struct RampResult {
-    pub paper: PaperRamp,
+    pub case: RampCase,
     pub runs: ByTurn<ByMethod<RampRun>>,
+}
+
+impl RampResult {
+    /// Relative error of a settled μ.
+    pub fn error(&self, run: &RampRun) -> f64 {
+        (run.settled - self.case.mu) / self.case.mu
+    }
 }
 
 /// One straight run: the share of valid samples and the worst error among them.
@@ -280,13 +324,28 @@ pub struct StraightResult {
     pub runs: ByTurn<ByMethod<StraightRun>>,
 }
 
-pub struct Report {
-    pub noise: bool,
+/// Everything one car gives.
+pub struct CarReport {
+    pub car: Car,
     pub ramps: Vec<RampResult>,
     pub mu_steps: ByTurn<ByMethod<StepsResult>>,
     pub straight: Vec<StraightResult>,
-    /// Median ns per step on the left 2.5° ramp.
+}
+
+pub struct Report {
+    pub noise: bool,
+    pub cars: Vec<CarReport>,
+    /// Median ns per step on the paper's car, left 2.5° ramp.
     pub median_ns: ByMethod<u64>,
+}
+
+impl Report {
+    pub fn car(&self, car: Car) -> &CarReport {
+        self.cars
+            .iter()
+            .find(|c| c.car == car)
+            .expect("every car is reported")
+    }
 }
 
 pub const TRUE_MU_RAMP: f64 = 0.4;
@@ -299,31 +358,71 @@ pub fn drive(scenario: &Scenario, sensors: &SensorModel, turn: Turn) -> (Scenari
     }
 }
 
+/// Runs every test on every car.
 pub fn run_all(seed: u64, noise: bool) -> Report {
+    run_cars(&Car::ALL, seed, noise)
+}
+
+pub fn run_cars(cars: &[Car], seed: u64, noise: bool) -> Report {
     let sensors = SensorModel {
         enabled: noise,
         seed,
         ..Default::default()
     };
-    let run_turn = |method: Method, sc: &Scenario, turn: Turn| {
-        let (sc, sensors) = drive(sc, &sensors, turn);
-        run(method, &sc, &sensors)
-    };
-    let mut median_ns = ByMethod::default();
-    let ramps = PAPER_RAMPS
+    // One thread per car: the cars are independent, and the machines this runs on have cores.
+    let reports: Vec<(CarReport, ByMethod<u64>)> = std::thread::scope(|scope| {
+        let threads: Vec<_> = cars
+            .iter()
+            .map(|&car| {
+                let sensors = &sensors;
+                scope.spawn(move || run_one_car(car, sensors))
+            })
+            .collect();
+        threads
+            .into_iter()
+            .map(|t| t.join().expect("a car's run panicked"))
+            .collect()
+    });
+    let median_ns = reports
         .iter()
-        .map(|paper| {
+        .find(|(r, _)| r.car == Car::Paper)
+        .map(|(_, ns)| *ns)
+        .unwrap_or_default();
+    let cars = reports.into_iter().map(|(r, _)| r).collect();
+    Report {
+        noise,
+        cars,
+        median_ns,
+    }
+}
+
+/// Every test on one car, and the median step times of its left 2.5° ramp.
+fn run_one_car(car: Car, sensors: &SensorModel) -> (CarReport, ByMethod<u64>) {
+    let mut median_ns = ByMethod::default();
+    let run_turn = |method: Method, sc: &Scenario, turn: Turn| {
+        let (sc, sensors) = drive(sc, sensors, turn);
+        run_car(car, method, &sc, &sensors)
+    };
+    let ramps = ramp_cases()
+        .into_iter()
+        .map(|case| {
             let sc = Scenario::new(
                 ScenarioKind::Ramp,
                 &Overrides {
-                    steer_deg: Some(paper.steer_deg),
+                    steer_deg: Some(case.steer_deg),
+                    mu: Some(case.mu),
+                    speed_kph: Some(case.speed_kph),
                     ..Default::default()
                 },
             );
             let runs = ByTurn::from_fn(|turn| {
                 ByMethod::from_fn(|method| {
                     let r = run_turn(method, &sc, turn);
-                    if paper.steer_deg == 2.5 && turn == Turn::Left {
+                    let timed = car == Car::Paper
+                        && turn == Turn::Left
+                        && case.steer_deg == 2.5
+                        && case.speed_kph == 60.0;
+                    if timed {
                         match method {
                             Method::Hierarchical => median_ns.smhe_itm = r.median_ns(),
                             Method::Mhe => median_ns.mhe = r.median_ns(),
@@ -335,10 +434,7 @@ pub fn run_all(seed: u64, noise: bool) -> Report {
                     }
                 })
             });
-            RampResult {
-                paper: *paper,
-                runs,
-            }
+            RampResult { case, runs }
         })
         .collect();
     let sc = Scenario::new(ScenarioKind::MuSteps, &Overrides::default());
@@ -374,17 +470,15 @@ pub fn run_all(seed: u64, noise: bool) -> Report {
             StraightResult { mu, runs }
         })
         .collect();
-    Report {
-        noise,
-        ramps,
-        mu_steps,
-        straight,
+    (
+        CarReport {
+            car,
+            ramps,
+            mu_steps,
+            straight,
+        },
         median_ns,
-    }
-}
-
-fn accuracy(mu: f64, truth: f64) -> f64 {
-    100.0 * (1.0 - (mu - truth).abs() / truth)
+    )
 }
 
 impl fmt::Display for Report {
@@ -394,31 +488,67 @@ impl fmt::Display for Report {
             "frictiond reproduce: sensor noise, bias and quantization {}",
             if self.noise { "on" } else { "off" }
         )?;
+        for car in &self.cars {
+            writeln!(f)?;
+            write!(f, "{car}")?;
+        }
         writeln!(f)?;
         writeln!(
             f,
-            "Ramp steer, 60 km/h, true mu 0.4: settled mu (accuracy), share of valid samples"
+            "compute time per step, paper's car, ramp 2.5 deg (median, this machine, unoptimised timing loop): \
+             S-MHE+ITM {} ns, MHE {} ns, ratio {:.0}x (paper: 12.6 ms vs 18.3 ms, 1.45x)",
+            self.median_ns.smhe_itm,
+            self.median_ns.mhe,
+            self.median_ns.mhe as f64 / self.median_ns.smhe_itm.max(1) as f64
         )?;
         writeln!(
             f,
-            "| steer | turn | S-MHE+ITM (ours) | valid | paper S-MHE+ITM | MHE (ours) | valid | paper MHE |"
+            "(use `cargo bench --bench estimator` for benchmark-grade timings)"
+        )
+    }
+}
+
+impl fmt::Display for CarReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(f, "## car: {}", self.car)?;
+        writeln!(f)?;
+        writeln!(
+            f,
+            "Ramps: settled mu (error), share of valid samples; paper's figures for its own ramps"
         )?;
-        writeln!(f, "| --- | --- | --- | --- | --- | --- | --- | --- |")?;
+        writeln!(
+            f,
+            "| steer | true mu | km/h | turn | S-MHE+ITM (ours) | valid | paper S-MHE+ITM | MHE (ours) | valid | paper MHE |"
+        )?;
+        writeln!(
+            f,
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"
+        )?;
         for r in &self.ramps {
             for turn in Turn::BOTH {
                 let runs = r.runs.get(turn);
-                let cell = |mu: f64| format!("{mu:.4} ({:.2} %)", accuracy(mu, TRUE_MU_RAMP));
-                let paper = |mu: f64| format!("{mu:.3} ({:.2} %)", accuracy(mu, TRUE_MU_RAMP));
+                let cell =
+                    |run: &RampRun| format!("{:.4} ({:+.2} %)", run.settled, 100.0 * r.error(run));
+                let paper = |pick: fn(&ByMethod<f64>) -> f64| match &r.case.paper {
+                    Some(p) => format!(
+                        "{:.3} ({:+.2} %)",
+                        pick(p),
+                        100.0 * (pick(p) - r.case.mu) / r.case.mu
+                    ),
+                    None => "-".into(),
+                };
                 writeln!(
                     f,
-                    "| {:.1} deg | {turn} | {} | {:.1} % | {} | {} | {:.1} % | {} |",
-                    r.paper.steer_deg,
-                    cell(runs.smhe_itm.settled),
+                    "| {:.1} deg | {:.1} | {:.0} | {turn} | {} | {:.1} % | {} | {} | {:.1} % | {} |",
+                    r.case.steer_deg,
+                    r.case.mu,
+                    r.case.speed_kph,
+                    cell(&runs.smhe_itm),
                     100.0 * runs.smhe_itm.valid_share,
-                    paper(r.paper.results.smhe_itm),
-                    cell(runs.mhe.settled),
+                    paper(|p| p.smhe_itm),
+                    cell(&runs.mhe),
                     100.0 * runs.mhe.valid_share,
-                    paper(r.paper.results.mhe),
+                    paper(|p| p.mhe),
                 )?;
             }
         }
@@ -431,9 +561,10 @@ impl fmt::Display for Report {
         writeln!(f, "| --- | --- | --- | --- | --- |")?;
         for method in [Method::Hierarchical, Method::Mhe] {
             let (name, paper) = match method {
-                Method::Hierarchical => ("S-MHE+ITM", "paper -0.0033 (mean error)"),
-                Method::Mhe => ("MHE", "paper 0.0062 (mean error)"),
+                Method::Hierarchical => ("S-MHE+ITM", " (paper: mean error -0.0033)"),
+                Method::Mhe => ("MHE", " (paper: mean error 0.0062)"),
             };
+            let paper = if self.car == Car::Paper { paper } else { "" };
             for turn in Turn::BOTH {
                 let steps = self.mu_steps.get(turn).get(method);
                 let rec: Vec<String> = steps
@@ -449,7 +580,7 @@ impl fmt::Display for Report {
                     .collect();
                 writeln!(
                     f,
-                    "| {name} | {turn} | {:.4} ({paper}) | {:.1} % | {} |",
+                    "| {name} | {turn} | {:.4}{paper} | {:.1} % | {} |",
                     steps.mae,
                     100.0 * steps.valid_share,
                     rec.join("; ")
@@ -459,7 +590,7 @@ impl fmt::Display for Report {
         writeln!(f)?;
         writeln!(
             f,
-            "straight, 60 km/h: share of valid samples (worst valid error); \"right\": lateral sensor biases negated"
+            "straight, 60 km/h: share of valid samples (worst valid error); lateral sensor biases as they are and negated"
         )?;
         writeln!(f, "| true mu | biases | S-MHE+ITM | MHE |")?;
         writeln!(f, "| --- | --- | --- | --- |")?;
@@ -481,18 +612,6 @@ impl fmt::Display for Report {
                 )?;
             }
         }
-        writeln!(f)?;
-        writeln!(
-            f,
-            "compute time per step, ramp 2.5 deg (median, this machine, unoptimised timing loop): \
-             S-MHE+ITM {} ns, MHE {} ns, ratio {:.0}x (paper: 12.6 ms vs 18.3 ms, 1.45x)",
-            self.median_ns.smhe_itm,
-            self.median_ns.mhe,
-            self.median_ns.mhe as f64 / self.median_ns.smhe_itm.max(1) as f64
-        )?;
-        writeln!(
-            f,
-            "(use `cargo bench --bench estimator` for benchmark-grade timings)"
-        )
+        Ok(())
     }
 }

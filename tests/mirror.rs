@@ -53,7 +53,7 @@ fn symmetric_params() -> EstimatorParams {
     let truth = TruthParams::default();
     let tire = TireParams {
         p_ey3: 0.0,
-        ..truth.tires[0].clone()
+        ..truth.tires[0].lateral.clone()
     };
     EstimatorParams::new(truth.vehicle, tire)
 }
@@ -98,7 +98,7 @@ fn the_asymmetric_tire_is_the_only_asymmetry_in_a_simulated_turn() {
     use frictiond::sim::{Scenario, ScenarioKind, SensorModel, simulate};
     let mut truth = TruthParams::default();
     for t in truth.tires.iter_mut() {
-        t.p_ey3 = 0.0;
+        t.lateral.p_ey3 = 0.0;
     }
     let sc = Scenario::new(
         ScenarioKind::Sine,
@@ -110,11 +110,7 @@ fn the_asymmetric_tire_is_the_only_asymmetry_in_a_simulated_turn() {
     );
     let runs = Turn::BOTH.map(|turn| {
         let samples = simulate(&sc.turning(turn), &truth, &SensorModel::ideal());
-        frictiond::reproduce::run_on(
-            Method::Hierarchical,
-            samples,
-            EstimatorParams::new(truth.vehicle.clone(), truth.tires[0].clone()),
-        )
+        frictiond::reproduce::run_on(Method::Hierarchical, samples, truth.estimator_params())
     });
     let [left, right] = &runs;
     assert!(left.valid_share() > 0.1, "{}", left.valid_share());

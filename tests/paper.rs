@@ -1,103 +1,159 @@
 //! The estimator issue's acceptance criteria, on the truth simulator with sensor noise on:
 //! what `frictiond reproduce` prints, asserted.
 
+use std::sync::LazyLock;
+
 use frictiond::estimator::Method;
-use frictiond::reproduce::{TRUE_MU_RAMP, run, run_all};
+use frictiond::reproduce::{Report, TRUE_MU_RAMP, run, run_all};
+use frictiond::sim::cars::Car;
 use frictiond::sim::scenario::{Overrides, Turn};
 use frictiond::sim::{Scenario, ScenarioKind, SensorModel};
 
+/// Every test of `reproduce`, on every car, both ways: run once, asserted by the tests below.
+static REPORT: LazyLock<Report> = LazyLock::new(|| run_all(1, true));
+
 #[test]
-fn paper_tests_meet_the_bar_in_both_directions() {
-    let report = run_all(1, true);
-    for r in &report.ramps {
+fn the_paper_s_ramps_on_its_car_meet_the_paper_s_bar_in_both_directions() {
+    let car = REPORT.car(Car::Paper);
+    for r in car.ramps.iter().filter(|r| r.case.paper.is_some()) {
+        let paper = r.case.paper.unwrap();
         for turn in Turn::BOTH {
             let runs = r.runs.get(turn);
             let (ours, mhe) = (runs.smhe_itm.settled, runs.mhe.settled);
-            let deg = r.paper.steer_deg;
+            let deg = r.case.steer_deg;
             // Hierarchical: within 0.008 of the truth (98 %) at every level.
             assert!(
                 (ours - TRUE_MU_RAMP).abs() <= 0.008,
                 "ramp {deg} deg {turn}: settled {ours}"
             );
             // Baseline at least as accurate as the paper's MHE.
-            let paper_mhe_error = (r.paper.results.mhe - TRUE_MU_RAMP).abs();
+            let paper_mhe_error = (paper.mhe - TRUE_MU_RAMP).abs();
             assert!(
                 (mhe - TRUE_MU_RAMP).abs() <= paper_mhe_error,
                 "MHE ramp {deg} deg {turn}: settled {mhe}"
             );
         }
-        // The mirror image agrees: settled μ within 0.005, valid share within 2 points.
+    }
+}
+
+#[test]
+fn every_car_settles_within_two_percent_on_every_ramp_in_both_directions() {
+    let mut failures = Vec::new();
+    for car in &REPORT.cars {
+        for r in &car.ramps {
+            for turn in Turn::BOTH {
+                let run = &r.runs.get(turn).smhe_itm;
+                if r.error(run).abs() > 0.02 {
+                    failures.push(format!(
+                        "{} {:.1} deg mu {} {} km/h {turn}: {:.4} ({:+.2} %)",
+                        car.car,
+                        r.case.steer_deg,
+                        r.case.mu,
+                        r.case.speed_kph,
+                        run.settled,
+                        100.0 * r.error(run)
+                    ));
+                }
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn mirror_images_agree_on_every_car_for_both_methods() {
+    let mut failures = Vec::new();
+    for car in &REPORT.cars {
         for method in [Method::Hierarchical, Method::Mhe] {
-            let (left, right) = (r.runs.left.get(method), r.runs.right.get(method));
-            assert!(
-                (left.settled - right.settled).abs() <= 0.005,
-                "ramp {} deg {method:?}: left {} right {}",
-                r.paper.steer_deg,
-                left.settled,
-                right.settled
+            for r in &car.ramps {
+                let (left, right) = (r.runs.left.get(method), r.runs.right.get(method));
+                // Settled μ within 0.005, valid share within 2 points.
+                if (left.settled - right.settled).abs() > 0.005
+                    || (left.valid_share - right.valid_share).abs() > 0.02
+                {
+                    failures.push(format!(
+                        "{} {method:?} ramp {} deg mu {} {} km/h: left {:.4} ({:.1} %) right {:.4} ({:.1} %)",
+                        car.car,
+                        r.case.steer_deg,
+                        r.case.mu,
+                        r.case.speed_kph,
+                        left.settled,
+                        100.0 * left.valid_share,
+                        right.settled,
+                        100.0 * right.valid_share
+                    ));
+                }
+            }
+            let (left, right) = (
+                car.mu_steps.left.get(method),
+                car.mu_steps.right.get(method),
             );
-            assert!(
-                (left.valid_share - right.valid_share).abs() <= 0.02,
-                "ramp {} deg {method:?}: valid left {} right {}",
-                r.paper.steer_deg,
-                left.valid_share,
-                right.valid_share
-            );
+            if (left.valid_share - right.valid_share).abs() > 0.02 {
+                failures.push(format!(
+                    "{} {method:?} mu-steps: valid left {:.3} right {:.3}",
+                    car.car, left.valid_share, right.valid_share
+                ));
+            }
         }
     }
-    for turn in Turn::BOTH {
-        let steps = &report.mu_steps.get(turn).smhe_itm;
-        assert!(
-            steps.mae <= 0.01,
-            "mu-steps {turn}: mean abs error {}",
-            steps.mae
-        );
-        assert_eq!(steps.recoveries.len(), 3);
-        for rec in &steps.recoveries {
-            let after = rec.after.unwrap_or(f64::INFINITY);
-            // The right turn's 0.5 -> 0.3 step takes 1.2 s: the rear axle slides, the S-MHE
-            // force lags it and the rear μ reads low for a while. With a symmetric tire
-            // (p_Ey3 = 0) both directions take 1.0-1.1 s there, so the left turn's 0.2 s is
-            // the tire's asymmetry, not a better estimate. Not hidden: bounded as measured.
-            let bound = match turn {
-                Turn::Left => 1.0,
-                Turn::Right => 1.5,
-            };
-            assert!(
-                after <= bound,
-                "mu-steps {turn}: recovery after the step at {} s: {after} s",
-                rec.t
-            );
-        }
-    }
-    for method in [Method::Hierarchical, Method::Mhe] {
-        let (left, right) = (
-            report.mu_steps.left.get(method),
-            report.mu_steps.right.get(method),
-        );
-        assert!(
-            (left.valid_share - right.valid_share).abs() <= 0.02,
-            "mu-steps {method:?}: valid left {} right {}",
-            left.valid_share,
-            right.valid_share
-        );
-    }
-    for s in &report.straight {
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn friction_steps_are_followed_on_every_car_in_both_directions() {
+    let mut failures = Vec::new();
+    for car in &REPORT.cars {
         for turn in Turn::BOTH {
-            for method in [Method::Hierarchical, Method::Mhe] {
-                let run = s.runs.get(turn).get(method);
-                assert!(
-                    run.valid_share <= 0.01,
-                    "straight mu {} {turn} {method:?}: {} valid",
-                    s.mu,
-                    run.valid_share
-                );
-                assert!(
-                    run.worst_valid_error <= 0.1,
-                    "straight mu {} {turn} {method:?}: worst valid error {}",
-                    s.mu,
-                    run.worst_valid_error
-                );
+            let steps = &car.mu_steps.get(turn).smhe_itm;
+            if !(steps.mae <= 0.01) {
+                failures.push(format!("{} {turn}: mean abs error {}", car.car, steps.mae));
+            }
+            assert_eq!(steps.recoveries.len(), 3);
+            for rec in &steps.recoveries {
+                let after = rec.after.unwrap_or(f64::INFINITY);
+                // The paper's car turning right takes 1.1-1.2 s at the 0.5 -> 0.3 step: the
+                // rear axle slides, the S-MHE force lags it and the rear μ reads low for a
+                // while. With a symmetric tire (p_Ey3 = 0) both directions take 1.0-1.1 s
+                // there, so the left turn's 0.2 s is the tire's asymmetry, not a better
+                // estimate. Not hidden: bounded as measured.
+                let bound = match turn {
+                    Turn::Left => 1.0,
+                    Turn::Right => 1.5,
+                };
+                if after > bound {
+                    failures.push(format!(
+                        "{} {turn}: recovery after the step at {:.2} s: {after} s",
+                        car.car, rec.t
+                    ));
+                }
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+#[test]
+fn straight_driving_is_not_valid_on_any_car() {
+    for car in &REPORT.cars {
+        for s in &car.straight {
+            for turn in Turn::BOTH {
+                for method in [Method::Hierarchical, Method::Mhe] {
+                    let run = s.runs.get(turn).get(method);
+                    assert!(
+                        run.valid_share <= 0.01,
+                        "{} straight mu {} {turn} {method:?}: {} valid",
+                        car.car,
+                        s.mu,
+                        run.valid_share
+                    );
+                    assert!(
+                        run.worst_valid_error <= 0.1,
+                        "{} straight mu {} {turn} {method:?}: worst valid error {}",
+                        car.car,
+                        s.mu,
+                        run.worst_valid_error
+                    );
+                }
             }
         }
     }

@@ -105,7 +105,10 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
     let scenario = Scenario::new(a.scenario, &overrides);
     let truth = TruthParams {
         vehicle: config.vehicle.clone(),
-        tires: std::array::from_fn(|_| config.tire.clone()),
+        tires: std::array::from_fn(|_| frictiond::sim::tire::TruthTire {
+            lateral: config.tire.clone(),
+            ..Default::default()
+        }),
         ..Default::default()
     };
     let sensors = SensorModel {

@@ -4,8 +4,10 @@
 //!
 //! Deterministic for a given seed, so every run of `reproduce` is the same.
 
+pub mod cars;
 pub mod scenario;
 pub mod sensors;
+pub mod tire;
 pub mod vehicle;
 
 pub use scenario::{Scenario, ScenarioKind};
@@ -23,10 +25,7 @@ pub fn simulate(
     truth: &TruthParams,
     sensors: &SensorModel,
 ) -> Vec<SensorSample> {
-    let mut state = State {
-        vx: scenario.speed,
-        ..Default::default()
-    };
+    let mut state = State::rolling(truth, scenario.speed);
     let road = |s: f64| scenario.road.mu_at(s);
     let steps = (scenario.duration / TRUTH_STEP).round() as usize;
     let every = ((1.0 / sensors.rate) / TRUTH_STEP).round().max(1.0) as usize;

@@ -5,23 +5,58 @@
 //! - four wheels with their own loads: longitudinal and lateral load transfer through the CG
 //!   height, the track width and a front roll-stiffness share, lagged by a first-order
 //!   roll/pitch time constant;
-//! - a Pacejka MF 5.2 tire per wheel, each at its own load and on its own patch of road;
+//! - body roll with the lateral acceleration (a roll gradient), which cambers each wheel by the
+//!   suspension's camber change per degree of roll on top of its static camber;
+//! - a Pacejka MF 5.2 tire per wheel ([`super::tire`]) with its camber terms and combined slip,
+//!   each at its own load, inclination and slip, on its own patch of road;
 //! - tire relaxation length (the slip angle lags its steady-state value);
-//! - front-wheel drive force from a PI speed controller, with the friction ellipse taking its
-//!   share of the tire's grip, plus aerodynamic drag and rolling resistance;
+//! - wheel spin dynamics: a PI speed controller asks for a longitudinal force, which becomes
+//!   a drive torque on the driven wheels (front, rear or all) or a brake torque on all four
+//!   (by a brake balance); the wheels spin up or slow down against their tire's force, and
+//!   the longitudinal slip that follows sets that force (combined with the lateral one);
+//! - aerodynamic drag and rolling resistance;
 //! - road friction as a function of distance travelled, seen by each wheel where it is.
 //!
 //! Integrated with classic RK4 at a fixed step (1 ms by default).
 
-use crate::estimator::tire::TireParams;
-use crate::estimator::vehicle::{GRAVITY, VehicleParams};
+use super::tire::{TireState, TruthTire};
+use crate::estimator::vehicle::{Axles, Drive, GRAVITY, VehicleParams};
+
+/// What the suspension does to the wheels' inclination.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Suspension {
+    /// Body roll per lateral acceleration, rad per m/s² (5°/g is 0.0089).
+    pub roll_gradient: f64,
+    /// Change of a wheel's inclination per unit of body roll, per axle: 1 leans the wheel
+    /// with the body, 0 keeps it upright.
+    pub camber_per_roll: Axles,
+    /// Static camber per axle, rad; negative with the top of the wheels inward (the usual).
+    pub static_camber: Axles,
+}
+
+impl Default for Suspension {
+    fn default() -> Self {
+        Suspension {
+            roll_gradient: 5.0_f64.to_radians() / GRAVITY,
+            camber_per_roll: Axles {
+                front: 0.75,
+                rear: 0.6,
+            },
+            static_camber: Axles {
+                front: -1.0_f64.to_radians(),
+                rear: -1.5_f64.to_radians(),
+            },
+        }
+    }
+}
 
 /// Parameters only the truth model has.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TruthParams {
     pub vehicle: VehicleParams,
     /// Per wheel: FL, FR, RL, RR.
-    pub tires: [TireParams; 4],
+    pub tires: [TruthTire; 4],
+    pub suspension: Suspension,
     /// m
     pub relaxation_length: f64,
     /// Time constant of roll and pitch, through which load transfer lags the accelerations, s.
@@ -31,6 +66,8 @@ pub struct TruthParams {
     /// ½ ρ C_d A, kg/m
     pub drag: f64,
     pub rolling_resistance: f64,
+    /// Share of the brake torque on the front axle.
+    pub brake_front_share: f64,
     /// PI gains of the speed controller, N per m/s and N per m.
     pub speed_kp: f64,
     pub speed_ki: f64,
@@ -40,12 +77,14 @@ impl Default for TruthParams {
     fn default() -> Self {
         TruthParams {
             vehicle: VehicleParams::default(),
-            tires: std::array::from_fn(|_| TireParams::default()),
+            tires: std::array::from_fn(|_| TruthTire::default()),
+            suspension: Suspension::default(),
             relaxation_length: 0.4,
             load_transfer_lag: 0.08,
             front_roll_share: 0.55,
             drag: 0.42,
             rolling_resistance: 0.012,
+            brake_front_share: 0.65,
             speed_kp: 2500.0,
             speed_ki: 600.0,
         }
@@ -62,11 +101,24 @@ pub struct State {
     pub yaw_rate: f64,
     /// Lagged slip angles, FL FR RL RR, rad.
     pub alpha: [f64; 4],
-    /// Lagged accelerations that drive the load transfer.
+    /// Lagged accelerations that drive the load transfer and the roll.
     pub ax_lagged: f64,
     pub ay_lagged: f64,
     /// Speed controller integrator, m.
     pub speed_error_integral: f64,
+    /// Wheel spin rates, FL FR RL RR, rad/s.
+    pub wheel_speed: [f64; 4],
+}
+
+impl State {
+    /// Driving straight at `vx` with the wheels rolling freely.
+    pub fn rolling(truth: &TruthParams, vx: f64) -> State {
+        State {
+            vx,
+            wheel_speed: std::array::from_fn(|i| vx / truth.tires[i].radius),
+            ..Default::default()
+        }
+    }
 }
 
 /// What the inputs are at one instant.
@@ -85,12 +137,20 @@ pub struct Outputs {
     /// Axle lateral forces in the wheel frame (sum of the two tires), N.
     pub fy_front: f64,
     pub fy_rear: f64,
+    /// Axle longitudinal forces in the wheel frame, N.
+    pub fx_front: f64,
+    pub fx_rear: f64,
     /// Load-weighted friction under the four wheels.
     pub mu: f64,
     pub loads: [f64; 4],
+    /// Per wheel: inclination (rad) and longitudinal slip.
+    pub camber: [f64; 4],
+    pub slip_ratio: [f64; 4],
+    /// Wheel circumferential speeds `ω R`, m/s, as wheel-speed sensors report them.
+    pub wheel_speeds: [f64; 4],
 }
 
-const STATES: usize = 11;
+const STATES: usize = 15;
 
 impl State {
     fn to_array(self) -> [f64; STATES] {
@@ -106,6 +166,10 @@ impl State {
             self.ax_lagged,
             self.ay_lagged,
             self.speed_error_integral,
+            self.wheel_speed[0],
+            self.wheel_speed[1],
+            self.wheel_speed[2],
+            self.wheel_speed[3],
         ]
     }
 
@@ -119,9 +183,18 @@ impl State {
             ax_lagged: a[8],
             ay_lagged: a[9],
             speed_error_integral: a[10],
+            wheel_speed: [a[11], a[12], a[13], a[14]],
         }
     }
 }
+
+/// Below this wheel speed (m/s) the slip ratio is taken relative to it: the ratio is
+/// undefined at standstill and stiff near it.
+const SLIP_SPEED_FLOOR: f64 = 1.0;
+
+/// Speed (m/s of the tread) over which a brake torque builds up from zero: a smooth stand-in
+/// for dry friction, so that a locked wheel does not chatter.
+const BRAKE_SMOOTHING: f64 = 0.3;
 
 impl TruthParams {
     /// Wheel positions relative to the CG (x forward, y left), FL FR RL RR.
@@ -150,6 +223,57 @@ impl TruthParams {
         ]
     }
 
+    /// Inclination of each wheel, rad (positive: top to the right). A left turn rolls the
+    /// body to the right (roll positive about the forward axis), and the wheels lean with it
+    /// by the suspension's camber change; static camber tilts the tops inward, which is
+    /// to the right for a left wheel and to the left for a right one.
+    fn cambers(&self, s: &State) -> [f64; 4] {
+        let sp = &self.suspension;
+        let roll = sp.roll_gradient * s.ay_lagged;
+        let (front, rear) = (
+            sp.camber_per_roll.front * roll,
+            sp.camber_per_roll.rear * roll,
+        );
+        [
+            front - sp.static_camber.front,
+            front + sp.static_camber.front,
+            rear - sp.static_camber.rear,
+            rear + sp.static_camber.rear,
+        ]
+    }
+
+    /// Drive and brake torque per wheel (N·m, positive driving) for a longitudinal force
+    /// demand (N).
+    fn wheel_torques(&self, demand: f64, wheel_speed: &[f64; 4]) -> [f64; 4] {
+        let r: [f64; 4] = std::array::from_fn(|i| self.tires[i].radius);
+        if demand >= 0.0 {
+            let v = &self.vehicle;
+            let front_share = match v.drive {
+                Drive::Front => 1.0,
+                Drive::Rear => 0.0,
+                Drive::All => v.lr / v.wheelbase(),
+            };
+            let share = [
+                front_share,
+                front_share,
+                1.0 - front_share,
+                1.0 - front_share,
+            ];
+            std::array::from_fn(|i| 0.5 * share[i] * demand * r[i])
+        } else {
+            let share = [
+                self.brake_front_share,
+                self.brake_front_share,
+                1.0 - self.brake_front_share,
+                1.0 - self.brake_front_share,
+            ];
+            std::array::from_fn(|i| {
+                let tread = wheel_speed[i] * r[i];
+                0.5 * share[i] * demand * r[i] * (tread / BRAKE_SMOOTHING).tanh()
+            })
+        }
+    }
+
     /// Time derivative of the state and the outputs at it.
     fn derivative(
         &self,
@@ -159,18 +283,27 @@ impl TruthParams {
     ) -> ([f64; STATES], Outputs) {
         let v = &self.vehicle;
         let loads = self.wheel_loads(s);
+        let cambers = self.cambers(s);
         let speed_error = input.speed_target - s.vx;
         let resist = self.drag * s.vx * s.vx.abs() + self.rolling_resistance * v.mass * GRAVITY;
-        let drive = (resist + self.speed_kp * speed_error + self.speed_ki * s.speed_error_integral)
-            .clamp(-0.8 * v.mass * GRAVITY, 0.5 * v.mass * GRAVITY);
+        let demand =
+            (resist + self.speed_kp * speed_error + self.speed_ki * s.speed_error_integral)
+                .clamp(-0.8 * v.mass * GRAVITY, 0.5 * v.mass * GRAVITY);
+        let torques = self.wheel_torques(demand, &s.wheel_speed);
 
         let mut fx_body = -resist;
         let mut fy_body = 0.0;
         let mut moment = 0.0;
         let mut d_alpha = [0.0; 4];
-        let mut fy_axle = [0.0; 2];
+        let mut d_wheel = [0.0; 4];
+        let mut o = Outputs {
+            loads,
+            camber: cambers,
+            ..Default::default()
+        };
         let mut mu_weighted = 0.0;
         for (i, &(x, y)) in self.wheel_positions().iter().enumerate() {
+            let tire = &self.tires[i];
             let delta = if i < 2 { input.steer } else { 0.0 };
             let (sin, cos) = delta.sin_cos();
             let u = s.vx - s.yaw_rate * y;
@@ -182,52 +315,63 @@ impl TruthParams {
 
             let mu = road(s.distance + x).max(0.0);
             mu_weighted += mu * loads[i];
-            let fx = if i < 2 { 0.5 * drive } else { 0.0 };
-            // Friction ellipse: the drive force takes its share of the grip.
-            let grip = mu * loads[i];
-            let fx = fx.clamp(-grip, grip);
-            let lateral_share = if grip > 0.0 {
-                (1.0 - (fx / grip).powi(2)).max(0.0).sqrt()
+            let tread = s.wheel_speed[i] * tire.radius;
+            let kappa = (tread - u_wheel) / u_wheel.abs().max(SLIP_SPEED_FLOOR);
+            let f = tire.forces(&TireState {
+                alpha: s.alpha[i],
+                kappa,
+                gamma: cambers[i],
+                mu,
+                fz: loads[i],
+            });
+            d_wheel[i] = (torques[i] - f.fx * tire.radius) / tire.inertia;
+            if i < 2 {
+                o.fy_front += f.fy;
+                o.fx_front += f.fx;
             } else {
-                0.0
-            };
-            let fy = self.tires[i].force(s.alpha[i], mu, loads[i]) * lateral_share;
-            fy_axle[i / 2] += fy;
-            let fxb = fx * cos - fy * sin;
-            let fyb = fx * sin + fy * cos;
+                o.fy_rear += f.fy;
+                o.fx_rear += f.fx;
+            }
+            o.slip_ratio[i] = kappa;
+            o.wheel_speeds[i] = tread;
+            let fxb = f.fx * cos - f.fy * sin;
+            let fyb = f.fx * sin + f.fy * cos;
             fx_body += fxb;
             fy_body += fyb;
             moment += x * fyb - y * fxb;
         }
-        let ax = fx_body / v.mass;
-        let ay = fy_body / v.mass;
+        o.ax = fx_body / v.mass;
+        o.ay = fy_body / v.mass;
         let total_load: f64 = loads.iter().sum();
+        o.mu = if total_load > 0.0 {
+            mu_weighted / total_load
+        } else {
+            road(s.distance)
+        };
         let derivative = [
             s.vx,
-            ax + s.yaw_rate * s.vy,
-            ay - s.yaw_rate * s.vx,
+            o.ax + s.yaw_rate * s.vy,
+            o.ay - s.yaw_rate * s.vx,
             moment / v.yaw_inertia,
             d_alpha[0],
             d_alpha[1],
             d_alpha[2],
             d_alpha[3],
-            (ax - s.ax_lagged) / self.load_transfer_lag,
-            (ay - s.ay_lagged) / self.load_transfer_lag,
+            (o.ax - s.ax_lagged) / self.load_transfer_lag,
+            (o.ay - s.ay_lagged) / self.load_transfer_lag,
             speed_error,
+            d_wheel[0],
+            d_wheel[1],
+            d_wheel[2],
+            d_wheel[3],
         ];
-        let outputs = Outputs {
-            ax,
-            ay,
-            fy_front: fy_axle[0],
-            fy_rear: fy_axle[1],
-            mu: if total_load > 0.0 {
-                mu_weighted / total_load
-            } else {
-                road(s.distance)
-            },
-            loads,
-        };
-        (derivative, outputs)
+        (derivative, o)
+    }
+
+    /// The estimator's parameters for this car, as a config with its `[vehicle]` and `[tire]`
+    /// tables would give them: what a user who knows the car could configure.
+    pub fn estimator_params(&self) -> crate::estimator::EstimatorParams {
+        crate::estimator::EstimatorParams::new(self.vehicle.clone(), self.tires[0].lateral.clone())
     }
 
     /// Outputs at a state without stepping.
@@ -257,10 +401,7 @@ mod tests {
 
     fn settle(steer: f64, speed: f64, mu: f64, seconds: f64) -> (State, Outputs, TruthParams) {
         let p = TruthParams::default();
-        let mut s = State {
-            vx: speed,
-            ..Default::default()
-        };
+        let mut s = State::rolling(&p, speed);
         let input = Inputs {
             steer,
             speed_target: speed,
@@ -277,7 +418,9 @@ mod tests {
     fn straight_running_holds_speed_and_stays_straight() {
         let (s, o, _) = settle(0.0, 20.0, 0.8, 5.0);
         assert!((s.vx - 20.0).abs() < 0.05, "{}", s.vx);
-        assert!(s.vy.abs() < 1e-9 && s.yaw_rate.abs() < 1e-9);
+        // Static camber and the drive slip meet the tire's own asymmetry (p_Ey3) with opposite
+        // signs on the two sides: a pull of 1e-7 rad/s, which no sensor resolves.
+        assert!(s.vy.abs() < 1e-5 && s.yaw_rate.abs() < 1e-5, "{s:?}");
         assert!(o.ay.abs() < 1e-9);
     }
 
@@ -318,5 +461,43 @@ mod tests {
     fn lateral_acceleration_cannot_exceed_friction() {
         let (_, o, _) = settle(0.08, 22.0, 0.3, 6.0);
         assert!(o.ay.abs() <= 0.3 * GRAVITY * 1.02, "{}", o.ay);
+    }
+
+    #[test]
+    fn the_driven_wheels_slip_to_carry_the_drag_and_the_others_roll_free() {
+        let (_, o, p) = settle(0.0, 33.0, 0.8, 6.0);
+        let resistance = p.drag * 33.0 * 33.0 + p.rolling_resistance * p.vehicle.mass * GRAVITY;
+        assert!(
+            (o.fx_front - resistance).abs() < 0.03 * resistance,
+            "{} vs {resistance}",
+            o.fx_front
+        );
+        assert!(
+            o.slip_ratio[0] > 1e-4 && o.slip_ratio[0] < 0.02,
+            "{:?}",
+            o.slip_ratio
+        );
+        assert!(o.slip_ratio[2].abs() < 1e-6, "{:?}", o.slip_ratio);
+    }
+
+    #[test]
+    fn body_roll_leans_both_wheels_of_an_axle_out_of_the_turn() {
+        let (_, left, _) = settle(0.03, 16.7, 0.8, 6.0);
+        let (_, right, _) = settle(-0.03, 16.7, 0.8, 6.0);
+        // Left turn: tops to the right (γ > 0) beyond static camber on both front wheels; the
+        // right turn is its mirror image (the left wheel of one is the right wheel of the other).
+        assert!(
+            left.camber[0] > 0.0 && left.camber[1] > 0.0,
+            "{:?}",
+            left.camber
+        );
+        for (l, r) in [(0, 1), (1, 0), (2, 3), (3, 2)] {
+            assert!(
+                (left.camber[l] + right.camber[r]).abs() < 1e-3,
+                "{:?} {:?}",
+                left.camber,
+                right.camber
+            );
+        }
     }
 }
