@@ -105,7 +105,7 @@ fn friction_steps_are_followed_on_every_car_in_both_directions() {
     for car in &REPORT.cars {
         for turn in Turn::BOTH {
             let steps = &car.mu_steps.get(turn).smhe_itm;
-            if !(steps.mae <= 0.01) {
+            if steps.mae.is_nan() || steps.mae > 0.01 {
                 failures.push(format!("{} {turn}: mean abs error {}", car.car, steps.mae));
             }
             assert_eq!(steps.recoveries.len(), 3);
