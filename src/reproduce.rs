@@ -11,10 +11,10 @@
 //! - **compute time** per step: median over the ramp at 2.5°, as the paper reports it.
 //!
 //! Every test runs in both directions ([`Turn`]): the right turn is the left one's mirror
-//! image with the same sensors, so their biases meet it with the other sign. The straight
-//! run, which has no turn, is mirrored by negating its lateral sensor biases instead. Only
-//! the tire's own asymmetry (`p_Ey3`), the biases and the noise keep the two from agreeing
-//! exactly.
+//! image, its sensor noise mirrored with it, but with the same sensor biases, which so meet
+//! it with the other sign. The straight run, which has no turn, is mirrored by negating its
+//! lateral sensor biases instead. Only the tire's own asymmetry (`p_Ey3`) and the biases
+//! keep the two from agreeing exactly.
 
 use std::fmt;
 use std::time::Instant;
@@ -354,7 +354,11 @@ pub const TRUE_MU_RAMP: f64 = 0.4;
 pub fn drive(scenario: &Scenario, sensors: &SensorModel, turn: Turn) -> (Scenario, SensorModel) {
     match (scenario.kind, turn) {
         (ScenarioKind::Straight, Turn::Right) => (scenario.clone(), sensors.mirrored()),
-        _ => (scenario.turning(turn), sensors.clone()),
+        (_, Turn::Left) => (scenario.clone(), sensors.clone()),
+        (_, Turn::Right) => (
+            scenario.turning(turn),
+            sensors.with_mirrored_lateral_noise(),
+        ),
     }
 }
 

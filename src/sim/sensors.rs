@@ -40,6 +40,11 @@ pub struct SensorModel {
     pub ax: Channel,
     /// False turns off noise, bias and quantization: ideal sensors.
     pub enabled: bool,
+    /// Negates the noise of the lateral channels (steering wheel, yaw rate, a_y): with a
+    /// mirrored drive, the same noise seen in the mirror, so that a left and a right turn
+    /// differ only by what should make them differ (the biases, the tire), not by the luck
+    /// of another noise sequence.
+    pub mirror_lateral_noise: bool,
     pub seed: u64,
 }
 
@@ -54,6 +59,7 @@ impl Default for SensorModel {
             ay: Channel::new(0.05, 0.02, 0.01),
             ax: Channel::new(0.05, 0.02, 0.01),
             enabled: true,
+            mirror_lateral_noise: false,
             seed: 1,
         }
     }
@@ -80,6 +86,15 @@ impl SensorModel {
         }
     }
 
+    /// The same sensors with the noise of the lateral channels mirrored (biases kept), for
+    /// a mirrored drive.
+    pub fn with_mirrored_lateral_noise(&self) -> Self {
+        SensorModel {
+            mirror_lateral_noise: !self.mirror_lateral_noise,
+            ..self.clone()
+        }
+    }
+
     pub fn reader(&self) -> SensorReader {
         SensorReader {
             model: self.clone(),
@@ -97,11 +112,17 @@ pub struct SensorReader {
 }
 
 impl SensorReader {
-    fn measure(&mut self, c: Channel, truth: f64) -> f64 {
+    fn measure(&mut self, c: Channel, truth: f64, lateral: bool) -> f64 {
         if !self.model.enabled {
             return truth;
         }
-        let noisy = truth + c.bias + c.noise * self.unit.sample(&mut self.rng);
+        let draw = self.unit.sample(&mut self.rng);
+        let draw = if lateral && self.model.mirror_lateral_noise {
+            -draw
+        } else {
+            draw
+        };
+        let noisy = truth + c.bias + c.noise * draw;
         if c.resolution > 0.0 {
             (noisy / c.resolution).round() * c.resolution
         } else {
@@ -119,14 +140,14 @@ impl SensorReader {
         steering_ratio: f64,
     ) -> SensorSample {
         let m = self.model.clone();
-        let steering_wheel = self.measure(m.steering_wheel, steer * steering_ratio);
+        let steering_wheel = self.measure(m.steering_wheel, steer * steering_ratio, true);
         SensorSample {
             t,
-            speed: self.measure(m.speed, s.vx),
+            speed: self.measure(m.speed, s.vx, false),
             steer: steering_wheel / steering_ratio,
-            yaw_rate: self.measure(m.yaw_rate, s.yaw_rate),
-            ay: self.measure(m.ay, o.ay),
-            ax: self.measure(m.ax, o.ax),
+            yaw_rate: self.measure(m.yaw_rate, s.yaw_rate, true),
+            ay: self.measure(m.ay, o.ay, true),
+            ax: self.measure(m.ax, o.ax, false),
             mu_true: Some(o.mu),
             fy_front_true: Some(o.fy_front),
             fy_rear_true: Some(o.fy_rear),
