@@ -9,8 +9,7 @@ use std::sync::LazyLock;
 
 use divan::counter::ItemsCount;
 use frictiond::estimator::smhe::{SmheInput, SmheProblem, solve_clarabel, solve_fast};
-use frictiond::estimator::vehicle::Axles;
-use frictiond::estimator::{self, EstimatorParams, Measurement, Method, VehicleParams};
+use frictiond::estimator::{self, Axles, EstimatorParams, Measurement, Method, VehicleParams};
 use frictiond::sim::scenario::Overrides;
 use frictiond::sim::vehicle::TruthParams;
 use frictiond::sim::{Scenario, ScenarioKind, SensorModel, simulate};
@@ -63,14 +62,8 @@ fn smhe_problem() -> SmheProblem {
         dt: 0.01,
         speed: 16.7,
     };
-    let prior = Axles {
-        front: 2300.0,
-        rear: 1540.0,
-    };
-    let limit = Axles {
-        front: 8000.0,
-        rear: 6000.0,
-    };
+    let prior = Axles::new(2300.0, 1540.0);
+    let limit = Axles::new(8000.0, 6000.0);
     SmheProblem::new(
         &VehicleParams::default(),
         estimator::default_smhe_weights(0.01),

@@ -14,6 +14,7 @@
 //! new samples, and the estimate is not valid until enough information has built up again.
 //! While the tires are not excited nothing updates: the last good value is held, not valid.
 
+use super::axles::Axles;
 use super::tire::AxleTerms;
 
 /// Tuning of the lower layer.
@@ -240,11 +241,13 @@ pub fn shrunk(alpha: f64, sigma: f64) -> f64 {
 
 /// Load fusion (Eq. 32), with each axle's load weighted by its confidence so that an axle that
 /// is not excited does not drag the fused value. With both axles fully confident it is Eq. 32.
-pub fn fuse(mu: [f64; 2], load: [f64; 2], confidence: [f64; 2], held: f64) -> f64 {
-    let w = [load[0] * confidence[0], load[1] * confidence[1]];
-    let total = w[0] + w[1];
+pub fn fuse(mu: Axles<f64>, load: Axles<f64>, confidence: Axles<f64>, held: f64) -> f64 {
+    let w = load
+        .zip(confidence)
+        .map(|(load, confidence)| load * confidence);
+    let total = w.front + w.rear;
     if total > 1e-9 && total.is_finite() {
-        (w[0] * mu[0] + w[1] * mu[1]) / total
+        (w.front * mu.front + w.rear * mu.rear) / total
     } else {
         held
     }
@@ -323,8 +326,9 @@ mod tests {
 
     #[test]
     fn fusion_is_eq32_when_both_confident() {
-        let m = fuse([0.3, 0.5], [6000.0, 4000.0], [1.0, 1.0], 0.0);
+        let (mu, load) = (Axles::new(0.3, 0.5), Axles::new(6000.0, 4000.0));
+        let m = fuse(mu, load, Axles::both(1.0), 0.0);
         assert!((m - (0.6 * 0.3 + 0.4 * 0.5)).abs() < 1e-12);
-        assert_eq!(fuse([0.3, 0.5], [6000.0, 4000.0], [0.0, 0.0], 0.7), 0.7);
+        assert_eq!(fuse(mu, load, Axles::both(0.0), 0.7), 0.7);
     }
 }

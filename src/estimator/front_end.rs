@@ -2,10 +2,10 @@
 //! loads, the S-MHE forces and the lateral velocity. Sharing it means the two methods differ
 //! only in how they get μ, which is what the comparison is about.
 
+use super::axles::Axles;
 use super::lateral_velocity::{CorrectionInput, LateralVelocityObserver};
 use super::offsets::SensorOffsets;
 use super::smhe::{SmheInput, SmheProblem, solve_fast};
-use super::vehicle::Axles;
 use super::{AxleModels, EstimatorParams, Measurement};
 
 /// One step's prepared inputs.
@@ -16,13 +16,13 @@ pub struct Prepared {
     pub dt: f64,
     pub models: AxleModels,
     /// S-MHE axle forces, N.
-    pub forces: Axles,
+    pub forces: Axles<f64>,
 }
 
 pub struct FrontEnd {
     previous: Option<Measurement>,
     offsets: SensorOffsets,
-    forces: Axles,
+    forces: Axles<f64>,
     vy: LateralVelocityObserver,
 }
 
@@ -36,7 +36,7 @@ impl FrontEnd {
         }
     }
 
-    pub fn forces(&self) -> Axles {
+    pub fn forces(&self) -> Axles<f64> {
         self.forces
     }
 
@@ -84,18 +84,12 @@ impl FrontEnd {
                 speed: m.speed,
             },
             self.forces,
-            Axles {
-                front: limit_scale * loads.front,
-                rear: limit_scale * loads.rear,
-            },
+            loads.map(|load| limit_scale * load),
             p.friction.mu_max,
         );
         // The QP is strictly convex and always feasible; a solver fault keeps the old forces.
         if let Ok(s) = solve_fast(&problem) {
-            self.forces = Axles {
-                front: s.forces[0],
-                rear: s.forces[1],
-            };
+            self.forces = s.forces;
         }
         Some(Prepared {
             m,
@@ -106,15 +100,15 @@ impl FrontEnd {
     }
 
     /// Corrects `V_y` with the tire models, and returns the slip angles (Eq. 18).
-    pub fn slip_angles(&mut self, p: &EstimatorParams, s: &Prepared) -> Axles {
+    pub fn slip_angles(&mut self, p: &EstimatorParams, s: &Prepared) -> Axles<f64> {
         self.vy.correct(
             &p.vehicle,
             &CorrectionInput {
                 speed: s.m.speed,
                 yaw_rate: s.m.yaw_rate,
                 steer: s.m.steer,
-                forces: [s.forces.front, s.forces.rear],
-                terms: [s.models.front, s.models.rear],
+                forces: s.forces,
+                terms: s.models.terms,
             },
         );
         p.vehicle

@@ -6,6 +6,7 @@
 //! 2. μ per axle from the inverse tire model (Eq. 28–31), filtered by information;
 //! 3. the load fusion (Eq. 32).
 
+use super::axles::{Axle, Axles};
 use super::friction::{AxleFriction, AxleSample, fuse};
 use super::front_end::FrontEnd;
 use super::{Estimate, EstimatorParams, FrictionEstimator, Measurement};
@@ -13,8 +14,7 @@ use super::{Estimate, EstimatorParams, FrictionEstimator, Measurement};
 pub struct Hierarchical {
     p: EstimatorParams,
     front_end: FrontEnd,
-    front: AxleFriction,
-    rear: AxleFriction,
+    friction: Axles<AxleFriction>,
     mu: f64,
 }
 
@@ -22,8 +22,7 @@ impl Hierarchical {
     pub fn new(p: EstimatorParams) -> Self {
         Hierarchical {
             front_end: FrontEnd::new(&p),
-            front: AxleFriction::new(&p.friction),
-            rear: AxleFriction::new(&p.friction),
+            friction: Axles::both(AxleFriction::new(&p.friction)),
             mu: p.friction.mu_initial,
             p,
         }
@@ -34,8 +33,8 @@ impl Hierarchical {
         Estimate {
             t,
             mu: self.mu,
-            mu_front: self.front.mu(),
-            mu_rear: self.rear.mu(),
+            mu_front: self.friction.front.mu(),
+            mu_rear: self.friction.rear.mu(),
             valid: false,
             confidence: 0.0,
             fy_front: forces.front,
@@ -54,44 +53,30 @@ impl FrictionEstimator for Hierarchical {
         let alpha = self.front_end.slip_angles(p, &s);
         let loads = s.models.loads;
         let slip_sigma = self.front_end.slip_sigma(s.m.speed);
-        self.front.step(
-            &p.friction,
-            &AxleSample {
-                slip_angle: alpha.front,
-                slip_sigma,
-                force: s.forces.front,
-                load: loads.front,
-                terms: s.models.front,
-            },
-            s.dt,
-        );
-        self.rear.step(
-            &p.friction,
-            &AxleSample {
-                slip_angle: alpha.rear,
-                slip_sigma,
-                force: s.forces.rear,
-                load: loads.rear,
-                terms: s.models.rear,
-            },
-            s.dt,
-        );
-        let confidence = [
-            self.front.confidence(&p.friction, loads.front),
-            self.rear.confidence(&p.friction, loads.rear),
-        ];
-        self.mu = fuse(
-            [self.front.mu(), self.rear.mu()],
-            [loads.front, loads.rear],
-            confidence,
-            self.mu,
-        );
-        let c = confidence[0].max(confidence[1]);
+        for axle in Axle::BOTH {
+            self.friction[axle].step(
+                &p.friction,
+                &AxleSample {
+                    slip_angle: alpha[axle],
+                    slip_sigma,
+                    force: s.forces[axle],
+                    load: loads[axle],
+                    terms: s.models.terms[axle],
+                },
+                s.dt,
+            );
+        }
+        let confidence = (self.friction.as_ref())
+            .zip(loads)
+            .map(|(axle, load)| axle.confidence(&p.friction, load));
+        let mu = self.friction.as_ref().map(AxleFriction::mu);
+        self.mu = fuse(mu, loads, confidence, self.mu);
+        let c = confidence.front.max(confidence.rear);
         Estimate {
             t: raw.t,
             mu: self.mu,
-            mu_front: self.front.mu(),
-            mu_rear: self.rear.mu(),
+            mu_front: mu.front,
+            mu_rear: mu.rear,
             valid: c >= p.friction.valid_confidence,
             confidence: c,
             fy_front: s.forces.front,

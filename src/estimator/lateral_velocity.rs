@@ -10,13 +10,18 @@
 //! - **predict**: `V_y` by the kinematics (with the sensor offsets already removed), μ as a
 //!   random walk;
 //! - **correct** with each axle's S-MHE force `F̂`, against the tire model `F(α(V_y), μ)`, with
-//!   the Jacobian `[∂F/∂α / V_x, ∂F/∂μ]` and a noise of force noise plus relative model error.
+//!   the Jacobian `[∂F/∂α / V_x, ∂F/∂μ]` and a noise of force noise plus relative model error;
+//!   one axle after the other, and the covariance in Joseph form, which stays symmetric and
+//!   positive semi-definite under round-off.
 //!
 //! In the linear range `∂F/∂μ ≈ 0`: μ is not observed (its variance grows to a cap) and the
 //! cornering stiffness alone pins `V_y`. In the nonlinear range both states are corrected.
 //! The filter's μ is an internal state of the observer; the estimate the methods report is
 //! still their own (the inverse tire model, or the MHE).
 
+use nalgebra::{Matrix2, RowVector2, Vector2};
+
+use super::axles::{Axle, Axles};
 use super::tire::AxleTerms;
 use super::vehicle::VehicleParams;
 
@@ -57,11 +62,16 @@ impl Default for LateralVelocityTuning {
 #[derive(Debug, Clone)]
 pub struct LateralVelocityObserver {
     tuning: LateralVelocityTuning,
-    vy: f64,
-    mu: f64,
-    /// Covariance of [V_y, μ].
-    p: [[f64; 2]; 2],
+    /// The state `[V_y, μ]` (indices `VY`, `MU`).
+    x: Vector2<f64>,
+    /// Its covariance.
+    p: Matrix2<f64>,
 }
+
+/// Where the state keeps `V_y`, m/s.
+const VY: usize = 0;
+/// Where the state keeps the road friction.
+const MU: usize = 1;
 
 /// What the correction needs about one step.
 #[derive(Debug, Clone, Copy)]
@@ -69,84 +79,78 @@ pub struct CorrectionInput {
     pub speed: f64,
     pub yaw_rate: f64,
     pub steer: f64,
-    /// S-MHE axle forces, front and rear, N.
-    pub forces: [f64; 2],
-    /// Front and rear tire models at this step's loads.
-    pub terms: [AxleTerms; 2],
+    /// S-MHE axle forces, N.
+    pub forces: Axles<f64>,
+    /// The tire models at this step's loads.
+    pub terms: Axles<AxleTerms>,
 }
 
 impl LateralVelocityObserver {
     pub fn new(tuning: LateralVelocityTuning) -> Self {
         let mut o = LateralVelocityObserver {
             tuning,
-            vy: 0.0,
-            mu: 0.0,
-            p: [[0.0; 2]; 2],
+            x: Vector2::zeros(),
+            p: Matrix2::zeros(),
         };
         o.reset();
         o
     }
 
     pub fn vy(&self) -> f64 {
-        self.vy
+        self.x[VY]
     }
 
     /// Standard deviation of `V_y`, m/s.
     pub fn vy_sigma(&self) -> f64 {
-        self.p[0][0].max(0.0).sqrt()
+        self.p[(VY, VY)].max(0.0).sqrt()
     }
 
     /// The observer's own road friction state.
     pub fn mu(&self) -> f64 {
-        self.mu
+        self.x[MU]
     }
 
+    /// `V_y` by the kinematics, μ as a random walk whose variance is capped at the prior's.
     pub fn predict(&mut self, ay: f64, yaw_rate: f64, speed: f64, dt: f64) {
         let t = &self.tuning;
-        self.vy += dt * (ay - yaw_rate * speed);
-        self.p[0][0] += t.process_noise.powi(2) * dt;
-        self.p[1][1] =
-            (self.p[1][1] + t.mu_process_noise.powi(2) * dt).min(t.mu_uncertainty.powi(2));
+        self.x[VY] += dt * (ay - yaw_rate * speed);
+        self.p[(VY, VY)] += t.process_noise.powi(2) * dt;
+        self.p[(MU, MU)] =
+            (self.p[(MU, MU)] + t.mu_process_noise.powi(2) * dt).min(t.mu_uncertainty.powi(2));
     }
 
+    /// One scalar update per axle, front first; the rear's slip angle uses the `V_y` the
+    /// front's update left.
     pub fn correct(&mut self, vehicle: &VehicleParams, m: &CorrectionInput) {
         let t = self.tuning;
         let speed = m.speed.max(1.0);
-        for index in 0..2 {
-            let alpha = vehicle.slip_angles(speed, self.vy, m.yaw_rate, m.steer);
-            let alpha = if index == 0 { alpha.front } else { alpha.rear };
-            let model = m.terms[index].force(alpha, self.mu);
-            let h = [model.dfy_dalpha / speed, model.dfy_dmu];
+        for axle in Axle::BOTH {
+            let alpha = vehicle.slip_angles(speed, self.x[VY], m.yaw_rate, m.steer)[axle];
+            let model = m.terms[axle].force(alpha, self.x[MU]);
+            let h = RowVector2::new(model.dfy_dalpha / speed, model.dfy_dmu);
             let r = t.force_noise.powi(2) + (t.model_error * model.fy).powi(2);
-            let ph = [
-                self.p[0][0] * h[0] + self.p[0][1] * h[1],
-                self.p[1][0] * h[0] + self.p[1][1] * h[1],
-            ];
-            let s = h[0] * ph[0] + h[1] * ph[1] + r;
+            let s = (h * self.p * h.transpose())[0] + r;
             if !(s.is_finite() && s > 0.0) {
                 continue;
             }
-            let k = [ph[0] / s, ph[1] / s];
-            let innovation = m.forces[index] - model.fy;
-            self.vy += k[0] * innovation;
-            self.mu = (self.mu + k[1] * innovation).clamp(t.mu_min, t.mu_max);
-            for (i, row) in self.p.iter_mut().enumerate() {
-                for (j, cell) in row.iter_mut().enumerate() {
-                    *cell -= k[i] * ph[j];
-                }
-            }
+            let k = self.p * h.transpose() / s;
+            let innovation = m.forces[axle] - model.fy;
+            self.x += k * innovation;
+            self.x[MU] = self.x[MU].clamp(t.mu_min, t.mu_max);
+            // Joseph form: symmetric and positive semi-definite whatever the round-off.
+            let i_kh = Matrix2::identity() - k * h;
+            self.p = i_kh * self.p * i_kh.transpose() + k * r * k.transpose();
         }
-        let finite = self.vy.is_finite() && self.p.iter().flatten().all(|x| x.is_finite());
-        if !finite || self.p[0][0] < 0.0 || self.p[1][1] < 0.0 {
+        let finite = self.x.iter().chain(self.p.iter()).all(|x| x.is_finite());
+        if !finite || self.p[(VY, VY)] < 0.0 || self.p[(MU, MU)] < 0.0 {
             self.reset();
         }
     }
 
     /// Forgets the state, e.g. after a gap in the input.
     pub fn reset(&mut self) {
-        self.vy = 0.0;
-        self.mu = self.tuning.mu_initial;
-        self.p = [[0.01, 0.0], [0.0, self.tuning.mu_uncertainty.powi(2)]];
+        self.x = Vector2::new(0.0, self.tuning.mu_initial);
+        self.p = Matrix2::from_diagonal(&Vector2::new(0.01, self.tuning.mu_uncertainty.powi(2)));
     }
 }
 
@@ -163,17 +167,13 @@ mod tests {
         let tire = TireParams::default();
         let (speed, yaw_rate, steer, vy_true, mu_true) = (16.7, 0.19, 0.04, -0.25, 0.4);
         let loads = vehicle.axle_loads(0.0);
-        let terms = [
-            AxleTerms::new(&tire, loads.front, 0.0),
-            AxleTerms::new(&tire, loads.rear, 0.0),
-        ];
+        let terms = loads.map(|load| AxleTerms::new(&tire, load, 0.0));
         let alpha = vehicle.slip_angles(speed, vy_true, yaw_rate, steer);
-        let forces = [
-            terms[0].force(alpha.front, mu_true).fy,
-            terms[1].force(alpha.rear, mu_true).fy,
-        ];
+        let forces = terms
+            .zip(alpha)
+            .map(|(terms, alpha)| terms.force(alpha, mu_true).fy);
         let mut o = LateralVelocityObserver::new(LateralVelocityTuning::default());
-        o.vy = -0.1;
+        o.x[VY] = -0.1;
         for _ in 0..3000 {
             o.predict(0.0, 0.0, speed, 0.01);
             o.correct(

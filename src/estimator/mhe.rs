@@ -26,11 +26,14 @@
 
 use std::collections::VecDeque;
 
+use nalgebra::{DMatrix, DVector, DVectorView};
+
+use super::axles::Axles;
 use super::friction::{Observability, sample_weight, shrunk};
 use super::front_end::FrontEnd;
-use super::mhe_qp::{QpRows, QpWorkspace};
+use super::mhe_qp::QpWorkspace;
 use super::tire::AxleTerms;
-use super::vehicle::{Axles, GRAVITY};
+use super::vehicle::GRAVITY;
 use super::{Estimate, EstimatorParams, FrictionEstimator, Measurement};
 
 /// Settings of the baseline; defaults are Table 5.
@@ -69,6 +72,13 @@ impl Default for MheTuning {
     }
 }
 
+impl MheTuning {
+    /// The number of samples in the window (at least 2).
+    fn window(&self) -> usize {
+        self.horizon.max(2)
+    }
+}
+
 /// What the window keeps of one sample.
 #[derive(Debug, Clone, Copy)]
 struct WindowSample {
@@ -76,9 +86,8 @@ struct WindowSample {
     yaw_rate: f64,
     steer_cos: f64,
     speed: f64,
-    alpha: Axles,
-    front: AxleTerms,
-    rear: AxleTerms,
+    alpha: Axles<f64>,
+    terms: Axles<AxleTerms>,
     /// Time to the next sample (0 for the newest).
     dt: f64,
 }
@@ -86,11 +95,12 @@ struct WindowSample {
 pub struct TraditionalMhe {
     p: EstimatorParams,
     window: VecDeque<WindowSample>,
-    /// μ over the window from the last solve (same length as the window).
-    trajectory: Vec<f64>,
+    /// μ over the window from the last solve, once there was one.
+    trajectory: Option<DVector<f64>>,
     arrival: f64,
     front_end: FrontEnd,
     observability: Observability,
+    sqp: Sqp,
     qp: QpWorkspace,
     iterations: u64,
     solves: u64,
@@ -99,25 +109,199 @@ pub struct TraditionalMhe {
 
 /// The model along the window at a given μ trajectory: outputs and their sensitivities.
 struct Evaluation {
-    ay: Vec<f64>,
-    yaw: Vec<f64>,
+    ay: DVector<f64>,
+    yaw: DVector<f64>,
     /// ∂a_y,k/∂μ_k
-    day: Vec<f64>,
+    day: DVector<f64>,
     /// ∂(yaw acceleration)_k/∂μ_k, times dt_k
-    dyaw_step: Vec<f64>,
+    dyaw_step: DVector<f64>,
     cost: f64,
+}
+
+impl Evaluation {
+    fn new(n: usize) -> Self {
+        Evaluation {
+            ay: DVector::zeros(n),
+            yaw: DVector::zeros(n),
+            day: DVector::zeros(n),
+            dyaw_step: DVector::zeros(n),
+            cost: 0.0,
+        }
+    }
+}
+
+/// The SQP's working set, sized to the window once so that a solve allocates nothing.
+///
+/// The QP of an iteration is in the change of `z = [μ_0, v_0 …]`, so `μ = L z` with `L` the
+/// lower-triangular matrix of ones. Its Gauss–Newton model of the cost (Eq. 23) has
+///
+/// ```text
+/// P = 2 (Γξ,1 J_ayᵀ J_ay + Γξ,2 J_ωᵀ J_ω + Γv Σ_{k≥1} e_k e_kᵀ + Γζ e_0 e_0ᵀ)
+/// q = 2 (Γξ,1 J_ayᵀ r_ay + Γξ,2 J_ωᵀ r_ω + Γv [0, μ_1 − μ_0, …] + Γζ (μ_0 − μ̄) e_0)
+/// ```
+///
+/// with `r` the model outputs minus the measured and `J` their Jacobians in `z`: `a_y,k`
+/// depends on `μ_k`, so on `z_0 … z_k`; `ω_k` on `μ_j` for `j < k`. The rows `A z ≤ b` are
+/// the bounds of `μ`, `a_y` and `ω`, linearised: `A = [L; −L; J_ay; −J_ay; J_ω; −J_ω]`.
+struct Sqp {
+    /// The iterate and its model; a trial point and its model.
+    mu: DVector<f64>,
+    at_mu: Evaluation,
+    trial: DVector<f64>,
+    at_trial: Evaluation,
+    /// The step in μ the last QP gave.
+    step: DVector<f64>,
+    measured_ay: DVector<f64>,
+    measured_yaw: DVector<f64>,
+    residual_ay: DVector<f64>,
+    residual_yaw: DVector<f64>,
+    /// `L`: `∂μ_k/∂z_c`, 1 for `c ≤ k`.
+    mu_jacobian: DMatrix<f64>,
+    /// `J_ay`, `J_ω`: row `k` is the gradient of `a_y,k`, `ω_k` in `z`.
+    ay_jacobian: DMatrix<f64>,
+    yaw_jacobian: DMatrix<f64>,
+    /// `P` and `q`.
+    hessian: DMatrix<f64>,
+    gradient: DVector<f64>,
+    /// `A` and `b`.
+    rows: DMatrix<f64>,
+    bounds: DVector<f64>,
+}
+
+impl Sqp {
+    fn new(n: usize) -> Self {
+        Sqp {
+            mu: DVector::zeros(n),
+            at_mu: Evaluation::new(n),
+            trial: DVector::zeros(n),
+            at_trial: Evaluation::new(n),
+            step: DVector::zeros(n),
+            measured_ay: DVector::zeros(n),
+            measured_yaw: DVector::zeros(n),
+            residual_ay: DVector::zeros(n),
+            residual_yaw: DVector::zeros(n),
+            mu_jacobian: DMatrix::from_fn(n, n, |k, c| if c <= k { 1.0 } else { 0.0 }),
+            ay_jacobian: DMatrix::zeros(n, n),
+            yaw_jacobian: DMatrix::zeros(n, n),
+            hessian: DMatrix::zeros(n, n),
+            gradient: DVector::zeros(n),
+            rows: DMatrix::zeros(QpWorkspace::ROWS_PER_SAMPLE * n, n),
+            bounds: DVector::zeros(QpWorkspace::ROWS_PER_SAMPLE * n),
+        }
+    }
+
+    /// The Jacobians in `z` of the outputs at `mu`, and their residuals.
+    fn linearise(&mut self) {
+        let e = &self.at_mu;
+        for k in 0..self.mu.len() {
+            for c in 0..=k {
+                self.ay_jacobian[(k, c)] = e.day[k];
+            }
+            let mut cumulative = 0.0;
+            for c in (0..k).rev() {
+                cumulative += e.dyaw_step[c];
+                self.yaw_jacobian[(k, c)] = cumulative;
+            }
+        }
+        self.residual_ay.copy_from(&e.ay);
+        self.residual_ay -= &self.measured_ay;
+        self.residual_yaw.copy_from(&e.yaw);
+        self.residual_yaw -= &self.measured_yaw;
+    }
+
+    /// `P` (`hessian`) and `q` (`gradient`) of the Gauss–Newton model.
+    fn cost_model(&mut self, t: &MheTuning, arrival: f64) {
+        let [w_ay, w_yaw] = t.output_weight.map(|w| 2.0 * w);
+        let (w_v, w_arrival) = (2.0 * t.disturbance_weight, 2.0 * t.arrival_weight);
+        let (j_ay, j_yaw) = (&self.ay_jacobian, &self.yaw_jacobian);
+        self.hessian.gemm_tr(w_ay, j_ay, j_ay, 0.0);
+        self.hessian.gemm_tr(w_yaw, j_yaw, j_yaw, 1.0);
+        self.gradient.gemv_tr(w_ay, j_ay, &self.residual_ay, 0.0);
+        self.gradient.gemv_tr(w_yaw, j_yaw, &self.residual_yaw, 1.0);
+        let mu = &self.mu;
+        for k in 1..mu.len() {
+            self.hessian[(k, k)] += w_v;
+            self.gradient[k] += w_v * (mu[k] - mu[k - 1]);
+        }
+        self.hessian[(0, 0)] += w_arrival;
+        self.gradient[0] += w_arrival * (mu[0] - arrival);
+    }
+
+    /// `A` (`rows`) and `b` (`bounds`): the bounds of μ, `a_y` and `ω`, linearised.
+    fn constraints(&mut self, t: &MheTuning, window: &VecDeque<WindowSample>) {
+        let n = self.mu.len();
+        let blocks = [
+            (&self.mu_jacobian, 1.0),
+            (&self.mu_jacobian, -1.0),
+            (&self.ay_jacobian, 1.0),
+            (&self.ay_jacobian, -1.0),
+            (&self.yaw_jacobian, 1.0),
+            (&self.yaw_jacobian, -1.0),
+        ];
+        for (block, (jacobian, sign)) in blocks.into_iter().enumerate() {
+            (self.rows.view_mut((block * n, 0), (n, n)))
+                .zip_apply(jacobian, |row, j| *row = sign * j);
+        }
+        let (mu, e, b) = (&self.mu, &self.at_mu, &mut self.bounds);
+        let ay_limit = t.mu_max * GRAVITY;
+        for (k, sample) in window.iter().enumerate() {
+            b[k] = t.mu_max - mu[k];
+            b[n + k] = mu[k] - t.mu_min;
+            b[2 * n + k] = ay_limit - e.ay[k];
+            b[3 * n + k] = ay_limit + e.ay[k];
+            // The first yaw rate is the measurement itself: its rows are empty.
+            let yaw_limit = ay_limit / sample.speed.max(1.0);
+            (b[4 * n + k], b[5 * n + k]) = if k == 0 {
+                (1.0, 1.0)
+            } else {
+                (yaw_limit - e.yaw[k], yaw_limit + e.yaw[k])
+            };
+        }
+    }
+}
+
+/// The model along `window` at the μ trajectory `mu`, into `e`.
+fn evaluate(
+    p: &EstimatorParams,
+    window: &VecDeque<WindowSample>,
+    arrival: f64,
+    mu: &DVector<f64>,
+    e: &mut Evaluation,
+) {
+    let v = &p.vehicle;
+    let t = &p.mhe;
+    e.cost = 0.0;
+    let mut yaw = window[0].yaw_rate;
+    for (k, s) in window.iter().enumerate() {
+        let f = s.terms.front.force(s.alpha.front, mu[k]);
+        let r = s.terms.rear.force(s.alpha.rear, mu[k]);
+        e.ay[k] = (f.fy * s.steer_cos + r.fy) / v.mass;
+        e.day[k] = (f.dfy_dmu * s.steer_cos + r.dfy_dmu) / v.mass;
+        e.yaw[k] = yaw;
+        let yaw_acc = (v.lf * f.fy * s.steer_cos - v.lr * r.fy) / v.yaw_inertia;
+        let dyaw = (v.lf * f.dfy_dmu * s.steer_cos - v.lr * r.dfy_dmu) / v.yaw_inertia;
+        e.dyaw_step[k] = dyaw * s.dt;
+        yaw += yaw_acc * s.dt;
+        e.cost += t.output_weight[0] * (s.ay - e.ay[k]).powi(2)
+            + t.output_weight[1] * (s.yaw_rate - e.yaw[k]).powi(2);
+        if k > 0 {
+            e.cost += t.disturbance_weight * (mu[k] - mu[k - 1]).powi(2);
+        }
+    }
+    e.cost += t.arrival_weight * (mu[0] - arrival).powi(2);
 }
 
 impl TraditionalMhe {
     pub fn new(p: EstimatorParams) -> Self {
-        let n = p.mhe.horizon.max(2);
+        let n = p.mhe.window();
         TraditionalMhe {
             window: VecDeque::with_capacity(n),
-            trajectory: Vec::with_capacity(n),
+            trajectory: None,
             arrival: p.mhe.prior,
             front_end: FrontEnd::new(&p),
             observability: Observability::default(),
-            qp: QpWorkspace::new(n),
+            sqp: Sqp::new(n),
+            qp: QpWorkspace::default(),
             iterations: 0,
             solves: 0,
             unconverged: 0,
@@ -131,7 +315,10 @@ impl TraditionalMhe {
     }
 
     fn mu(&self) -> f64 {
-        self.trajectory.last().copied().unwrap_or(self.p.mhe.prior)
+        match &self.trajectory {
+            Some(mu) => mu[mu.len() - 1],
+            None => self.p.mhe.prior,
+        }
     }
 
     fn held(&self, t: f64) -> Estimate {
@@ -149,142 +336,63 @@ impl TraditionalMhe {
         }
     }
 
-    fn evaluate(&self, mu: &[f64]) -> Evaluation {
-        let v = &self.p.vehicle;
-        let t = &self.p.mhe;
-        let n = self.window.len();
-        let mut e = Evaluation {
-            ay: Vec::with_capacity(n),
-            yaw: Vec::with_capacity(n),
-            day: Vec::with_capacity(n),
-            dyaw_step: Vec::with_capacity(n),
-            cost: 0.0,
+    /// One SQP step: the QP of the Gauss–Newton model around `sqp.mu` (see [`Sqp`]), solved
+    /// for `z`, and the step in μ, `L z`, left in `sqp.step`. False if the QP was not solved.
+    fn qp_step(&mut self) -> bool {
+        let s = &mut self.sqp;
+        s.linearise();
+        s.cost_model(&self.p.mhe, self.arrival);
+        s.constraints(&self.p.mhe, &self.window);
+        let Some(z) = self.qp.solve(&s.hessian, &s.gradient, &s.rows, &s.bounds) else {
+            return false;
         };
-        let mut yaw = self.window[0].yaw_rate;
-        for (k, s) in self.window.iter().enumerate() {
-            let f = s.front.force(s.alpha.front, mu[k]);
-            let r = s.rear.force(s.alpha.rear, mu[k]);
-            e.ay.push((f.fy * s.steer_cos + r.fy) / v.mass);
-            e.day.push((f.dfy_dmu * s.steer_cos + r.dfy_dmu) / v.mass);
-            e.yaw.push(yaw);
-            let yaw_acc = (v.lf * f.fy * s.steer_cos - v.lr * r.fy) / v.yaw_inertia;
-            let dyaw = (v.lf * f.dfy_dmu * s.steer_cos - v.lr * r.dfy_dmu) / v.yaw_inertia;
-            e.dyaw_step.push(dyaw * s.dt);
-            yaw += yaw_acc * s.dt;
-            e.cost += t.output_weight[0] * (s.ay - e.ay[k]).powi(2)
-                + t.output_weight[1] * (s.yaw_rate - e.yaw[k]).powi(2);
-            if k > 0 {
-                e.cost += t.disturbance_weight * (mu[k] - mu[k - 1]).powi(2);
-            }
-        }
-        e.cost += t.arrival_weight * (mu[0] - self.arrival).powi(2);
-        e
-    }
-
-    /// One SQP step: the Gauss–Newton model of the cost around `mu`, as a QP in the change of
-    /// `z = [μ_0, v_0 …]`, with every constraint linearised. Returns the step in μ.
-    fn qp_step(&mut self, mu: &[f64], e: &Evaluation) -> Option<Vec<f64>> {
-        let t = self.p.mhe;
-        let n = mu.len();
-        let mut h = vec![0.0; n * n];
-        let mut g = vec![0.0; n];
-        let mut add = |grad: &[f64], weight: f64, residual: f64| {
-            for r in 0..n {
-                if grad[r] == 0.0 {
-                    continue;
-                }
-                g[r] += weight * residual * grad[r];
-                for c in 0..n {
-                    h[r * n + c] += weight * grad[r] * grad[c];
-                }
-            }
-        };
-        // a_y,k depends on μ_k, so on z_0 … z_k; ω_k on μ_j for j < k.
-        let mut grad = vec![0.0; n];
-        for k in 0..n {
-            let s = &self.window[k];
-            grad.iter_mut()
-                .enumerate()
-                .for_each(|(c, x)| *x = if c <= k { e.day[k] } else { 0.0 });
-            add(&grad, t.output_weight[0], e.ay[k] - s.ay);
-            let mut cumulative = 0.0;
-            grad.iter_mut().for_each(|x| *x = 0.0);
-            for c in (0..k).rev() {
-                cumulative += e.dyaw_step[c];
-                grad[c] = cumulative;
-            }
-            add(&grad, t.output_weight[1], e.yaw[k] - s.yaw_rate);
-        }
-        for k in 1..n {
-            grad.iter_mut()
-                .enumerate()
-                .for_each(|(c, x)| *x = if c == k { 1.0 } else { 0.0 });
-            add(&grad, t.disturbance_weight, mu[k] - mu[k - 1]);
-        }
-        grad.iter_mut()
-            .enumerate()
-            .for_each(|(c, x)| *x = if c == 0 { 1.0 } else { 0.0 });
-        add(&grad, t.arrival_weight, mu[0] - self.arrival);
-
-        let ay_limit = t.mu_max * GRAVITY;
-        let mut rhs = Vec::with_capacity(6 * n);
-        for (k, (sample, &mu_k)) in self.window.iter().zip(mu).enumerate() {
-            let yaw_limit = ay_limit / sample.speed.max(1.0);
-            rhs.extend([t.mu_max - mu_k, mu_k - t.mu_min]);
-            rhs.extend([ay_limit - e.ay[k], ay_limit + e.ay[k]]);
-            if k == 0 {
-                rhs.extend([1.0, 1.0]); // empty rows: the first yaw rate is measured
-            } else {
-                rhs.extend([yaw_limit - e.yaw[k], yaw_limit + e.yaw[k]]);
-            }
-        }
-        let rows = QpRows {
-            day: &e.day,
-            dyaw_step: &e.dyaw_step,
-            rhs: &rhs,
-        };
-        let z = self.qp.solve(&h, &g, &rows)?;
-        let mut cumulative = 0.0;
-        Some(
-            z.iter()
-                .map(|dz| {
-                    cumulative += dz;
-                    cumulative
-                })
-                .collect(),
-        )
+        let z = DVectorView::from_slice(z, z.len());
+        s.step.gemv(1.0, &s.mu_jacobian, &z, 0.0);
+        true
     }
 
     fn solve(&mut self) {
         let t = self.p.mhe;
         let n = self.window.len();
-        // Warm start: the previous trajectory shifted by one, its last value repeated.
-        let mut mu: Vec<f64> = self.trajectory.iter().copied().skip(1).collect();
-        while mu.len() < n {
-            mu.push(mu.last().copied().unwrap_or(self.arrival));
+        let s = &mut self.sqp;
+        for (k, sample) in self.window.iter().enumerate() {
+            s.measured_ay[k] = sample.ay;
+            s.measured_yaw[k] = sample.yaw_rate;
         }
-        mu.truncate(n);
-        let mut e = self.evaluate(&mu);
+        // Warm start: the previous trajectory shifted by one, its last value repeated.
+        match &self.trajectory {
+            Some(previous) => {
+                s.mu.rows_mut(0, n - 1).copy_from(&previous.rows(1, n - 1));
+                s.mu[n - 1] = previous[n - 1];
+            }
+            None => s.mu.fill(self.arrival),
+        }
+        evaluate(&self.p, &self.window, self.arrival, &s.mu, &mut s.at_mu);
         let mut converged = false;
         let mut previous_move = f64::INFINITY;
         for _ in 0..t.max_iterations {
             self.iterations += 1;
-            let Some(step) = self.qp_step(&mu, &e) else {
+            if !self.qp_step() {
                 break;
-            };
+            }
+            let s = &mut self.sqp;
             let mut scale = 1.0;
             let mut accepted = false;
             while scale > 1e-4 {
-                let trial: Vec<f64> = mu
-                    .iter()
-                    .zip(&step)
-                    .map(|(m, d)| (m + scale * d).clamp(t.mu_min, t.mu_max))
-                    .collect();
-                let te = self.evaluate(&trial);
-                if te.cost <= e.cost {
-                    let moved = step.iter().fold(0.0f64, |a, d| a.max((scale * d).abs()));
-                    mu = trial;
-                    e = te;
+                for ((trial, m), d) in s.trial.iter_mut().zip(&s.mu).zip(&s.step) {
+                    *trial = (m + scale * d).clamp(t.mu_min, t.mu_max);
+                }
+                evaluate(
+                    &self.p,
+                    &self.window,
+                    self.arrival,
+                    &s.trial,
+                    &mut s.at_trial,
+                );
+                if s.at_trial.cost <= s.at_mu.cost {
+                    let moved = s.step.iter().fold(0.0f64, |a, d| a.max((scale * d).abs()));
+                    std::mem::swap(&mut s.mu, &mut s.trial);
+                    std::mem::swap(&mut s.at_mu, &mut s.at_trial);
                     accepted = true;
                     // Converged when the step, or the error left after it, is below the
                     // tolerance. Full steps converge superlinearly here (each step is about
@@ -311,7 +419,10 @@ impl TraditionalMhe {
         if !converged {
             self.unconverged += 1;
         }
-        self.trajectory = mu;
+        match &mut self.trajectory {
+            Some(trajectory) => trajectory.copy_from(&self.sqp.mu),
+            None => self.trajectory = Some(self.sqp.mu.clone()),
+        }
     }
 }
 
@@ -325,11 +436,11 @@ impl FrictionEstimator for TraditionalMhe {
         if let Some(last) = self.window.back_mut() {
             last.dt = s.dt;
         }
-        if self.window.len() == self.p.mhe.horizon.max(2) {
+        if self.window.len() == self.p.mhe.window() {
             self.window.pop_front();
             // The window moved on: the arrival prior is the old solution's second element.
-            if self.trajectory.len() > 1 {
-                self.arrival = self.trajectory[1];
+            if let Some(trajectory) = &self.trajectory {
+                self.arrival = trajectory[1];
             }
         }
         self.window.push_back(WindowSample {
@@ -338,11 +449,10 @@ impl FrictionEstimator for TraditionalMhe {
             steer_cos: s.m.steer.cos(),
             speed: s.m.speed,
             alpha,
-            front: s.models.front,
-            rear: s.models.rear,
+            terms: s.models.terms,
             dt: 0.0,
         });
-        if self.window.len() < self.p.mhe.horizon.max(2) {
+        if self.window.len() < self.p.mhe.window() {
             return self.held(raw.t); // the horizon is not full yet
         }
         self.solve();
@@ -350,17 +460,17 @@ impl FrictionEstimator for TraditionalMhe {
 
         // Validity as for the hierarchical method: the excitation of the axle forces.
         let mu = self.mu();
-        let f = s.models.front.force(alpha.front, mu);
-        let r = s.models.rear.force(alpha.rear, mu);
+        let f = s.models.terms.front.force(alpha.front, mu);
+        let r = s.models.terms.rear.force(alpha.rear, mu);
         let total = f.fy.abs() + r.fy.abs();
         let slip_sigma = (self.front_end.slip_sigma(s.m.speed).powi(2)
             + p.friction.slip_uncertainty.powi(2))
         .sqrt();
-        let nonlinear_at = |terms: &crate::estimator::tire::AxleTerms, alpha: f64, force: f64| {
+        let nonlinear_at = |terms: &AxleTerms, alpha: f64, force: f64| {
             terms.nonlinearity(shrunk(alpha, slip_sigma), force) >= p.friction.nonlinearity_min
         };
-        let nonlinear = nonlinear_at(&s.models.front, alpha.front, s.forces.front)
-            || nonlinear_at(&s.models.rear, alpha.rear, s.forces.rear);
+        let nonlinear = nonlinear_at(&s.models.terms.front, alpha.front, s.forces.front)
+            || nonlinear_at(&s.models.terms.rear, alpha.rear, s.forces.rear);
         let excitation = if total > 1e-9 && nonlinear {
             mu * (f.dfy_dmu.abs() + r.dfy_dmu.abs()) / total
         } else {

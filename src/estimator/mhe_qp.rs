@@ -1,136 +1,149 @@
-//! The QP subproblem of the traditional MHE's SQP iteration, kept in one clarabel solver for
-//! the life of the estimator.
+//! The QP subproblem of the traditional MHE's SQP iteration, `min ½zᵀPz + qᵀz` subject to
+//! `A z ≤ b`, kept in one clarabel solver for the life of the estimator.
 //!
 //! Every step solves QPs of the same shape (horizon `n`, the same constraint rows), so the
-//! sparsity patterns of `P` and `A` are fixed: the solver is built once, with presolve off,
-//! and each QP only overwrites the values (`update_P/q/A/b`). That skips the symbolic set-up
-//! that dominates a fresh solve of a problem this small.
-//!
-//! Variables `z = [μ_0, v_0 … v_{n-2}]` (so `μ_k = Σ_{c≤k} z_c`). Rows, for each sample `k`:
-//! `μ_k ≤ max`, `−μ_k ≤ −min`, `a_y,k ≤ lim`, `−a_y,k ≤ lim`, `ω_k ≤ lim_k`, `−ω_k ≤ lim_k`,
-//! all linearised at the current iterate. The window's first yaw rate is the measurement
-//! itself, so its two rows are empty and always satisfied.
+//! sparsity patterns of `P` and `A` stay put: the solver is built once from the dense matrices
+//! (`CscMatrix::from`, `P` by its upper triangle), with presolve off, and each QP only
+//! overwrites the values in those patterns (`update_P/q/A/b`). That skips the symbolic set-up
+//! that dominates a fresh solve of a problem this small. A QP with a nonzero where the pattern
+//! has none (an entry that happened to be exactly zero when the solver was built) builds it
+//! anew.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
 };
+use nalgebra::{DMatrix, DVector};
 
-/// The linearised constraints of one QP.
-pub struct QpRows<'a> {
-    /// `∂a_y,k/∂μ_k`.
-    pub day: &'a [f64],
-    /// `∂ω_{k+1}/∂μ_k` (yaw acceleration sensitivity times `dt_k`).
-    pub dyaw_step: &'a [f64],
-    /// Right-hand sides, 6 per sample, in row order.
-    pub rhs: &'a [f64],
+/// The solver, and the patterns it was built with holding the current QP's values.
+struct Built {
+    solver: DefaultSolver<f64>,
+    p: CscMatrix<f64>,
+    a: CscMatrix<f64>,
 }
 
-const ROWS_PER_SAMPLE: usize = 6;
-
+#[derive(Default)]
 pub struct QpWorkspace {
-    n: usize,
-    solver: Option<DefaultSolver<f64>>,
-    p_values: Vec<f64>,
-    a_values: Vec<f64>,
-    q: Vec<f64>,
-    b: Vec<f64>,
+    built: Option<Built>,
 }
 
 impl QpWorkspace {
-    pub fn new(n: usize) -> Self {
-        QpWorkspace {
-            n,
-            solver: None,
-            p_values: Vec::with_capacity(n * (n + 1) / 2),
-            a_values: Vec::new(),
-            q: vec![0.0; n],
-            b: vec![0.0; ROWS_PER_SAMPLE * n],
-        }
-    }
+    /// Constraint rows per sample of the window: `μ_k`, `a_y,k` and `ω_k`, each bounded above
+    /// and below.
+    pub const ROWS_PER_SAMPLE: usize = 6;
 
-    /// P's values (upper triangle of `2H`, column by column) in pattern order.
-    fn fill_p(&mut self, h: &[f64]) {
-        let n = self.n;
-        self.p_values.clear();
-        for c in 0..n {
-            for r in 0..=c {
-                self.p_values.push(2.0 * h[r * n + c]);
+    /// Minimises `½zᵀPz + qᵀz` subject to `A z ≤ b` (only `P`'s upper triangle is read);
+    /// returns `z`, or None if clarabel does not report a solution.
+    pub fn solve(
+        &mut self,
+        p: &DMatrix<f64>,
+        q: &DVector<f64>,
+        a: &DMatrix<f64>,
+        b: &DVector<f64>,
+    ) -> Option<&[f64]> {
+        let updated = match self.built.as_mut() {
+            Some(built) => {
+                refill(&mut built.p, p, Triangle::Upper)
+                    && refill(&mut built.a, a, Triangle::Whole)
+                    && (built.solver.update_P(&built.p))
+                        .and_then(|_| built.solver.update_A(&built.a))
+                        .and_then(|_| built.solver.update_q(q.data.as_vec()))
+                        .and_then(|_| built.solver.update_b(b.data.as_vec()))
+                        .is_ok()
             }
-        }
-    }
-
-    /// A's values in pattern order: column `c`, then samples `k ≥ c` with their rows.
-    fn fill_a(&mut self, rows: &QpRows) -> (Vec<usize>, Vec<usize>) {
-        let n = self.n;
-        self.a_values.clear();
-        let (mut colptr, mut rowval) = (vec![0], Vec::new());
-        for c in 0..n {
-            let mut cumulative = 0.0;
-            for k in c..n {
-                let base = ROWS_PER_SAMPLE * k;
-                let mut push = |row: usize, value: f64| {
-                    rowval.push(base + row);
-                    self.a_values.push(value);
-                };
-                push(0, 1.0);
-                push(1, -1.0);
-                push(2, rows.day[k]);
-                push(3, -rows.day[k]);
-                if k > c {
-                    cumulative += rows.dyaw_step[k - 1];
-                    push(4, cumulative);
-                    push(5, -cumulative);
-                }
-            }
-            colptr.push(rowval.len());
-        }
-        (colptr, rowval)
-    }
-
-    /// Minimises `½ zᵀ(2H)z + (2g)ᵀz` under the rows; returns `z`, or None if clarabel does
-    /// not report a solution.
-    pub fn solve(&mut self, h: &[f64], g: &[f64], rows: &QpRows) -> Option<&[f64]> {
-        let n = self.n;
-        self.fill_p(h);
-        let (colptr, rowval) = self.fill_a(rows);
-        for (q, g) in self.q.iter_mut().zip(g) {
-            *q = 2.0 * g;
-        }
-        self.b.copy_from_slice(rows.rhs);
-        let updated = match self.solver.as_mut() {
-            Some(s) => s
-                .update_P(&self.p_values)
-                .and_then(|_| s.update_A(&self.a_values))
-                .and_then(|_| s.update_q(&self.q))
-                .and_then(|_| s.update_b(&self.b))
-                .is_ok(),
             None => false,
         };
         if !updated {
-            let mut p_colptr = vec![0];
-            let mut p_rowval = Vec::new();
-            for c in 0..n {
-                p_rowval.extend(0..=c);
-                p_colptr.push(p_rowval.len());
-            }
-            let pm = CscMatrix::new(n, n, p_colptr, p_rowval, self.p_values.clone());
-            let am = CscMatrix::new(self.b.len(), n, colptr, rowval, self.a_values.clone());
+            let p = CscMatrix::from(p.row_iter()).to_triu();
+            let a = CscMatrix::from(a.row_iter());
             let settings = DefaultSettingsBuilder::default()
                 .verbose(false)
                 .presolve_enable(false)
                 .input_sparse_dropzeros(false)
                 .build()
                 .ok()?;
-            let cones = [NonnegativeConeT(self.b.len())];
-            self.solver =
-                Some(DefaultSolver::new(&pm, &self.q, &am, &self.b, &cones, settings).ok()?);
+            let cones = [NonnegativeConeT(b.len())];
+            let solver =
+                DefaultSolver::new(&p, q.as_slice(), &a, b.as_slice(), &cones, settings).ok()?;
+            self.built = Some(Built { solver, p, a });
         }
-        let solver = self.solver.as_mut()?;
+        let solver = &mut self.built.as_mut()?.solver;
         solver.solve();
         match solver.solution.status {
             SolverStatus::Solved | SolverStatus::AlmostSolved => Some(&solver.solution.x),
             _ => None,
         }
+    }
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum Triangle {
+    Upper,
+    Whole,
+}
+
+/// Writes `dense`'s values (of its upper triangle, or all of it) into `csc`'s pattern; false if
+/// the shapes differ or `dense` has a nonzero outside the pattern.
+fn refill(csc: &mut CscMatrix<f64>, dense: &DMatrix<f64>, part: Triangle) -> bool {
+    if (csc.m, csc.n) != dense.shape() {
+        return false;
+    }
+    let mut written = 0;
+    for c in 0..csc.n {
+        for i in csc.colptr[c]..csc.colptr[c + 1] {
+            csc.nzval[i] = dense[(csc.rowval[i], c)];
+            written += usize::from(csc.nzval[i] != 0.0);
+        }
+    }
+    let rows = |c: usize| match part {
+        Triangle::Upper => c + 1,
+        Triangle::Whole => dense.nrows(),
+    };
+    let nonzero: usize = (0..dense.ncols())
+        .map(|c| (0..rows(c)).filter(|&r| dense[(r, c)] != 0.0).count())
+        .sum();
+    written == nonzero
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `min (z_0 − 1)² + (z_1 − 2)²` with `z_0 + z_1 ≤ 2`: the optimum is (0.5, 1.5). Then the
+    /// same with a new nonzero in `A`, which the first pattern does not have.
+    #[test]
+    fn solves_and_rebuilds_when_the_pattern_grows() {
+        let mut qp = QpWorkspace::default();
+        let p = DMatrix::from_row_slice(2, 2, &[2.0, 0.0, 0.0, 2.0]);
+        let q = DVector::from_row_slice(&[-2.0, -4.0]);
+        let a = DMatrix::from_row_slice(2, 2, &[1.0, 1.0, 0.0, 0.0]);
+        let b = DVector::from_row_slice(&[2.0, 10.0]);
+        let z = qp.solve(&p, &q, &a, &b).unwrap();
+        assert!(
+            (z[0] - 0.5).abs() < 1e-6 && (z[1] - 1.5).abs() < 1e-6,
+            "{z:?}"
+        );
+        // A second row z_1 ≤ 0.5 appears where the pattern had none.
+        let a = DMatrix::from_row_slice(2, 2, &[1.0, 1.0, 0.0, 1.0]);
+        let b = DVector::from_row_slice(&[2.0, 0.5]);
+        let z = qp.solve(&p, &q, &a, &b).unwrap();
+        assert!(
+            (z[0] - 1.0).abs() < 1e-6 && (z[1] - 0.5).abs() < 1e-6,
+            "{z:?}"
+        );
+    }
+
+    #[test]
+    fn refill_keeps_the_pattern_and_reports_new_nonzeros() {
+        let dense = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 0.0, 3.0]);
+        let mut csc = CscMatrix::from(dense.row_iter());
+        let zeroed = DMatrix::from_row_slice(2, 2, &[1.0, 0.0, 0.0, 4.0]);
+        assert!(refill(&mut csc, &zeroed, Triangle::Whole));
+        assert_eq!(csc.nzval, vec![1.0, 0.0, 4.0]);
+        let grown = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 5.0, 3.0]);
+        assert!(!refill(&mut csc, &grown, Triangle::Whole));
+        // The lower triangle does not count for P.
+        let mut upper = CscMatrix::from(dense.row_iter()).to_triu();
+        assert!(refill(&mut upper, &grown, Triangle::Upper));
     }
 }

@@ -4,6 +4,7 @@
 //! the same estimates whether they come from the simulator, a CSV, a candump log or the bus.
 //!
 //! Layout follows the paper's hierarchy:
+//! - [`axles`]: the front/rear pair every per-axle quantity comes in;
 //! - [`tire`]: Pacejka MF 5.2 lateral force and its inverse in μ;
 //! - [`vehicle`]: the single-track model, axle loads and slip angles;
 //! - [`smhe`]: upper layer, the single-step MHE of the axle forces (a QP per step);
@@ -15,6 +16,7 @@
 //!
 //! Signs are ISO 8855 throughout (x forward, y left, z up; left turn positive) and units SI.
 
+pub mod axles;
 pub mod friction;
 pub mod front_end;
 pub mod hierarchical;
@@ -26,10 +28,13 @@ pub mod smhe;
 pub mod tire;
 pub mod vehicle;
 
+pub use axles::{Axle, Axles};
 pub use hierarchical::Hierarchical;
 pub use mhe::TraditionalMhe;
 pub use tire::TireParams;
 pub use vehicle::VehicleParams;
+
+use nalgebra::Vector2;
 
 /// One sample of the estimator's inputs.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -133,9 +138,8 @@ pub struct EstimatorParams {
 /// The axle loads and tire models of one step, shared by every stage that uses the tires.
 #[derive(Debug, Clone, Copy)]
 pub struct AxleModels {
-    pub loads: vehicle::Axles,
-    pub front: tire::AxleTerms,
-    pub rear: tire::AxleTerms,
+    pub loads: Axles<f64>,
+    pub terms: Axles<tire::AxleTerms>,
 }
 
 impl EstimatorParams {
@@ -158,18 +162,15 @@ impl EstimatorParams {
         let transfer = if self.lateral_load_transfer {
             self.vehicle.lateral_transfer(m.ay)
         } else {
-            vehicle::Axles::default()
+            Axles::default()
         };
         let fx = self
             .vehicle
             .longitudinal_forces(m.ax, m.speed, fy_front, m.steer);
-        AxleModels {
-            loads,
-            front: tire::AxleTerms::new(&self.tire, loads.front, 0.5 * transfer.front)
-                .with_longitudinal(fx.front),
-            rear: tire::AxleTerms::new(&self.tire, loads.rear, 0.5 * transfer.rear)
-                .with_longitudinal(fx.rear),
-        }
+        let terms = loads.zip(transfer).zip(fx).map(|((load, transfer), fx)| {
+            tire::AxleTerms::new(&self.tire, load, 0.5 * transfer).with_longitudinal(fx)
+        });
+        AxleModels { loads, terms }
     }
 }
 
@@ -203,12 +204,12 @@ impl SmheTuning {
     pub fn weights(&self, dt: f64) -> smhe::SmheWeights {
         let step = (self.force_rate * dt).max(1e-3);
         smhe::SmheWeights {
-            output: [self.ay_noise.powi(-2), self.yaw_rate_noise.powi(-2)],
-            disturbance: [
+            output: Vector2::new(self.ay_noise.powi(-2), self.yaw_rate_noise.powi(-2)),
+            disturbance: Vector2::new(
                 self.ay_model_error.powi(-2),
                 self.yaw_rate_model_error.powi(-2),
-            ],
-            force_change: [step.powi(-2); 2],
+            ),
+            force_change: Axles::both(step.powi(-2)),
         }
     }
 }

@@ -19,11 +19,14 @@
 //!   2-variable box QP is solved by enumerating its active sets, and only if an output bound is
 //!   then violated does it hand over to clarabel. Tests hold the two together on random problems.
 
-use super::vehicle::{Axles, VehicleParams};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
 };
+use nalgebra::{Matrix2, Matrix2x4, Matrix4, SMatrix, Vector2, Vector4};
+
+use super::axles::Axles;
+use super::vehicle::{GRAVITY, VehicleParams};
 
 /// The weights of Eq. 26, in SI units (outputs in m/s² and rad/s, forces in N).
 ///
@@ -34,29 +37,40 @@ use clarabel::solver::{
 /// `Γζ` (so the prior is a random walk, as a Kalman filter would have it).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SmheWeights {
-    /// `Γξ'`: [lateral acceleration, yaw rate].
-    pub output: [f64; 2],
-    /// `Γv`: [lateral acceleration, yaw rate].
-    pub disturbance: [f64; 2],
-    /// `Γζ'`: [front, rear].
-    pub force_change: [f64; 2],
+    /// The diagonal of `Γξ'`: [lateral acceleration, yaw rate].
+    pub output: Vector2<f64>,
+    /// The diagonal of `Γv`: [lateral acceleration, yaw rate].
+    pub disturbance: Vector2<f64>,
+    /// The diagonal of `Γζ'`.
+    pub force_change: Axles<f64>,
 }
 
-/// One step's QP.
+impl SmheWeights {
+    /// `Γζ'` as a matrix on `x = [F_yf, F_yr]`.
+    fn force_change_matrix(&self) -> Matrix2<f64> {
+        Matrix2::from_diagonal(&Vector2::new(
+            self.force_change.front,
+            self.force_change.rear,
+        ))
+    }
+}
+
+/// One step's QP in the solver's terms: the forces `x = [F_yf, F_yr]`, the outputs and the
+/// disturbance `v` in the order [lateral acceleration, yaw rate].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SmheProblem {
-    /// Output `i` of the model is `a[i]·x + c[i] + v[i]`.
-    pub a: [[f64; 2]; 2],
-    pub c: [f64; 2],
+    /// The model outputs are `a x + c + v`.
+    pub a: Matrix2<f64>,
+    pub c: Vector2<f64>,
     /// `ξ̃`, the measured outputs.
-    pub measured: [f64; 2],
+    pub measured: Vector2<f64>,
     /// `x̄`, the previous estimate.
-    pub prior: [f64; 2],
+    pub prior: Vector2<f64>,
     pub weights: SmheWeights,
-    pub force_lo: [f64; 2],
-    pub force_hi: [f64; 2],
-    pub output_lo: [f64; 2],
-    pub output_hi: [f64; 2],
+    pub force_lo: Vector2<f64>,
+    pub force_hi: Vector2<f64>,
+    pub output_lo: Vector2<f64>,
+    pub output_hi: Vector2<f64>,
 }
 
 /// One step's measurements as the S-MHE needs them.
@@ -77,56 +91,64 @@ impl SmheProblem {
         vehicle: &VehicleParams,
         weights: SmheWeights,
         input: &SmheInput,
-        prior: Axles,
-        force_limit: Axles,
+        prior: Axles<f64>,
+        force_limit: Axles<f64>,
         mu_max: f64,
     ) -> Self {
         let cos = input.steer.cos();
-        let ay_limit = mu_max * super::vehicle::GRAVITY;
+        let ay_limit = mu_max * GRAVITY;
         let yaw_limit = ay_limit / input.speed.abs().max(1.0);
+        let force_limit = Vector2::new(force_limit.front, force_limit.rear);
+        let output_limit = Vector2::new(ay_limit, yaw_limit);
         SmheProblem {
-            a: [
-                [cos / vehicle.mass, 1.0 / vehicle.mass],
-                [
-                    input.dt * vehicle.lf * cos / vehicle.yaw_inertia,
-                    -input.dt * vehicle.lr / vehicle.yaw_inertia,
-                ],
-            ],
-            c: [0.0, input.yaw_rate_prev],
-            measured: [input.ay, input.yaw_rate],
-            prior: [prior.front, prior.rear],
+            a: Matrix2::new(
+                cos / vehicle.mass,
+                1.0 / vehicle.mass,
+                input.dt * vehicle.lf * cos / vehicle.yaw_inertia,
+                -input.dt * vehicle.lr / vehicle.yaw_inertia,
+            ),
+            c: Vector2::new(0.0, input.yaw_rate_prev),
+            measured: Vector2::new(input.ay, input.yaw_rate),
+            prior: Vector2::new(prior.front, prior.rear),
             weights,
-            force_lo: [-force_limit.front, -force_limit.rear],
-            force_hi: [force_limit.front, force_limit.rear],
-            output_lo: [-ay_limit, -yaw_limit],
-            output_hi: [ay_limit, yaw_limit],
+            force_lo: -force_limit,
+            force_hi: force_limit,
+            output_lo: -output_limit,
+            output_hi: output_limit,
         }
     }
 
     /// The objective of Eq. 26 at `x`, `v`.
-    pub fn cost(&self, x: [f64; 2], v: [f64; 2]) -> f64 {
+    pub fn cost(&self, x: &Vector2<f64>, v: &Vector2<f64>) -> f64 {
         let w = &self.weights;
-        (0..2)
-            .map(|i| {
-                let e = self.measured[i] - self.output(i, x, v);
-                w.output[i] * e * e
-                    + w.disturbance[i] * v[i] * v[i]
-                    + w.force_change[i] * (x[i] - self.prior[i]).powi(2)
-            })
-            .sum()
+        let e = self.measured - self.outputs(x, v);
+        let dx = x - self.prior;
+        e.dot(&w.output.component_mul(&e))
+            + v.dot(&w.disturbance.component_mul(v))
+            + dx.dot(&(w.force_change_matrix() * dx))
     }
 
-    fn output(&self, i: usize, x: [f64; 2], v: [f64; 2]) -> f64 {
-        self.a[i][0] * x[0] + self.a[i][1] * x[1] + self.c[i] + v[i]
+    /// The model outputs `a x + c + v`.
+    fn outputs(&self, x: &Vector2<f64>, v: &Vector2<f64>) -> Vector2<f64> {
+        self.a * x + self.c + v
     }
 }
 
 /// Forces, disturbance and model outputs at the optimum.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SmheSolution {
-    pub forces: [f64; 2],
-    pub disturbance: [f64; 2],
-    pub outputs: [f64; 2],
+    pub forces: Axles<f64>,
+    /// `v`: [lateral acceleration, yaw rate].
+    pub disturbance: Vector2<f64>,
+    /// `a x + c + v`: [lateral acceleration, yaw rate].
+    pub outputs: Vector2<f64>,
+}
+
+impl SmheSolution {
+    /// The forces as the QP's `x = [F_yf, F_yr]`.
+    pub fn x(&self) -> Vector2<f64> {
+        Vector2::new(self.forces.front, self.forces.rear)
+    }
 }
 
 /// Why the reference solver gave no answer.
@@ -137,37 +159,28 @@ pub struct SmheError(String);
 /// The fast path; exact whenever it does not need to fall back to clarabel.
 pub fn solve_fast(p: &SmheProblem) -> Result<SmheSolution, SmheError> {
     let w = &p.weights;
-    // With v eliminated, output i contributes W_i (d_i − a_i·x)² with the weights in series.
-    let mut h = [[0.0; 2]; 2];
-    let mut g = [0.0; 2];
-    for i in 0..2 {
-        let wi = w.output[i] * w.disturbance[i] / (w.output[i] + w.disturbance[i]);
-        let d = p.measured[i] - p.c[i];
-        let a = p.a[i];
-        for (r, row) in h.iter_mut().enumerate() {
-            g[r] -= wi * d * a[r];
-            for (c, cell) in row.iter_mut().enumerate() {
-                *cell += wi * a[r] * a[c];
-            }
-        }
-    }
-    for j in 0..2 {
-        h[j][j] += w.force_change[j];
-        g[j] -= w.force_change[j] * p.prior[j];
-    }
-    let x = box_qp_2(h, g, p.force_lo, p.force_hi);
-    let mut v = [0.0; 2];
-    let mut outputs = [0.0; 2];
-    for i in 0..2 {
-        let e = p.measured[i] - p.output(i, x, [0.0; 2]);
-        v[i] = w.output[i] / (w.output[i] + w.disturbance[i]) * e;
-        outputs[i] = p.output(i, x, v);
-        if !(p.output_lo[i]..=p.output_hi[i]).contains(&outputs[i]) {
-            return solve_clarabel(p);
-        }
+    // With v eliminated, output i weighs its residual d_i − a_i·x by its two weights in series,
+    // so the cost is ‖d − a x‖²_W + ‖x − x̄‖²_Γζ: ½xᵀHx + gᵀx up to a constant and a factor 2.
+    let series = w
+        .output
+        .component_mul(&w.disturbance)
+        .component_div(&(w.output + w.disturbance));
+    let series = Matrix2::from_diagonal(&series);
+    let gamma = w.force_change_matrix();
+    let d = p.measured - p.c;
+    let h = p.a.transpose() * series * p.a + gamma;
+    let g = -(p.a.transpose() * (series * d)) - gamma * p.prior;
+    let x = box_qp_2(&h, &g, &p.force_lo, &p.force_hi);
+    // The optimal v given x splits each output's residual in the ratio of the weights.
+    let share = w.output.component_div(&(w.output + w.disturbance));
+    let v = share.component_mul(&(p.measured - (p.a * x + p.c)));
+    let outputs = p.outputs(&x, &v);
+    let within = |i: usize| (p.output_lo[i]..=p.output_hi[i]).contains(&outputs[i]);
+    if !(within(0) && within(1)) {
+        return solve_clarabel(p);
     }
     Ok(SmheSolution {
-        forces: x,
+        forces: Axles::new(x[0], x[1]),
         disturbance: v,
         outputs,
     })
@@ -176,40 +189,41 @@ pub fn solve_fast(p: &SmheProblem) -> Result<SmheSolution, SmheError> {
 /// Minimises `½xᵀHx + gᵀx` over a box, for a positive definite 2×2 `H`, by trying every
 /// combination of free / at-lower / at-upper per variable. The optimum is the feasible
 /// candidate of least cost.
-fn box_qp_2(h: [[f64; 2]; 2], g: [f64; 2], lo: [f64; 2], hi: [f64; 2]) -> [f64; 2] {
-    let cost = |x: [f64; 2]| {
-        0.5 * (h[0][0] * x[0] * x[0] + 2.0 * h[0][1] * x[0] * x[1] + h[1][1] * x[1] * x[1])
+fn box_qp_2(
+    h: &Matrix2<f64>,
+    g: &Vector2<f64>,
+    lo: &Vector2<f64>,
+    hi: &Vector2<f64>,
+) -> Vector2<f64> {
+    let cost = |x: &Vector2<f64>| {
+        0.5 * (h[(0, 0)] * x[0] * x[0] + 2.0 * h[(0, 1)] * x[0] * x[1] + h[(1, 1)] * x[1] * x[1])
             + g[0] * x[0]
             + g[1] * x[1]
     };
-    let det = h[0][0] * h[1][1] - h[0][1] * h[1][0];
-    let free = [
-        (-g[0] * h[1][1] + g[1] * h[0][1]) / det,
-        (-g[1] * h[0][0] + g[0] * h[1][0]) / det,
-    ];
+    let det = h[(0, 0)] * h[(1, 1)] - h[(0, 1)] * h[(1, 0)];
+    let free = Vector2::new(
+        (-g[0] * h[(1, 1)] + g[1] * h[(0, 1)]) / det,
+        (-g[1] * h[(0, 0)] + g[0] * h[(1, 0)]) / det,
+    );
     if (lo[0]..=hi[0]).contains(&free[0]) && (lo[1]..=hi[1]).contains(&free[1]) {
         return free;
     }
-    let mut best = [lo[0], lo[1]];
+    let mut best = *lo;
     let mut best_cost = f64::INFINITY;
-    let mut consider = |x: [f64; 2]| {
-        let c = cost(x);
-        if c < best_cost {
-            best_cost = c;
-            best = x;
-        }
-    };
     for fixed in 0..2 {
         let other = 1 - fixed;
         for value in [lo[fixed], hi[fixed]] {
             // The other variable at its own 1-D optimum, clamped: for a convex 1-D quadratic the
             // clamped optimum covers both its free and its bound cases.
-            let x_other = (-(g[other] + h[other][fixed] * value) / h[other][other])
-                .clamp(lo[other], hi[other]);
-            let mut x = [0.0; 2];
+            let mut x = Vector2::zeros();
             x[fixed] = value;
-            x[other] = x_other;
-            consider(x);
+            x[other] = (-(g[other] + h[(other, fixed)] * value) / h[(other, other)])
+                .clamp(lo[other], hi[other]);
+            let c = cost(&x);
+            if c < best_cost {
+                best_cost = c;
+                best = x;
+            }
         }
     }
     best
@@ -220,74 +234,46 @@ fn box_qp_2(h: [[f64; 2]; 2], g: [f64; 2], lo: [f64; 2], hi: [f64; 2]) -> [f64; 
 pub fn solve_clarabel(p: &SmheProblem) -> Result<SmheSolution, SmheError> {
     const SCALE: f64 = 1000.0;
     let w = &p.weights;
-    // b_i: gradient of output i with respect to z = [F_f/S, F_r/S, v_1, v_2].
-    let b = |i: usize| {
-        let mut row = [p.a[i][0] * SCALE, p.a[i][1] * SCALE, 0.0, 0.0];
-        row[2 + i] = 1.0;
-        row
-    };
-    let mut pm = [[0.0; 4]; 4];
-    let mut q = [0.0; 4];
-    for i in 0..2 {
-        let bi = b(i);
-        let d = p.measured[i] - p.c[i];
-        for r in 0..4 {
-            q[r] -= 2.0 * w.output[i] * d * bi[r];
-            for c in 0..4 {
-                pm[r][c] += 2.0 * w.output[i] * bi[r] * bi[c];
-            }
-        }
-    }
-    for j in 0..2 {
-        pm[j][j] += 2.0 * w.force_change[j] * SCALE * SCALE;
-        q[j] -= 2.0 * w.force_change[j] * SCALE * p.prior[j];
-        pm[2 + j][2 + j] += 2.0 * w.disturbance[j];
-    }
-    let (mut rows, mut cols, mut vals) = (Vec::new(), Vec::new(), Vec::new());
-    for c in 0..4 {
-        for (r, row) in pm.iter().enumerate().take(c + 1) {
-            rows.push(r);
-            cols.push(c);
-            vals.push(row[c]);
-        }
-    }
-    let pcsc = CscMatrix::new_from_triplets(4, 4, rows, cols, vals);
+    // z = [F_f/S, F_r/S, v_1, v_2]; the outputs are b z + c, with b = [a·S  I].
+    let mut b = Matrix2x4::zeros();
+    b.fixed_view_mut::<2, 2>(0, 0).copy_from(&(p.a * SCALE));
+    b.fixed_view_mut::<2, 2>(0, 2).fill_with_identity();
+    let gamma_xi = Matrix2::from_diagonal(&w.output);
+    let d = p.measured - p.c;
+    // Eq. 26 as ½zᵀPz + qᵀz (up to a constant): P = 2(bᵀΓξb + diag(Γζ S², Γv)),
+    // q = −2(bᵀΓξd + [Γζ S x̄; 0]).
+    let gamma_z = Vector4::new(
+        w.force_change.front * SCALE * SCALE,
+        w.force_change.rear * SCALE * SCALE,
+        w.disturbance[0],
+        w.disturbance[1],
+    );
+    let pm: Matrix4<f64> = (b.transpose() * gamma_xi * b + Matrix4::from_diagonal(&gamma_z)) * 2.0;
+    let prior = w.force_change_matrix() * p.prior * SCALE;
+    let q = -(b.transpose() * (gamma_xi * d) + Vector4::new(prior[0], prior[1], 0.0, 0.0)) * 2.0;
+    let pcsc = CscMatrix::from(pm.row_iter()).to_triu();
 
-    // Inequalities G z ≤ h: force box, then output box.
-    let mut g_rows: Vec<[f64; 4]> = Vec::with_capacity(8);
-    let mut h_vec = Vec::with_capacity(8);
-    for j in 0..2 {
-        let mut e = [0.0; 4];
-        e[j] = 1.0;
-        g_rows.push(e);
-        h_vec.push(p.force_hi[j] / SCALE);
-        g_rows.push(e.map(|x| -x));
-        h_vec.push(-p.force_lo[j] / SCALE);
-    }
-    for i in 0..2 {
-        let bi = b(i);
-        g_rows.push(bi);
-        h_vec.push(p.output_hi[i] - p.c[i]);
-        g_rows.push(bi.map(|x| -x));
-        h_vec.push(p.c[i] - p.output_lo[i]);
-    }
-    let (mut rows, mut cols, mut vals) = (Vec::new(), Vec::new(), Vec::new());
-    for (r, row) in g_rows.iter().enumerate() {
-        for (c, &value) in row.iter().enumerate() {
-            if value != 0.0 {
-                rows.push(r);
-                cols.push(c);
-                vals.push(value);
-            }
-        }
-    }
-    let acsc = CscMatrix::new_from_triplets(g_rows.len(), 4, rows, cols, vals);
+    // Inequalities G z ≤ h: the force box, then the output box.
+    let mut g = SMatrix::<f64, 8, 4>::zeros();
+    g.fixed_view_mut::<2, 2>(0, 0).fill_with_identity();
+    g.fixed_view_mut::<2, 2>(2, 0).fill_with_identity();
+    g.fixed_view_mut::<2, 2>(2, 0).neg_mut();
+    g.fixed_view_mut::<2, 4>(4, 0).copy_from(&b);
+    g.fixed_view_mut::<2, 4>(6, 0).copy_from(&-b);
+    let h = [
+        p.force_hi / SCALE,
+        -p.force_lo / SCALE,
+        p.output_hi - p.c,
+        p.c - p.output_lo,
+    ];
+    let h: Vec<f64> = h.iter().flatten().copied().collect();
+    let gcsc = CscMatrix::from(g.row_iter());
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
         .build()
         .map_err(|e| SmheError(e.to_string()))?;
-    let cones = [NonnegativeConeT(h_vec.len())];
-    let mut solver = DefaultSolver::new(&pcsc, &q, &acsc, &h_vec, &cones, settings)
+    let cones = [NonnegativeConeT(h.len())];
+    let mut solver = DefaultSolver::new(&pcsc, q.as_slice(), &gcsc, &h, &cones, settings)
         .map_err(|e| SmheError(e.to_string()))?;
     solver.solve();
     match solver.solution.status {
@@ -296,18 +282,15 @@ pub fn solve_clarabel(p: &SmheProblem) -> Result<SmheSolution, SmheError> {
     }
     let z = &solver.solution.x;
     // Interior-point iterates can sit a hair outside the box.
-    let forces = [
+    let x = Vector2::new(
         (z[0] * SCALE).clamp(p.force_lo[0], p.force_hi[0]),
         (z[1] * SCALE).clamp(p.force_lo[1], p.force_hi[1]),
-    ];
-    let disturbance = [z[2], z[3]];
+    );
+    let v = Vector2::new(z[2], z[3]);
     Ok(SmheSolution {
-        forces,
-        disturbance,
-        outputs: [
-            p.output(0, forces, disturbance),
-            p.output(1, forces, disturbance),
-        ],
+        forces: Axles::new(x[0], x[1]),
+        disturbance: v,
+        outputs: p.outputs(&x, &v),
     })
 }
 
@@ -376,18 +359,19 @@ mod tests {
             let fast = solve_fast(&p).unwrap();
             let reference = solve_clarabel(&p).unwrap();
             let (cf, cr) = (
-                p.cost(fast.forces, fast.disturbance),
-                p.cost(reference.forces, reference.disturbance),
+                p.cost(&fast.x(), &fast.disturbance),
+                p.cost(&reference.x(), &reference.disturbance),
             );
+            let (xf, xr) = (fast.x(), reference.x());
             for j in 0..2 {
                 let scale = p.force_hi[j];
                 assert!(
-                    (fast.forces[j] - reference.forces[j]).abs() < 1e-4 * scale,
+                    (xf[j] - xr[j]).abs() < 1e-4 * scale,
                     "problem {n}: {fast:?} vs {reference:?}"
                 );
             }
             assert!(cf <= cr * (1.0 + 1e-6) + 1e-9, "problem {n}: {cf} > {cr}");
-            if (0..2).any(|j| fast.forces[j] == p.force_lo[j] || fast.forces[j] == p.force_hi[j]) {
+            if (0..2).any(|j| xf[j] == p.force_lo[j] || xf[j] == p.force_hi[j]) {
                 bound_active += 1;
             }
         }
@@ -414,10 +398,7 @@ mod tests {
             speed: 20.0,
         };
         let mut prior = Axles::default();
-        let limit = Axles {
-            front: 8000.0,
-            rear: 8000.0,
-        };
+        let limit = Axles::both(8000.0);
         // Repeated steps with the same data converge on the truth.
         for _ in 0..2000 {
             let p = SmheProblem::new(
@@ -428,11 +409,7 @@ mod tests {
                 limit,
                 1.0,
             );
-            let s = solve_fast(&p).unwrap();
-            prior = Axles {
-                front: s.forces[0],
-                rear: s.forces[1],
-            };
+            prior = solve_fast(&p).unwrap().forces;
         }
         assert!((prior.front - truth.front).abs() < 5.0, "{prior:?}");
         assert!((prior.rear - truth.rear).abs() < 5.0, "{prior:?}");

@@ -3,6 +3,8 @@
 
 use serde::Deserialize;
 
+use super::axles::Axles;
+
 /// Standard gravity, as the paper uses it.
 pub const GRAVITY: f64 = 9.81;
 
@@ -65,20 +67,13 @@ impl Default for VehicleParams {
     }
 }
 
-/// Front and rear quantities.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct Axles {
-    pub front: f64,
-    pub rear: f64,
-}
-
 impl VehicleParams {
     pub fn wheelbase(&self) -> f64 {
         self.lf + self.lr
     }
 
     /// Axle loads (N) for a longitudinal acceleration `ax` (m/s²), Eq. 17.
-    pub fn axle_loads(&self, ax: f64) -> Axles {
+    pub fn axle_loads(&self, ax: f64) -> Axles<f64> {
         let k = self.mass * GRAVITY / self.wheelbase();
         let shift = self.cg_height * ax / GRAVITY;
         // A load cannot pull: past the tip-over point the whole weight is on one axle.
@@ -92,7 +87,7 @@ impl VehicleParams {
     /// Lateral load transfer per axle (N moved from the inner to the outer tire) at lateral
     /// acceleration `ay`: `m a_y h_g / t`, shared between the axles like the static load (the
     /// roll-stiffness split is not a parameter of the paper's model).
-    pub fn lateral_transfer(&self, ay: f64) -> Axles {
+    pub fn lateral_transfer(&self, ay: f64) -> Axles<f64> {
         let total = self.mass * ay.abs() * self.cg_height / self.track_width;
         Axles {
             front: total * self.lr / self.wheelbase(),
@@ -103,7 +98,13 @@ impl VehicleParams {
     /// Longitudinal tire forces (N per axle) from the x force balance
     /// `m a_x = F_xf cos δ − F_yf sin δ + F_xr − drag − rolling`, with the traction on the
     /// driven axle(s). `ax` is what an IMU at the CG reads.
-    pub fn longitudinal_forces(&self, ax: f64, speed: f64, fy_front: f64, steer: f64) -> Axles {
+    pub fn longitudinal_forces(
+        &self,
+        ax: f64,
+        speed: f64,
+        fy_front: f64,
+        steer: f64,
+    ) -> Axles<f64> {
         let resistance =
             self.drag_area * speed * speed.abs() + self.rolling_resistance * self.mass * GRAVITY;
         let traction = self.mass * ax + resistance;
@@ -131,7 +132,7 @@ impl VehicleParams {
 
     /// Slip angles (rad) from Eq. 18, for speed `vx`, lateral velocity `vy` (m/s), yaw rate
     /// `yaw_rate` (rad/s) and road-wheel angle `steer` (rad).
-    pub fn slip_angles(&self, vx: f64, vy: f64, yaw_rate: f64, steer: f64) -> Axles {
+    pub fn slip_angles(&self, vx: f64, vy: f64, yaw_rate: f64, steer: f64) -> Axles<f64> {
         Axles {
             front: (vy + yaw_rate * self.lf) / vx - steer,
             rear: (vy - yaw_rate * self.lr) / vx,
@@ -139,7 +140,7 @@ impl VehicleParams {
     }
 
     /// Lateral acceleration and yaw acceleration produced by axle forces (Eq. 1).
-    pub fn accelerations(&self, forces: Axles, steer: f64) -> (f64, f64) {
+    pub fn accelerations(&self, forces: Axles<f64>, steer: f64) -> (f64, f64) {
         let front = forces.front * steer.cos();
         (
             (front + forces.rear) / self.mass,
