@@ -116,8 +116,10 @@ pub enum Method {
     Mhe,
 }
 
-/// Everything that parameterises an estimator.
-#[derive(Debug, Clone, PartialEq, Default)]
+/// Everything that parameterises an estimator. The default is the working configuration
+/// (Table 5's vehicle and tire); [`EstimatorParams::new`] is the same with a given vehicle and
+/// tire.
+#[derive(Debug, Clone, PartialEq)]
 pub struct EstimatorParams {
     pub vehicle: VehicleParams,
     pub tire: TireParams,
@@ -135,6 +137,23 @@ pub struct EstimatorParams {
     pub lateral_load_transfer: bool,
 }
 
+impl Default for EstimatorParams {
+    fn default() -> Self {
+        EstimatorParams {
+            vehicle: VehicleParams::default(),
+            tire: TireParams::default(),
+            smhe: SmheTuning::default(),
+            friction: friction::FrictionTuning::default(),
+            lateral_velocity: lateral_velocity::LateralVelocityTuning::default(),
+            mhe: mhe::MheTuning::default(),
+            offsets: offsets::OffsetTuning::default(),
+            min_speed: 5.0,
+            max_gap: 0.5,
+            lateral_load_transfer: true,
+        }
+    }
+}
+
 /// The axle loads and tire models of one step, shared by every stage that uses the tires.
 #[derive(Debug, Clone, Copy)]
 pub struct AxleModels {
@@ -143,13 +162,11 @@ pub struct AxleModels {
 }
 
 impl EstimatorParams {
+    /// The default configuration for this vehicle and tire.
     pub fn new(vehicle: VehicleParams, tire: TireParams) -> Self {
         EstimatorParams {
             vehicle,
             tire,
-            min_speed: 5.0,
-            max_gap: 0.5,
-            lateral_load_transfer: true,
             ..Default::default()
         }
     }
@@ -230,5 +247,36 @@ pub fn build(method: Method, params: EstimatorParams) -> Box<dyn FrictionEstimat
     match method {
         Method::Hierarchical => Box::new(Hierarchical::new(params)),
         Method::Mhe => Box::new(TraditionalMhe::new(params)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_params_are_the_working_ones() {
+        let p = EstimatorParams::default();
+        assert_eq!(
+            p,
+            EstimatorParams::new(VehicleParams::default(), TireParams::default())
+        );
+        // They step: a steady turn gives axle forces (a held estimate has none).
+        let mut est = build(Method::Hierarchical, p);
+        let mut estimate = Estimate::default();
+        for i in 0..50 {
+            estimate = est.step(&Measurement {
+                t: 0.01 * f64::from(i),
+                speed: 20.0,
+                steer: 0.03,
+                yaw_rate: 0.15,
+                ay: 3.0,
+                ax: 0.0,
+            });
+        }
+        assert!(
+            estimate.fy_front > 0.0 && estimate.fy_rear > 0.0,
+            "{estimate:?}"
+        );
     }
 }
