@@ -70,13 +70,13 @@ impl Sums {
 #[derive(Debug, Clone, Default)]
 pub struct SensorOffsets {
     committed: Sums,
-    /// Samples of the current straight run, oldest first, not yet `settle` old. A ring of
-    /// (time, ay, yaw) would do; a block with its start time is enough because a block is
-    /// committed whole once its newest sample has settled.
+    /// The block of straight samples still filling, summed. Blocks are committed whole, so
+    /// their start time is all that needs keeping of their samples' times.
     pending: Sums,
-    pending_newest: f64,
+    /// Time of the pending block's first sample.
+    pending_start: f64,
+    /// The last full block, waiting for a further `settle` of straight driving after it.
     ready: Sums,
-    straight_since: Option<f64>,
     ay: f64,
     yaw_rate: f64,
     steer: f64,
@@ -100,14 +100,13 @@ impl SensorOffsets {
         if !straight {
             self.pending = Sums::default();
             self.ready = Sums::default();
-            self.straight_since = None;
             return;
         }
-        let since = *self.straight_since.get_or_insert(time);
         // Blocks of `settle` length: when the pending block is full it becomes ready, and a
         // ready block is committed once a further `settle` of straight driving follows it.
+        // A turn empties both, so every block lies within one straight run.
         if self.pending.weight == 0.0 {
-            self.pending_newest = time;
+            self.pending_start = time;
         }
         self.pending.add(&Sums {
             weight: 1.0,
@@ -115,7 +114,7 @@ impl SensorOffsets {
             yaw_rate,
             steer,
         });
-        if time - self.pending_newest >= t.settle && time - since >= t.settle {
+        if time - self.pending_start >= t.settle {
             if self.ready.weight > 0.0 {
                 self.committed.add(&self.ready);
                 let w = self.committed.weight;
