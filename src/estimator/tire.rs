@@ -12,8 +12,9 @@
 
 use serde::Deserialize;
 
-/// Coefficients of the lateral MF 5.2 model. The defaults are Table 4 of the paper, read as in
-/// `paper-notes.md` (`F_0` is `F_z0`, `p_Dx3` is `p_Dy3`, `ζ_1` = 1).
+/// Coefficients of the lateral MF 5.2 model. The defaults are Table 4 of the paper, with its
+/// `F_0` read as the nominal load `F_z0`, its `p_Dx3` as `p_Dy3` (it only multiplies `γ²`,
+/// zero here) and `ζ_1` = 1.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TireParams {
@@ -225,7 +226,7 @@ impl LoadTerms {
     }
 }
 
-/// One axle of the single-track model: two tires side by side. The paper-notes' reading is
+/// One axle of the single-track model: two tires side by side. The single-track reading is
 /// "axle force = 2 × tire force at half the axle load"; with `transfer` ≠ 0 the two tires
 /// carry `F_z/2 ± transfer`, the lateral load transfer of a turn, which lowers the axle's
 /// peak force because the tire's friction falls with load (`p_Dy2`).
@@ -437,8 +438,8 @@ mod tests {
     fn peak_of_default_curve_is_where_the_equations_put_it() {
         // Worked by hand from Eq. 3–16 at μ = 0.4, F_z = 3623 N: C = 2.58, |D| = 0.921 μ F_z,
         // B = 12.54; the peak is where C·atan(x) = π/2. E_y depends on sgn(α) (p_Ey3), so the
-        // peak is at 2.70° for α > 0 (E = −1.87) and 3.04° for α < 0 (E = −0.43); the notes'
-        // "2.7–2.8°" is the positive side.
+        // peak is at 2.70° for α > 0 (E = −1.87) and 3.04° for α < 0 (E = −0.43); the module
+        // doc's "2.7–2.8°" is the positive side.
         let t = TireParams::default();
         let fz = 3623.0;
         let peak = |sign: f64| {
@@ -455,7 +456,7 @@ mod tests {
             let ratio = f / (0.4 * fz);
             assert!((ratio - 0.921).abs() < 0.002, "{ratio}");
         }
-        // Past the peak it falls steeply and changes sign near 8° (paper-notes).
+        // Past the peak it falls steeply and changes sign near 8°.
         assert!(t.force(8.5 * DEG, 0.4, fz) > 0.0);
     }
 

@@ -31,12 +31,11 @@ pub struct VehicleParams {
     /// Which axle drives: its tires carry the drag, and lose that share of their lateral
     /// grip (friction ellipse).
     pub drive: Drive,
-    /// Aerodynamic drag ½ρC_dA, kg/m, and the rolling-resistance coefficient: the traction the
-    /// driven axle carries beyond `m a_x`. Both default to 0, so the traction is `m a_x`
-    /// alone: with the truth simulator's real values (0.42 kg/m, 0.012) set here, the settled
-    /// μ of the 2° ramp came out 0.013 high instead of 0.004 low (see the README), because the
-    /// `V_y` observer's front/rear balance then shifts; left for a later look.
+    /// Aerodynamic drag ½ρC_dA, kg/m: traction the driven axle carries beyond `m a_x`.
+    /// Default 0 (the traction is `m a_x` alone).
     pub drag_area: f64,
+    /// Rolling-resistance coefficient: traction the driven axle carries beyond `m a_x`, as a
+    /// share of the weight. Default 0.
     pub rolling_resistance: f64,
 }
 
