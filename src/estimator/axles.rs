@@ -4,9 +4,9 @@
 
 use std::ops::{Index, IndexMut};
 
-/// One value per axle.
+/// One value per axle; a number unless said otherwise.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct Axles<T> {
+pub struct Axles<T = f64> {
     pub front: T,
     pub rear: T,
 }

@@ -3,7 +3,8 @@
 
 use serde::Deserialize;
 
-use super::axles::Axles;
+/// Also here, where the simulator has always found it.
+pub use super::axles::Axles;
 
 /// Standard gravity, as the paper uses it.
 pub const GRAVITY: f64 = 9.81;
