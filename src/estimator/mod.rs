@@ -4,6 +4,7 @@
 //! the same estimates whether they come from the simulator, a CSV, a candump log or the bus.
 //!
 //! Layout follows the paper's hierarchy:
+//! - [`axles`]: the front/rear pair every per-axle quantity comes in;
 //! - [`tire`]: Pacejka MF 5.2 lateral force and its inverse in μ;
 //! - [`vehicle`]: the single-track model, axle loads and slip angles;
 //! - [`smhe`]: upper layer, the single-step MHE of the axle forces (a QP per step);
@@ -15,6 +16,7 @@
 //!
 //! Signs are ISO 8855 throughout (x forward, y left, z up; left turn positive) and units SI.
 
+pub mod axles;
 pub mod friction;
 pub mod front_end;
 pub mod hierarchical;
@@ -26,10 +28,13 @@ pub mod smhe;
 pub mod tire;
 pub mod vehicle;
 
+pub use axles::{Axle, Axles};
 pub use hierarchical::Hierarchical;
 pub use mhe::TraditionalMhe;
 pub use tire::TireParams;
 pub use vehicle::VehicleParams;
+
+use nalgebra::Vector2;
 
 /// One sample of the estimator's inputs.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -111,8 +116,10 @@ pub enum Method {
     Mhe,
 }
 
-/// Everything that parameterises an estimator.
-#[derive(Debug, Clone, PartialEq, Default)]
+/// Everything that parameterises an estimator. The default is the working configuration
+/// (Table 5's vehicle and tire); [`EstimatorParams::new`] is the same with a given vehicle and
+/// tire.
+#[derive(Debug, Clone, PartialEq)]
 pub struct EstimatorParams {
     pub vehicle: VehicleParams,
     pub tire: TireParams,
@@ -130,22 +137,36 @@ pub struct EstimatorParams {
     pub lateral_load_transfer: bool,
 }
 
+impl Default for EstimatorParams {
+    fn default() -> Self {
+        EstimatorParams {
+            vehicle: VehicleParams::default(),
+            tire: TireParams::default(),
+            smhe: SmheTuning::default(),
+            friction: friction::FrictionTuning::default(),
+            lateral_velocity: lateral_velocity::LateralVelocityTuning::default(),
+            mhe: mhe::MheTuning::default(),
+            offsets: offsets::OffsetTuning::default(),
+            min_speed: 5.0,
+            max_gap: 0.5,
+            lateral_load_transfer: true,
+        }
+    }
+}
+
 /// The axle loads and tire models of one step, shared by every stage that uses the tires.
 #[derive(Debug, Clone, Copy)]
 pub struct AxleModels {
-    pub loads: vehicle::Axles,
-    pub front: tire::AxleTerms,
-    pub rear: tire::AxleTerms,
+    pub loads: Axles<f64>,
+    pub terms: Axles<tire::AxleTerms>,
 }
 
 impl EstimatorParams {
+    /// The default configuration for this vehicle and tire.
     pub fn new(vehicle: VehicleParams, tire: TireParams) -> Self {
         EstimatorParams {
             vehicle,
             tire,
-            min_speed: 5.0,
-            max_gap: 0.5,
-            lateral_load_transfer: true,
             ..Default::default()
         }
     }
@@ -158,18 +179,15 @@ impl EstimatorParams {
         let transfer = if self.lateral_load_transfer {
             self.vehicle.lateral_transfer(m.ay)
         } else {
-            vehicle::Axles::default()
+            Axles::default()
         };
         let fx = self
             .vehicle
             .longitudinal_forces(m.ax, m.speed, fy_front, m.steer);
-        AxleModels {
-            loads,
-            front: tire::AxleTerms::new(&self.tire, loads.front, 0.5 * transfer.front)
-                .with_longitudinal(fx.front),
-            rear: tire::AxleTerms::new(&self.tire, loads.rear, 0.5 * transfer.rear)
-                .with_longitudinal(fx.rear),
-        }
+        let terms = loads.zip(transfer).zip(fx).map(|((load, transfer), fx)| {
+            tire::AxleTerms::new(&self.tire, load, 0.5 * transfer).with_longitudinal(fx)
+        });
+        AxleModels { loads, terms }
     }
 }
 
@@ -203,12 +221,12 @@ impl SmheTuning {
     pub fn weights(&self, dt: f64) -> smhe::SmheWeights {
         let step = (self.force_rate * dt).max(1e-3);
         smhe::SmheWeights {
-            output: [self.ay_noise.powi(-2), self.yaw_rate_noise.powi(-2)],
-            disturbance: [
+            output: Vector2::new(self.ay_noise.powi(-2), self.yaw_rate_noise.powi(-2)),
+            disturbance: Vector2::new(
                 self.ay_model_error.powi(-2),
                 self.yaw_rate_model_error.powi(-2),
-            ],
-            force_change: [step.powi(-2); 2],
+            ),
+            force_change: Axles::both(step.powi(-2)),
         }
     }
 }
@@ -229,5 +247,36 @@ pub fn build(method: Method, params: EstimatorParams) -> Box<dyn FrictionEstimat
     match method {
         Method::Hierarchical => Box::new(Hierarchical::new(params)),
         Method::Mhe => Box::new(TraditionalMhe::new(params)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_params_are_the_working_ones() {
+        let p = EstimatorParams::default();
+        assert_eq!(
+            p,
+            EstimatorParams::new(VehicleParams::default(), TireParams::default())
+        );
+        // They step: a steady turn gives axle forces (a held estimate has none).
+        let mut est = build(Method::Hierarchical, p);
+        let mut estimate = Estimate::default();
+        for i in 0..50 {
+            estimate = est.step(&Measurement {
+                t: 0.01 * f64::from(i),
+                speed: 20.0,
+                steer: 0.03,
+                yaw_rate: 0.15,
+                ay: 3.0,
+                ax: 0.0,
+            });
+        }
+        assert!(
+            estimate.fy_front > 0.0 && estimate.fy_rear > 0.0,
+            "{estimate:?}"
+        );
     }
 }
