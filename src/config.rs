@@ -1,8 +1,14 @@
 //! The TOML configuration. Every table and key is optional; what is left out takes the paper's
 //! value. Unknown keys, and values that make the model meaningless, are errors that name the
-//! file and the key.
+//! key and its line; [`Config::load`] adds the file.
+//!
+//! Values are checked after serde has built the structs, so a semantic error knows its key but
+//! not where it was written; [`line_of`] finds the key's line in the text again (toml keeps
+//! the span of every key). The gateway's own errors ([`crate::gateway::pipeline::PipelineError`])
+//! name a key the same way, so the command can give their line too.
 
-use std::path::Path;
+use std::fmt;
+use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
@@ -219,78 +225,248 @@ impl Default for OutputConfig {
     }
 }
 
+/// A config file that cannot be used: the file, and why.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("{path}: {source}")]
+    #[error("{}: {source}", path.display())]
     Read {
-        path: String,
+        path: PathBuf,
         source: std::io::Error,
     },
-    #[error("{path}: {message}")]
-    Invalid { path: String, message: String },
+    #[error("{}{}: {}", path.display(), LineSuffix(source.value_line()), source.without_line())]
+    Invalid {
+        path: PathBuf,
+        source: ConfigParseError,
+    },
 }
 
-impl Config {
+/// `:LINE` when the line is known.
+struct LineSuffix(Option<usize>);
+
+impl fmt::Display for LineSuffix {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.0 {
+            Some(line) => write!(f, ":{line}"),
+            None => Ok(()),
+        }
+    }
+}
+
+/// Why config text cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigParseError {
+    /// TOML syntax, an unknown key or a wrong type: toml's message, which shows the line and
+    /// column.
+    #[error("{message}")]
+    Toml {
+        message: String,
+        line: Option<usize>,
+    },
+    /// A value that parses but means nothing to the model.
+    #[error("{}", Located(self.line(), self.without_line()))]
+    Value {
+        key: String,
+        line: Option<usize>,
+        problem: ValueProblem,
+    },
+}
+
+impl ConfigParseError {
+    /// The line (from 1) the error is about, when it is known.
+    pub fn line(&self) -> Option<usize> {
+        match self {
+            ConfigParseError::Toml { line, .. } | ConfigParseError::Value { line, .. } => *line,
+        }
+    }
+
+    /// The line of a semantic error; toml's own messages show their line already.
+    fn value_line(&self) -> Option<usize> {
+        match self {
+            ConfigParseError::Toml { .. } => None,
+            ConfigParseError::Value { line, .. } => *line,
+        }
+    }
+
+    /// The message without the line, for callers that print the line themselves.
+    pub fn without_line(&self) -> impl fmt::Display + '_ {
+        struct Bare<'a>(&'a ConfigParseError);
+        impl fmt::Display for Bare<'_> {
+            fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                match self.0 {
+                    ConfigParseError::Toml { message, .. } => f.write_str(message),
+                    ConfigParseError::Value {
+                        problem: ValueProblem::Vehicle(message),
+                        ..
+                    } => f.write_str(message),
+                    ConfigParseError::Value { key, problem, .. } => write!(f, "{key} {problem}"),
+                }
+            }
+        }
+        Bare(self)
+    }
+}
+
+/// `line N: MESSAGE`, or the message alone.
+struct Located<T>(Option<usize>, T);
+
+impl<T: fmt::Display> fmt::Display for Located<T> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.0 {
+            Some(line) => write!(f, "line {line}: {}", self.1),
+            None => write!(f, "{}", self.1),
+        }
+    }
+}
+
+/// What is wrong with a value; the key is printed before it.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ValueProblem {
+    #[error("must be a finite number, got {0}")]
+    NotFinite(f64),
+    #[error("must not be zero: the model divides by it")]
+    Zero,
+    #[error("must be positive, got {0}")]
+    NotPositive(f64),
+    #[error("must be {lo} to {hi}, got {got}")]
+    OutOfRange { lo: f64, hi: f64, got: f64 },
+    #[error("must name at least one signal")]
+    NoSignals,
+    #[error("must be 1 or -1, got {0}")]
+    Sign(f64),
+    #[error("must be finite and non-zero, got {0}")]
+    Scale(f64),
+    #[error("must name a checksum, a counter or both (message {0})")]
+    NothingChecked(String),
+    /// The vehicle's own check, whose message names the key.
+    #[error("{0}")]
+    Vehicle(String),
+}
+
+/// A config with the file it came from, to name the file and line of errors found later
+/// (when the pipeline is built against the DBC).
+#[derive(Debug, Clone)]
+pub struct ConfigFile {
+    pub config: Config,
+    pub path: PathBuf,
+    text: String,
+}
+
+impl ConfigFile {
+    /// Reads and parses a config file; errors name the file and the line.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
-            path: path.display().to_string(),
+            path: path.to_path_buf(),
             source,
         })?;
-        Self::parse(&text).map_err(|message| ConfigError::Invalid {
-            path: path.display().to_string(),
-            message,
+        let config = Config::parse(&text).map_err(|source| ConfigError::Invalid {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Ok(ConfigFile {
+            config,
+            path: path.to_path_buf(),
+            text,
         })
     }
 
-    /// Parses and validates; the error text carries the line and the key.
-    pub fn parse(text: &str) -> Result<Self, String> {
-        let config: Config = toml::from_str(text).map_err(|e| e.to_string().trim().to_string())?;
-        config.vehicle.validate()?;
-        validate_tire(&config.tire)?;
-        let rate = config.estimator.rate_hz;
-        if !(rate.is_finite() && (1.0..=1000.0).contains(&rate)) {
-            return Err(format!("estimator.rate_hz must be 1 to 1000, got {rate}"));
+    /// `FILE:LINE` of a key (see [`line_of`]), or `FILE` when the key is not written.
+    pub fn at(&self, key: &str) -> String {
+        let line = LineSuffix(line_of(&self.text, key));
+        format!("{}{line}", self.path.display())
+    }
+}
+
+impl Config {
+    /// Reads and parses a config file; errors name the file and the line.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        ConfigFile::load(path).map(|f| f.config)
+    }
+
+    /// Parses and validates; the error names the key and its line.
+    pub fn parse(text: &str) -> Result<Self, ConfigParseError> {
+        let config: Config = toml::from_str(text).map_err(|e| ConfigParseError::Toml {
+            line: e.span().map(|s| line_at(text, s.start)),
+            message: e.to_string().trim().to_string(),
+        })?;
+        config
+            .validate()
+            .map_err(|(key, problem)| ConfigParseError::Value {
+                line: line_of(text, &key),
+                key,
+                problem,
+            })?;
+        Ok(config)
+    }
+
+    /// The first meaningless value: its key and what is wrong with it.
+    fn validate(&self) -> Result<(), (String, ValueProblem)> {
+        if let Err(e) = self.vehicle.validate() {
+            // The vehicle names its key as `vehicle.KEY must …`.
+            let message = e.to_string();
+            let key = message
+                .split_whitespace()
+                .next()
+                .filter(|k| k.starts_with("vehicle."))
+                .unwrap_or("vehicle")
+                .to_string();
+            return Err((key, ValueProblem::Vehicle(message)));
         }
-        if !(10..=10_000).contains(&config.output.period_ms) {
-            return Err(format!(
-                "output.period_ms must be 10 to 10000, got {}",
-                config.output.period_ms
+        validate_tire(&self.tire).map_err(|(key, problem)| (format!("tire.{key}"), problem))?;
+        let rate = self.estimator.rate_hz;
+        if !(rate.is_finite() && (1.0..=1000.0).contains(&rate)) {
+            return Err((
+                "estimator.rate_hz".into(),
+                ValueProblem::OutOfRange {
+                    lo: 1.0,
+                    hi: 1000.0,
+                    got: rate,
+                },
             ));
         }
-        for c in &config.checks {
+        let period = self.output.period_ms;
+        if !(10..=10_000).contains(&period) {
+            return Err((
+                "output.period_ms".into(),
+                ValueProblem::OutOfRange {
+                    lo: 10.0,
+                    hi: 10_000.0,
+                    got: period as f64,
+                },
+            ));
+        }
+        for (i, c) in self.checks.iter().enumerate() {
             if c.checksum.is_none() && c.counter.is_none() {
-                return Err(format!(
-                    "checks for {}: name a checksum, a counter or both",
-                    c.message
+                return Err((
+                    format!("checks[{i}]"),
+                    ValueProblem::NothingChecked(c.message.clone()),
                 ));
             }
-            if c.max_bad == 0 || c.recover_good == 0 || c.counter_max_step == 0 {
-                return Err(format!(
-                    "checks for {}: max_bad, recover_good and counter_max_step must be positive",
-                    c.message
-                ));
+            for (key, value) in [
+                ("max_bad", u64::from(c.max_bad)),
+                ("recover_good", u64::from(c.recover_good)),
+                ("counter_max_step", c.counter_max_step),
+            ] {
+                if value == 0 {
+                    return Err((format!("checks[{i}].{key}"), ValueProblem::NotPositive(0.0)));
+                }
             }
         }
-        for (name, input) in config.inputs.iter() {
+        for (name, input) in self.inputs.iter() {
+            let key = |field: &str| format!("inputs.{name}.{field}");
             if input.signals.is_empty() {
-                return Err(format!(
-                    "inputs.{name}.signals must name at least one signal"
-                ));
+                return Err((key("signals"), ValueProblem::NoSignals));
             }
             if input.sign != 1.0 && input.sign != -1.0 {
-                return Err(format!(
-                    "inputs.{name}.sign must be 1 or -1, got {}",
-                    input.sign
-                ));
+                return Err((key("sign"), ValueProblem::Sign(input.sign)));
             }
             if !(input.scale.is_finite() && input.scale != 0.0) {
-                return Err(format!("inputs.{name}.scale must be finite and non-zero"));
+                return Err((key("scale"), ValueProblem::Scale(input.scale)));
             }
             if input.timeout_ms == 0 {
-                return Err(format!("inputs.{name}.timeout_ms must be positive"));
+                return Err((key("timeout_ms"), ValueProblem::NotPositive(0.0)));
             }
         }
-        Ok(config)
+        Ok(())
     }
 
     /// The input DBC's path, relative to the config file's folder when relative.
@@ -331,8 +507,48 @@ impl Inputs {
     }
 }
 
+/// The line (from 1) where `key` is written in config `text`: a dotted path such as
+/// `inputs.speed.message` or `checks[1].max_bad`. A key left out gives the line of the nearest
+/// table above it that is written; None if not even that is (or the text does not parse).
+pub fn line_of(text: &str, key: &str) -> Option<usize> {
+    let document = toml::de::DeTable::parse(text).ok()?;
+    let mut table = document.get_ref();
+    let mut found = None;
+    for part in key.split('.') {
+        let (name, index) = match part.split_once('[') {
+            Some((name, rest)) => (name, rest.strip_suffix(']')?.parse::<usize>().ok()),
+            None => (part, None),
+        };
+        let Some((k, mut value)) = table.iter().find(|(k, _)| k.get_ref() == name) else {
+            break;
+        };
+        found = Some(k.span());
+        if let Some(i) = index {
+            let Some(item) = value.get_ref().as_array().and_then(|a| a.get(i)) else {
+                break;
+            };
+            found = Some(item.span());
+            value = item;
+        }
+        match value.get_ref().as_table() {
+            Some(t) => table = t,
+            None => break,
+        }
+    }
+    found.map(|span| line_at(text, span.start))
+}
+
+/// The line (from 1) of byte `offset`.
+fn line_at(text: &str, offset: usize) -> usize {
+    text.as_bytes()[..offset.min(text.len())]
+        .iter()
+        .filter(|&&b| b == b'\n')
+        .count()
+        + 1
+}
+
 /// The tire coefficients that divide, or set a scale, must be finite and non-zero.
-fn validate_tire(t: &TireParams) -> Result<(), String> {
+fn validate_tire(t: &TireParams) -> Result<(), (&'static str, ValueProblem)> {
     let all = [
         ("fz0", t.fz0),
         ("p_cy1", t.p_cy1),
@@ -367,8 +583,8 @@ fn validate_tire(t: &TireParams) -> Result<(), String> {
         ("zeta_4", t.zeta_4),
         ("inclination", t.inclination),
     ];
-    if let Some((key, value)) = all.iter().find(|(_, v)| !v.is_finite()) {
-        return Err(format!("tire.{key} must be a finite number, got {value}"));
+    if let Some(&(key, value)) = all.iter().find(|(_, v)| !v.is_finite()) {
+        return Err((key, ValueProblem::NotFinite(value)));
     }
     let non_zero = [
         ("fz0", t.fz0),
@@ -382,16 +598,12 @@ fn validate_tire(t: &TireParams) -> Result<(), String> {
         ("zeta_2", t.zeta_2),
         ("zeta_3", t.zeta_3),
     ];
-    if let Some((key, _)) = non_zero.iter().find(|(_, v)| *v == 0.0) {
-        return Err(format!(
-            "tire.{key} must not be zero: the model divides by it"
-        ));
+    if let Some(&(key, _)) = non_zero.iter().find(|(_, v)| *v == 0.0) {
+        return Err((key, ValueProblem::Zero));
     }
+    // The nominal load.
     if t.fz0 < 0.0 {
-        return Err(format!(
-            "tire.fz0 is the nominal load and must be positive, got {}",
-            t.fz0
-        ));
+        return Err(("fz0", ValueProblem::NotPositive(t.fz0)));
     }
     Ok(())
 }
@@ -417,27 +629,71 @@ mod tests {
         assert_eq!(c.tire.p_dy1, -0.9);
     }
 
+    fn error(text: &str) -> String {
+        Config::parse(text).unwrap_err().to_string()
+    }
+
     #[test]
     fn unknown_key_is_named_with_its_line() {
-        let e = Config::parse("[vehicle]\nmass = 1500\nmas = 3\n").unwrap_err();
+        let e = error("[vehicle]\nmass = 1500\nmas = 3\n");
         assert!(e.contains("mas") && e.contains("line 3"), "{e}");
-        let e = Config::parse("[tyre]\n").unwrap_err();
+        let e = error("[tyre]\n");
         assert!(e.contains("tyre"), "{e}");
     }
 
     #[test]
     fn meaningless_values_are_named() {
-        let e = Config::parse("[vehicle]\nmass = 0\n").unwrap_err();
+        let e = error("[vehicle]\nmass = 0\n");
         assert!(e.contains("vehicle.mass"), "{e}");
-        let e = Config::parse("[tire]\nfz0 = 0\n").unwrap_err();
+        let e = error("[tire]\nfz0 = 0\n");
         assert!(e.contains("tire.fz0"), "{e}");
-        let e = Config::parse("[vehicle]\nlf = nan\n").unwrap_err();
+        let e = error("[vehicle]\nlf = nan\n");
         assert!(e.contains("vehicle.lf"), "{e}");
     }
 
     #[test]
+    fn meaningless_values_name_their_line() {
+        let e = error("# a car\n[vehicle]\nlf = 1.0\nmass = 0\n");
+        assert_eq!(e, "line 4: vehicle.mass must be a positive number, got 0");
+        let e = error("[estimator]\nmethod = \"mhe\"\n\nrate_hz = 0\n");
+        assert_eq!(e, "line 4: estimator.rate_hz must be 1 to 1000, got 0");
+        let e = error("[tire]\np_cy1 = 1.3\nlambda_ky = 0\n");
+        assert_eq!(
+            e,
+            "line 3: tire.lambda_ky must not be zero: the model divides by it"
+        );
+        let input = "[inputs.speed]\nmessage = \"M\"\nsignals = [\"S\"]\nunit = \"m/s\"\n";
+        let e = error(&format!("{input}sign = 2\n"));
+        assert_eq!(e, "line 5: inputs.speed.sign must be 1 or -1, got 2");
+        let check = "[[checks]]\nmessage = \"M\"\ncounter = \"C\"\n";
+        let e = error(&format!("{check}{check}max_bad = 0\n"));
+        assert_eq!(e, "line 7: checks[1].max_bad must be positive, got 0");
+        let e = error(&format!("{check}[[checks]]\nmessage = \"N\"\n"));
+        assert!(
+            e.starts_with("line 4: checks[1] must name a checksum"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn line_of_falls_back_to_the_table() {
+        let text = "[output]\nmessage = \"X\"\n\n[inputs.yaw_rate]\nmessage = \"Y\"\n";
+        assert_eq!(line_of(text, "output.message"), Some(2));
+        assert_eq!(line_of(text, "output.id"), Some(1));
+        assert_eq!(line_of(text, "inputs.yaw_rate.message"), Some(5));
+        assert_eq!(line_of(text, "inputs.speed"), Some(4), "the [inputs] table");
+        assert_eq!(line_of(text, "vehicle.mass"), None);
+    }
+
+    #[test]
+    fn toml_errors_carry_their_line() {
+        let e = Config::parse("[vehicle]\nmass = 1500\nmas = 3\n").unwrap_err();
+        assert_eq!(e.line(), Some(3));
+    }
+
+    #[test]
     fn wrong_type_is_an_error() {
-        let e = Config::parse("[vehicle]\nmass = \"heavy\"\n").unwrap_err();
+        let e = error("[vehicle]\nmass = \"heavy\"\n");
         assert!(e.contains("mass"), "{e}");
     }
 }

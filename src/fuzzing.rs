@@ -1,6 +1,7 @@
 //! The bodies of the fuzz targets (`fuzz/`), here so that every crash the fuzzer finds can be
 //! replayed as a regression test on stable Rust (`tests/fuzz_regressions.rs`) with the very
-//! same code. Each function panics exactly when the property it checks fails.
+//! same code. Each function panics exactly when the property it checks fails. Behind the
+//! `fuzzing` feature, so that it is not part of the library's API.
 
 use std::sync::LazyLock;
 
@@ -15,7 +16,7 @@ pub fn dbc(data: &[u8]) {
     let Ok(db) = Database::parse(text) else {
         return;
     };
-    for m in &db.messages {
+    for m in db.messages() {
         let payload = vec![0xA5u8; m.size];
         for (i, s) in m.signals.iter().enumerate() {
             let _ = m.signal_present(i, &payload);
@@ -37,14 +38,11 @@ pub fn log_line(data: &[u8]) {
     }
 }
 
-static DBS: LazyLock<Vec<Database>> = LazyLock::new(|| {
+static DBS: LazyLock<[Database; 2]> = LazyLock::new(|| {
     [
-        crate::gateway::PROJECT_DBC,
-        include_str!("../tests/vectors/codec.dbc"),
+        crate::gateway::project_database().clone(),
+        Database::parse(include_str!("../tests/vectors/codec.dbc")).expect("a valid DBC"),
     ]
-    .iter()
-    .map(|t| Database::parse(t).expect("the built-in DBCs are valid"))
-    .collect()
 });
 
 /// Payloads of any length against real DBCs: every raw value read re-encodes to itself.
@@ -53,7 +51,7 @@ pub fn frame_decode(data: &[u8]) {
         return;
     };
     let db = &DBS[usize::from(selector) % DBS.len()];
-    let m = &db.messages[usize::from(selector / 2) % db.messages.len()];
+    let m = &db.messages()[usize::from(selector / 2) % db.messages().len()];
     for (i, s) in m.signals.iter().enumerate() {
         let _ = m.signal_present(i, payload);
         let Some(raw) = s.raw(payload) else { continue };
@@ -72,7 +70,7 @@ pub fn config(data: &[u8]) {
     };
     if let Ok(c) = crate::config::Config::parse(text) {
         let _ = c.estimator_params();
-        let db = Database::parse(crate::gateway::PROJECT_DBC).expect("built-in DBC");
+        let db = crate::gateway::project_database().clone();
         let _ = crate::gateway::pipeline::Pipeline::new(&c, db, None);
     }
 }

@@ -11,6 +11,7 @@ pub mod can;
 pub mod config;
 pub mod daemon;
 pub mod estimator;
+#[cfg(feature = "fuzzing")]
 #[doc(hidden)]
 pub mod fuzzing;
 pub mod gateway;

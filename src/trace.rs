@@ -119,9 +119,16 @@ pub fn write_rows<T: Serialize>(
     output: impl Write,
     rows: impl IntoIterator<Item = T>,
 ) -> Result<(), TraceError> {
-    let io = |e: csv::Error| TraceError::Io {
-        path: path.display().to_string(),
-        source: std::io::Error::other(e.to_string()),
+    // An I/O error stays one (a closed pipe must be seen as one).
+    let io = |e: csv::Error| {
+        let message = e.to_string();
+        TraceError::Io {
+            path: path.display().to_string(),
+            source: match e.into_kind() {
+                csv::ErrorKind::Io(source) => source,
+                _ => std::io::Error::other(message),
+            },
+        }
     };
     let mut w = csv::Writer::from_writer(output);
     for row in rows {

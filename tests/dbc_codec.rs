@@ -90,7 +90,7 @@ fn encodes_like_cantools() {
 #[test]
 fn the_vectors_cover_every_feature() {
     let (db, rows) = vectors();
-    let all: Vec<_> = db.messages.iter().flat_map(|m| &m.signals).collect();
+    let all: Vec<_> = db.messages().iter().flat_map(|m| &m.signals).collect();
     use frictiond::can::dbc::RawKind::*;
     assert!(
         all.iter()
@@ -102,9 +102,9 @@ fn the_vectors_cover_every_feature() {
     }
     assert!(all.iter().any(|s| s.size == 64 && s.kind != Float64));
     assert!(all.iter().any(|s| s.factor != 1.0 && s.offset != 0.0));
-    assert!(db.messages.iter().any(|m| m.extended));
-    assert!(db.messages.iter().any(|m| m.size == 64));
-    assert!(db.messages.iter().any(|m| m.multiplexor.is_some()));
+    assert!(db.messages().iter().any(|m| m.extended));
+    assert!(db.messages().iter().any(|m| m.size == 64));
+    assert!(db.messages().iter().any(|m| m.multiplexor.is_some()));
     assert!(rows.iter().any(|r| r.0 == "MUXED"));
 }
 
@@ -122,7 +122,7 @@ fn every_shared_dbc_loads() {
         let path = entry.unwrap().path();
         if path.extension().is_some_and(|e| e == "dbc") {
             let db = Database::load(&path).unwrap_or_else(|e| panic!("{e}"));
-            assert!(!db.messages.is_empty(), "{}", path.display());
+            assert!(!db.messages().is_empty(), "{}", path.display());
             n += 1;
         }
     }

@@ -11,7 +11,7 @@
 
 use std::collections::HashMap;
 use std::fmt;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use can_dbc::{ByteOrder, MessageId, MultiplexIndicator, SignalExtendedValueType, ValueType};
 
@@ -61,17 +61,92 @@ pub struct MessageDef {
 /// A loaded, validated DBC.
 #[derive(Debug, Clone, Default)]
 pub struct Database {
-    pub messages: Vec<MessageDef>,
+    messages: Vec<MessageDef>,
     by_id: HashMap<(u32, bool), usize>,
 }
 
-/// A DBC that cannot be used, with where and why.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+/// A DBC file that cannot be used: the file, and why.
+#[derive(Debug, thiserror::Error)]
 pub enum DbcError {
-    #[error("{path}: {reason}")]
-    Read { path: String, reason: String },
-    #[error("{path}: {message}")]
-    Invalid { path: String, message: String },
+    #[error("{}: {source}", path.display())]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{}: neither UTF-8 nor cp1252", path.display())]
+    Encoding { path: PathBuf },
+    #[error("{}: {source}", path.display())]
+    Invalid {
+        path: PathBuf,
+        source: DbcParseError,
+    },
+}
+
+/// Why DBC text cannot be used, with the line (and message and signal) it is about.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DbcParseError {
+    #[error("line {line}, column {column}: syntax error near `{snippet}`")]
+    Syntax {
+        line: usize,
+        column: usize,
+        snippet: String,
+    },
+    /// A can-dbc error without a position.
+    #[error("{0}")]
+    Unparsed(String),
+    #[error("line {line}: message ID {raw} is out of range")]
+    IdOutOfRange { line: usize, raw: u64 },
+    #[error(
+        "line {line}: message ID {raw} (0x{id:X}) is above 0x7FF but lacks the extended bit \
+         (add 0x80000000 for a 29-bit ID)"
+    )]
+    IdWithoutExtendedBit { line: usize, raw: u64, id: u64 },
+    #[error("{at}: length {size} is more than 64 bytes")]
+    MessageTooLong { at: MessageAt, size: u64 },
+    #[error("{at}: the same ID as message {first}")]
+    DuplicateId { at: MessageAt, first: String },
+    #[error("{at}, signal {signal}: {problem}")]
+    Signal {
+        at: MessageAt,
+        signal: String,
+        problem: SignalProblem,
+    },
+}
+
+/// Where a message is defined: `line 9: message M (0x064)`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct MessageAt {
+    pub line: usize,
+    pub name: String,
+    pub id: u32,
+    pub extended: bool,
+}
+
+impl fmt::Display for MessageAt {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "line {}: message {} ({})",
+            self.line,
+            self.name,
+            IdText(self.id, self.extended)
+        )
+    }
+}
+
+/// What can-dbc accepts but has no meaning.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum SignalProblem {
+    #[error("size {0} bits (must be 1 to 64)")]
+    Size(u64),
+    #[error("factor {0} (must be finite and non-zero)")]
+    Factor(f64),
+    #[error("offset {0} is not finite")]
+    Offset(f64),
+    #[error("a {bits}-bit float of {size} bits")]
+    FloatSize { bits: u32, size: u64 },
+    #[error("bits start {start}, size {size} reach past the end of the {len}-byte frame")]
+    PastTheEnd { start: u64, size: u64, len: usize },
 }
 
 /// An encoding that cannot be done.
@@ -91,28 +166,27 @@ pub enum EncodeError {
 
 impl Database {
     pub fn load(path: &Path) -> Result<Self, DbcError> {
-        let bytes = std::fs::read(path).map_err(|e| DbcError::Read {
-            path: path.display().to_string(),
-            reason: e.to_string(),
+        let bytes = std::fs::read(path).map_err(|source| DbcError::Read {
+            path: path.to_path_buf(),
+            source,
         })?;
         // DBCs from Vector tools are often cp1252; UTF-8 is tried first.
         let text = match String::from_utf8(bytes) {
             Ok(t) => t,
             Err(e) => can_dbc::decode_cp1252(e.as_bytes())
                 .map(|c| c.into_owned())
-                .ok_or_else(|| DbcError::Read {
-                    path: path.display().to_string(),
-                    reason: "neither UTF-8 nor cp1252".into(),
+                .ok_or_else(|| DbcError::Encoding {
+                    path: path.to_path_buf(),
                 })?,
         };
-        Self::parse(&text).map_err(|message| DbcError::Invalid {
-            path: path.display().to_string(),
-            message,
+        Self::parse(&text).map_err(|source| DbcError::Invalid {
+            path: path.to_path_buf(),
+            source,
         })
     }
 
     /// Parses and validates DBC text. Errors name the line, message and signal.
-    pub fn parse(text: &str) -> Result<Self, String> {
+    pub fn parse(text: &str) -> Result<Self, DbcParseError> {
         let ids = scan_message_ids(text)?;
         let dbc = can_dbc::Dbc::try_from(text).map_err(|e| describe_parse_error(text, &e))?;
         let mut db = Database::default();
@@ -126,17 +200,23 @@ impl Database {
                 .find(|x| x.raw == m.id.raw())
                 .map(|x| x.line)
                 .unwrap_or(0);
-            let at = format!(
-                "line {line}: message {} ({})",
-                m.name,
-                id_text(id, extended)
-            );
+            let at = || MessageAt {
+                line,
+                name: m.name.clone(),
+                id,
+                extended,
+            };
             if m.size > 64 {
-                return Err(format!("{at}: length {} is more than 64 bytes", m.size));
+                return Err(DbcParseError::MessageTooLong {
+                    at: at(),
+                    size: m.size,
+                });
             }
-            if db.by_id.contains_key(&(id, extended)) {
-                let first = &db.messages[db.by_id[&(id, extended)]].name;
-                return Err(format!("{at}: the same ID as message {first}"));
+            if let Some(&first) = db.by_id.get(&(id, extended)) {
+                return Err(DbcParseError::DuplicateId {
+                    at: at(),
+                    first: db.messages[first].name.clone(),
+                });
             }
             let mut signals = Vec::with_capacity(m.signals.len());
             let mut multiplexor = None;
@@ -169,8 +249,13 @@ impl Database {
                         MultiplexIndicator::Multiplexor
                     ),
                 };
-                validate_signal(&def, s.start_bit, s.size, m.size as usize)
-                    .map_err(|why| format!("{at}, signal {}: {why}", s.name))?;
+                validate_signal(&def, s.start_bit, s.size, m.size as usize).map_err(|problem| {
+                    DbcParseError::Signal {
+                        at: at(),
+                        signal: s.name.clone(),
+                        problem,
+                    }
+                })?;
                 if def.is_multiplexor {
                     multiplexor = Some(signals.len());
                 }
@@ -188,6 +273,16 @@ impl Database {
             });
         }
         Ok(db)
+    }
+
+    /// Every message, in the order of the file.
+    pub fn messages(&self) -> &[MessageDef] {
+        &self.messages
+    }
+
+    /// The message at `index` (from [`Database::message_index`] or [`Database::message_by_name`]).
+    pub fn message(&self, index: usize) -> &MessageDef {
+        &self.messages[index]
     }
 
     pub fn message_by_id(&self, id: u32, extended: bool) -> Option<&MessageDef> {
@@ -214,28 +309,33 @@ fn numeric(v: &can_dbc::NumericValue) -> f64 {
     }
 }
 
-pub fn id_text(id: u32, extended: bool) -> String {
-    if extended {
-        format!("0x{id:08X}")
-    } else {
-        format!("0x{id:03X}")
+/// A CAN ID as frictiond prints it: 3 hex digits for a standard ID, 8 for an extended one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct IdText(pub u32, pub bool);
+
+impl fmt::Display for IdText {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            IdText(id, true) => write!(f, "0x{id:08X}"),
+            IdText(id, false) => write!(f, "0x{id:03X}"),
+        }
     }
 }
 
 /// What can-dbc accepts without meaning.
-fn validate_signal(s: &SignalDef, start: u64, size: u64, len: usize) -> Result<(), String> {
+fn validate_signal(s: &SignalDef, start: u64, size: u64, len: usize) -> Result<(), SignalProblem> {
     if size == 0 || size > 64 {
-        return Err(format!("size {size} bits (must be 1 to 64)"));
+        return Err(SignalProblem::Size(size));
     }
     if !s.factor.is_finite() || s.factor == 0.0 {
-        return Err(format!("factor {} (must be finite and non-zero)", s.factor));
+        return Err(SignalProblem::Factor(s.factor));
     }
     if !s.offset.is_finite() {
-        return Err(format!("offset {} is not finite", s.offset));
+        return Err(SignalProblem::Offset(s.offset));
     }
     match s.kind {
-        RawKind::Float32 if size != 32 => return Err(format!("a 32-bit float of {size} bits")),
-        RawKind::Float64 if size != 64 => return Err(format!("a 64-bit float of {size} bits")),
+        RawKind::Float32 if size != 32 => return Err(SignalProblem::FloatSize { bits: 32, size }),
+        RawKind::Float64 if size != 64 => return Err(SignalProblem::FloatSize { bits: 64, size }),
         _ => {}
     }
     let bits = 8 * len as u64;
@@ -246,9 +346,7 @@ fn validate_signal(s: &SignalDef, start: u64, size: u64, len: usize) -> Result<(
         start < bits && msb + size <= bits
     };
     if !fits {
-        return Err(format!(
-            "bits start {start}, size {size} reach past the end of the {len}-byte frame"
-        ));
+        return Err(SignalProblem::PastTheEnd { start, size, len });
     }
     Ok(())
 }
@@ -260,7 +358,7 @@ struct ScannedId {
 
 /// Reads each `BO_ <id>` before can-dbc does, because can-dbc silently truncates an ID above
 /// 0x7FF that lacks the extended bit (0x12345 became 0x2345), and to know each message's line.
-fn scan_message_ids(text: &str) -> Result<Vec<ScannedId>, String> {
+fn scan_message_ids(text: &str) -> Result<Vec<ScannedId>, DbcParseError> {
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let Some(rest) = line.trim_start().strip_prefix("BO_ ") else {
@@ -274,42 +372,41 @@ fn scan_message_ids(text: &str) -> Result<Vec<ScannedId>, String> {
         };
         let extended = raw & 0x8000_0000 != 0;
         let id = raw & 0x7FFF_FFFF;
+        let line = i + 1;
         if raw > u64::from(u32::MAX) || (extended && id > 0x1FFF_FFFF) {
-            return Err(format!("line {}: message ID {raw} is out of range", i + 1));
+            return Err(DbcParseError::IdOutOfRange { line, raw });
         }
         if !extended && id > 0x7FF {
-            return Err(format!(
-                "line {}: message ID {raw} (0x{id:X}) is above 0x7FF but lacks the extended bit \
-                 (add 0x80000000 for a 29-bit ID)",
-                i + 1
-            ));
+            return Err(DbcParseError::IdWithoutExtendedBit { line, raw, id });
         }
         out.push(ScannedId {
             raw: raw as u32,
-            line: i + 1,
+            line,
         });
     }
     Ok(out)
 }
 
-fn describe_parse_error(text: &str, e: &can_dbc::DbcError) -> String {
+fn describe_parse_error(text: &str, e: &can_dbc::DbcError) -> DbcParseError {
     // pest's message carries the position as ` --> LINE:COL`.
     let message = e.to_string();
     let position = message.split_once("--> ").and_then(|(_, rest)| {
         let (line, rest) = rest.split_once(':')?;
-        let col: String = rest.chars().take_while(char::is_ascii_digit).collect();
-        Some((line.trim().parse::<usize>().ok()?, col))
+        let column: String = rest.chars().take_while(char::is_ascii_digit).collect();
+        Some((line.trim().parse::<usize>().ok()?, column.parse().ok()?))
     });
     match position {
-        Some((line, col)) => {
-            let snippet = text
+        Some((line, column)) => DbcParseError::Syntax {
+            line,
+            column,
+            snippet: text
                 .lines()
                 .nth(line.saturating_sub(1))
                 .unwrap_or("")
-                .trim();
-            format!("line {line}, column {col}: syntax error near `{snippet}`")
-        }
-        None => message,
+                .trim()
+                .to_string(),
+        },
+        None => DbcParseError::Unparsed(message),
     }
 }
 
@@ -460,7 +557,7 @@ impl MessageDef {
 
 impl fmt::Display for MessageDef {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{} ({})", self.name, id_text(self.id, self.extended))
+        write!(f, "{} ({})", self.name, IdText(self.id, self.extended))
     }
 }
 
@@ -471,7 +568,7 @@ mod tests {
     const HEAD: &str = "VERSION \"\"\n\nNS_ :\n\nBS_:\n\nBU_: ECU\n\n";
 
     fn db(body: &str) -> Result<Database, String> {
-        Database::parse(&format!("{HEAD}{body}"))
+        Database::parse(&format!("{HEAD}{body}")).map_err(|e| e.to_string())
     }
 
     #[test]
@@ -516,7 +613,7 @@ mod tests {
         // Toyota's STEER_ANGLE: 3|12@0- (1.5,0): MSB is bit 3 of byte 0, then all of byte 1.
         let d =
             db("BO_ 37 STEER: 8 ECU\n SG_ A : 3|12@0- (1.5,0) [-1500|1500] \"deg\" ECU\n").unwrap();
-        let s = &d.messages[0].signals[0];
+        let s = &d.messages()[0].signals[0];
         let mut data = [0u8; 8];
         s.encode(-45.0, &mut data).unwrap();
         // -30 raw in 12 bits = 0xFE2: byte0 low nibble 0xF, byte1 0xE2.

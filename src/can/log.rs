@@ -1,4 +1,5 @@
-//! The candump log format (`candump -l` / `-L`), read as `canplayer` reads it.
+//! The candump log format (`candump -l` / `-L`): read as `canplayer` reads it, written as
+//! `candump -l` writes it.
 //!
 //! A line is `(SECONDS.FRACTION) IFACE FRAME [R|T]`. Everything `canplayer` accepts is
 //! accepted: any number of fraction digits (6, or 9 with `candump -N`), interface names padded
@@ -8,9 +9,12 @@
 //! and reported, not decoded). Lines that do not start with `(` are not frames; `canplayer`
 //! skips them, and so does this reader, but it says so.
 //!
-//! Parsing allocates nothing per line.
+//! Parsing allocates nothing per line. Writing takes the timestamp as whole microseconds, as
+//! can-utils and socketcan's writer keep it, so a time is never rounded into the next second's
+//! fraction.
 
 use std::fmt;
+use std::io::{self, Write};
 
 /// The error-frame flag of a CAN ID.
 pub const CAN_ERR_FLAG: u32 = 0x2000_0000;
@@ -280,16 +284,44 @@ pub struct LogCounts {
 impl LogCounts {
     pub const KEPT_REJECTIONS: usize = 5;
 
-    pub fn reject(&mut self, line: u64, reason: impl Into<String>) {
+    /// Counts a rejected line; the reason is formatted only for the first few.
+    pub fn reject(&mut self, line: u64, reason: impl fmt::Display) {
         self.rejected += 1;
         if self.first_rejections.len() < Self::KEPT_REJECTIONS {
-            self.first_rejections.push((line, reason.into()));
+            self.first_rejections.push((line, reason.to_string()));
         }
     }
 
     pub fn add_up(&self) -> bool {
         self.decoded + self.ignored + self.rejected == self.lines
     }
+}
+
+/// Seconds as whole microseconds, the resolution of a `candump -l` line (negative: 0).
+pub fn micros(seconds: f64) -> u64 {
+    (seconds * 1e6).round() as u64
+}
+
+/// Writes one classic or FD-length data frame as a `candump -l` line:
+/// `(SECONDS.MICROS) IFACE ID#DATA`.
+pub fn write_frame(
+    out: &mut impl Write,
+    micros: u64,
+    iface: &str,
+    id: u32,
+    extended: bool,
+    data: &[u8],
+) -> io::Result<()> {
+    let (secs, fraction) = (micros / 1_000_000, micros % 1_000_000);
+    if extended {
+        write!(out, "({secs:010}.{fraction:06}) {iface} {id:08X}#")?;
+    } else {
+        write!(out, "({secs:010}.{fraction:06}) {iface} {id:03X}#")?;
+    }
+    for b in data {
+        write!(out, "{b:02X}")?;
+    }
+    writeln!(out)
 }
 
 #[cfg(test)]
@@ -358,14 +390,48 @@ mod tests {
 
     #[test]
     fn real_log_lines_parse() {
-        let text = std::fs::read_to_string("../shared/data/logs/comma2k19_rav4_seg40.log")
-            .expect("the shared RAV4 log sits beside the repo");
+        let text = include_str!("../../tests/data/comma2k19_rav4_head.log");
+        let mut interfaces = std::collections::BTreeSet::new();
         let mut frames = 0;
         for line in text.lines() {
-            if let LogLine::Frame(_) = parse_line(line).unwrap() {
+            if let LogLine::Frame(r) = parse_line(line).unwrap() {
+                interfaces.insert(r.interface);
                 frames += 1;
             }
         }
-        assert_eq!(frames, 98_800);
+        assert_eq!(frames, 400);
+        assert_eq!(interfaces.into_iter().collect::<Vec<_>>(), ["can0", "can1"]);
+        let speed = frame(text.lines().nth(2).unwrap());
+        assert_eq!((speed.frame.id, speed.frame.extended), (0xB4, false));
+        assert_eq!(speed.frame.data(), &[0, 0, 0, 0, 0x1D, 0x0B, 0x7A, 0x5E]);
+    }
+
+    #[test]
+    fn written_lines_read_back() {
+        let mut out = Vec::new();
+        write_frame(
+            &mut out,
+            1_700_000_000_010_000,
+            "vcan0",
+            0x3A0,
+            false,
+            &[1, 0xAB],
+        )
+        .unwrap();
+        write_frame(&mut out, 999_999, "can1", 0x1234_5678, true, &[]).unwrap();
+        let text = String::from_utf8(out).unwrap();
+        assert_eq!(
+            text,
+            "(1700000000.010000) vcan0 3A0#01AB\n(0000000000.999999) can1 12345678#\n"
+        );
+        let r = frame(text.lines().next().unwrap());
+        assert_eq!((r.frame.id, r.frame.data()), (0x3A0, &[1u8, 0xAB][..]));
+    }
+
+    #[test]
+    fn microseconds_round_into_the_next_second() {
+        assert_eq!(micros(1_700_000_000.01), 1_700_000_000_010_000);
+        assert_eq!(micros(0.999_999_7), 1_000_000);
+        assert_eq!(micros(-1.0), 0);
     }
 }

@@ -2,7 +2,7 @@
 //! `cantools decode`).
 
 use std::fs::File;
-use std::io::{BufRead, BufReader, Write};
+use std::io::{BufRead, BufReader, BufWriter, StdoutLock, Write};
 use std::path::PathBuf;
 
 use anyhow::Context;
@@ -19,9 +19,15 @@ pub struct Args {
     /// Only these messages (names, comma-separated).
     #[arg(long, value_delimiter = ',')]
     messages: Vec<String>,
-    /// Write `time,interface,message,signal,value,unit` rows instead of text.
+    /// Write `time,interface,message,signal,value,unit` rows (RFC 4180 CSV) instead of text.
     #[arg(long)]
     csv: Option<PathBuf>,
+}
+
+/// Where decoded signals go: text lines on stdout, or CSV rows.
+enum Output {
+    Text(BufWriter<StdoutLock<'static>>),
+    Csv(Box<csv::Writer<BufWriter<File>>>),
 }
 
 pub fn run(a: &Args) -> anyhow::Result<()> {
@@ -34,17 +40,17 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         );
     }
     let log = File::open(&a.log).with_context(|| format!("cannot open {}", a.log.display()))?;
-    let stdout = std::io::stdout();
-    let mut out: Box<dyn Write> = match &a.csv {
-        Some(p) => Box::new(super::create(p)?),
-        None => Box::new(std::io::BufWriter::new(stdout.lock())),
+    let mut out = match &a.csv {
+        Some(p) => {
+            let mut w = csv::Writer::from_writer(super::create(p)?);
+            w.write_record(["time", "interface", "message", "signal", "value", "unit"])?;
+            Output::Csv(Box::new(w))
+        }
+        None => Output::Text(BufWriter::new(std::io::stdout().lock())),
     };
-    if a.csv.is_some() {
-        writeln!(out, "time,interface,message,signal,value,unit")?;
-    }
     let (mut decoded, mut rejected) = (0u64, 0u64);
     for (i, line) in BufReader::new(log).lines().enumerate() {
-        let line = line?;
+        let line = line.with_context(|| format!("reading {}", a.log.display()))?;
         let r = match parse_line(&line) {
             Ok(LogLine::Frame(r)) => r,
             Ok(LogLine::NotAFrame) => continue,
@@ -73,37 +79,39 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
             continue;
         }
         decoded += 1;
-        if a.csv.is_none() {
-            write!(out, "({:.6}) {} {}:", r.time, r.interface, m.name)?;
-        }
+        let csv_time = match &mut out {
+            Output::Text(w) => {
+                write!(w, "({:.6}) {} {}:", r.time, r.interface, m.name)?;
+                String::new()
+            }
+            Output::Csv(_) => format!("{:.6}", r.time),
+        };
         for (k, s) in m.signals.iter().enumerate() {
             if !m.signal_present(k, data) {
                 continue;
             }
             let v = s.decode(data).unwrap_or(f64::NAN);
-            match a.csv {
-                Some(_) => writeln!(
-                    out,
-                    "{:.6},{},{},{},{v},{}",
-                    r.time, r.interface, m.name, s.name, s.unit
-                )?,
-                None => write!(
-                    out,
-                    " {}={v}{}",
-                    s.name,
-                    if s.unit.is_empty() {
-                        String::new()
-                    } else {
-                        format!(" {}", s.unit)
-                    }
-                )?,
+            match &mut out {
+                Output::Csv(w) => w.write_record([
+                    csv_time.as_str(),
+                    r.interface,
+                    &m.name,
+                    &s.name,
+                    &v.to_string(),
+                    &s.unit,
+                ])?,
+                Output::Text(w) if s.unit.is_empty() => write!(w, " {}={v}", s.name)?,
+                Output::Text(w) => write!(w, " {}={v} {}", s.name, s.unit)?,
             }
         }
-        if a.csv.is_none() {
-            writeln!(out)?;
+        if let Output::Text(w) = &mut out {
+            writeln!(w)?;
         }
     }
-    out.flush()?;
+    match &mut out {
+        Output::Text(w) => w.flush()?,
+        Output::Csv(w) => w.flush()?,
+    }
     eprintln!("frictiond: decoded {decoded} frames, rejected {rejected}");
     Ok(())
 }

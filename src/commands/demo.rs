@@ -6,9 +6,10 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use frictiond::can::dbc::Database;
+use frictiond::can::log::{micros, write_frame};
 use frictiond::config::Config;
 use frictiond::gateway::{self, pipeline::Pipeline};
+use frictiond::sim::can_frames::{LOG_EPOCH, LOG_INTERFACE, write_candump};
 use frictiond::sim::scenario::Overrides;
 use frictiond::sim::vehicle::TruthParams;
 use frictiond::sim::{Scenario, ScenarioKind, SensorModel, simulate};
@@ -17,13 +18,19 @@ use frictiond::trace::{EstimateRow, write_rows};
 /// The example config, built in; its DBC is the built-in project DBC.
 const EXAMPLE_CONFIG: &str = include_str!("../../examples/frictiond.toml");
 
-pub fn run(out: &Path) -> anyhow::Result<()> {
+#[derive(clap::Args)]
+pub struct Args {
+    /// Folder for drive.csv, drive.log, estimate.csv, friction.log and mu.svg.
+    #[arg(long, default_value = "frictiond-demo")]
+    out: PathBuf,
+}
+
+pub fn run(a: &Args) -> anyhow::Result<()> {
+    let out: &Path = &a.out;
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let path = |name: &str| -> PathBuf { out.join(name) };
-    let config =
-        Config::parse(EXAMPLE_CONFIG).map_err(|e| anyhow::anyhow!("built-in config: {e}"))?;
-    let db =
-        Database::parse(gateway::PROJECT_DBC).map_err(|e| anyhow::anyhow!("built-in DBC: {e}"))?;
+    let config = Config::parse(EXAMPLE_CONFIG).context("built-in config")?;
+    let db = gateway::project_database();
 
     let scenario = Scenario::new(ScenarioKind::MuSteps, &Overrides::default());
     let truth = TruthParams::default();
@@ -32,18 +39,18 @@ pub fn run(out: &Path) -> anyhow::Result<()> {
     write_rows(&drive_csv, super::create(&drive_csv)?, &samples)?;
     let drive_log = path("drive.log");
     let mut w = super::create(&drive_log)?;
-    let frames = gateway::candump::encode_samples(
-        &db,
+    let frames = write_candump(
+        db,
         &samples,
-        config.vehicle.steering_ratio,
-        config.vehicle.track_width,
-        1_700_000_000.0,
-        "vcan0",
+        &config.vehicle,
+        LOG_EPOCH,
+        LOG_INTERFACE,
         &mut w,
-    )?;
+    )
+    .with_context(|| format!("writing {}", drive_log.display()))?;
     w.flush()?;
 
-    let mut pipeline = Pipeline::new(&config, db, None).map_err(|e| anyhow::anyhow!(e))?;
+    let mut pipeline = Pipeline::new(&config, db.clone(), None).context("built-in config")?;
     let log = std::io::BufReader::new(std::fs::File::open(&drive_log)?);
     let mut result = gateway::replay::Collect::default();
     let mut summary = gateway::replay::ReplaySummary::default();
@@ -51,7 +58,8 @@ pub fn run(out: &Path) -> anyhow::Result<()> {
     let friction_log = path("friction.log");
     let mut fw = super::create(&friction_log)?;
     for o in &result.outputs {
-        gateway::candump::write_frame(&mut fw, o.time, "vcan0", o.id, false, &o.data[..o.len])?;
+        let data = &o.data[..o.len];
+        write_frame(&mut fw, micros(o.time), LOG_INTERFACE, o.id, false, data)?;
     }
     fw.flush()?;
     let estimate_csv = path("estimate.csv");
@@ -59,7 +67,7 @@ pub fn run(out: &Path) -> anyhow::Result<()> {
     write_rows(&estimate_csv, super::create(&estimate_csv)?, &rows)?;
     let truth_points: Vec<(f64, f64)> = samples
         .iter()
-        .filter_map(|s| s.mu_true.map(|m| (s.t + 1_700_000_000.0, m)))
+        .filter_map(|s| s.mu_true.map(|m| (s.t + LOG_EPOCH, m)))
         .collect();
     let plot = path("mu.svg");
     std::fs::write(
@@ -70,21 +78,24 @@ pub fn run(out: &Path) -> anyhow::Result<()> {
     // How close the valid estimates came to the truth at the same instant.
     let mut errors = Vec::new();
     for e in result.estimates.iter().filter(|e| e.valid) {
-        let t = e.t - 1_700_000_000.0;
+        let t = e.t - LOG_EPOCH;
         let i = samples.partition_point(|s| s.t < t).min(samples.len() - 1);
         if let Some(m) = samples[i].mu_true {
             errors.push((e.mu - m).abs());
         }
     }
     let mae = errors.iter().sum::<f64>() / errors.len().max(1) as f64;
-    println!(
+    let mut stdout = std::io::stdout().lock();
+    writeln!(
+        stdout,
         "simulated {} ({:.0} s, road 0.8 -> 0.5 -> 0.3 -> 0.6): {} CAN frames in {}",
         scenario.kind,
         scenario.duration,
         frames,
         drive_log.display()
-    );
-    println!(
+    )?;
+    writeln!(
+        stdout,
         "replayed through the gateway: {} estimator steps, {:.0} % valid, mean |error| {:.4} \
          over the valid ones; {} FRICTION_ESTIMATE frames in {}",
         result.estimates.len(),
@@ -92,12 +103,13 @@ pub fn run(out: &Path) -> anyhow::Result<()> {
         mae,
         result.outputs.len(),
         friction_log.display()
-    );
-    println!(
+    )?;
+    writeln!(
+        stdout,
         "plot: {}; estimates: {}; sensor samples and truth: {}",
         plot.display(),
         estimate_csv.display(),
         drive_csv.display()
-    );
+    )?;
     Ok(())
 }

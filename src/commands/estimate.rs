@@ -1,21 +1,34 @@
 //! `frictiond estimate`: an estimator over a CSV of sensor samples.
 
 use std::fs::File;
-use std::path::Path;
+use std::io::Write;
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Context;
 use frictiond::estimator::{self, Method};
 use frictiond::trace::{EstimateRow, read_samples, write_rows};
 
-pub fn run(
-    input: &Path,
+#[derive(clap::Args)]
+pub struct Args {
+    /// CSV with columns t,speed,steer,yaw_rate,ay,ax (truth columns optional).
+    input: PathBuf,
+    #[arg(long, value_enum, default_value_t = Method::Hierarchical)]
     method: Method,
-    config: Option<&Path>,
-    csv: &Path,
+    /// TOML with [vehicle] and [tire] tables.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Where to write t,mu,mu_front,mu_rear,valid,confidence,fy_front,fy_rear.
+    #[arg(long)]
+    csv: PathBuf,
+    /// Print one JSON object with the step count and per-step compute time.
+    #[arg(long)]
     stats: bool,
-) -> anyhow::Result<()> {
-    let config = super::load_config(config)?;
+}
+
+pub fn run(a: &Args) -> anyhow::Result<()> {
+    let (input, method, csv) = (&a.input, a.method, &a.csv);
+    let config = super::load_config(a.config.as_deref())?;
     let file = File::open(input).with_context(|| format!("cannot open {}", input.display()))?;
     let samples = read_samples(input, std::io::BufReader::new(file))?;
     let mut est = estimator::build(method, config.estimator_params());
@@ -29,7 +42,7 @@ pub fn run(
         rows.push(EstimateRow::from(&e));
     }
     write_rows(csv, super::create(csv)?, &rows)?;
-    if stats {
+    if a.stats {
         times.sort_unstable();
         let pick = |q: f64| {
             times
@@ -42,7 +55,7 @@ pub fn run(
             "median_ns": pick(0.5),
             "p99_ns": pick(0.99),
         });
-        println!("{out}");
+        writeln!(std::io::stdout().lock(), "{out}")?;
     }
     Ok(())
 }

@@ -1,4 +1,5 @@
-//! Subcommand implementations: argument handling and I/O around the library.
+//! Subcommand implementations: argument handling and I/O around the library. The library's
+//! errors are typed and know no files; here each gets the file (and line) it is about.
 
 pub mod check;
 pub mod decode;
@@ -11,10 +12,22 @@ pub mod simulate;
 
 use std::fs::File;
 use std::io::BufWriter;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use frictiond::config::Config;
+use frictiond::can::dbc::Database;
+use frictiond::config::{Config, ConfigFile};
+use frictiond::gateway::pipeline::Pipeline;
+
+/// `frictiond run`'s arguments.
+#[derive(clap::Args)]
+pub struct RunArgs {
+    #[arg(long)]
+    pub config: PathBuf,
+    /// Override the config's can.interface.
+    #[arg(long)]
+    pub interface: Option<String>,
+}
 
 /// The config file, or the paper's defaults.
 pub fn load_config(path: Option<&Path>) -> anyhow::Result<Config> {
@@ -30,16 +43,14 @@ pub fn create(path: &Path) -> anyhow::Result<BufWriter<File>> {
 }
 
 /// The config, its DBC(s) and the pipeline built from them: what `run`, `replay` and `check`
-/// start from. Every error names the file.
-pub fn load_gateway(
-    config_path: &Path,
-) -> anyhow::Result<(Config, frictiond::gateway::pipeline::Pipeline)> {
-    use frictiond::can::dbc::Database;
-    let config = Config::load(config_path)?;
+/// start from. Every error names the file, and the line of the config key it is about.
+pub fn load_gateway(config_path: &Path) -> anyhow::Result<(Config, Pipeline)> {
+    let file = ConfigFile::load(config_path)?;
+    let config = &file.config;
     let dbc = config.dbc_path(config_path).ok_or_else(|| {
         anyhow::anyhow!(
             "{}: a [can] table with interface and dbc is needed",
-            config_path.display()
+            file.at("can")
         )
     })?;
     let db = Database::load(&dbc)?;
@@ -47,9 +58,9 @@ pub fn load_gateway(
         .output_dbc_path(config_path)
         .map(|p| Database::load(&p))
         .transpose()?;
-    let pipeline = frictiond::gateway::pipeline::Pipeline::new(&config, db, output_db.as_ref())
-        .map_err(|e| anyhow::anyhow!("{}: {e}", config_path.display()))?;
-    Ok((config, pipeline))
+    let pipeline = Pipeline::new(config, db, output_db.as_ref())
+        .map_err(|e| anyhow::anyhow!("{}: {e}", file.at(&e.key())))?;
+    Ok((file.config, pipeline))
 }
 
 /// `(t, mu_true)` from a `simulate` CSV.

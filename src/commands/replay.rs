@@ -1,12 +1,12 @@
 //! `frictiond replay`: a candump log through the daemon's pipeline, on the log's timestamps.
 
 use std::fs::File;
-use std::io::{self, BufReader, BufWriter, Write};
+use std::io::{self, BufReader, BufWriter, IsTerminal, Write};
 use std::path::PathBuf;
 
 use anyhow::Context;
+use frictiond::can::log::{micros, write_frame};
 use frictiond::estimator::Estimate;
-use frictiond::gateway::candump::write_frame;
 use frictiond::gateway::pipeline::OutputFrame;
 use frictiond::gateway::replay::{ReplaySink, ReplaySummary, replay};
 use frictiond::trace::EstimateRow;
@@ -48,13 +48,15 @@ struct Files {
     csv: Option<csv::Writer<BufWriter<File>>>,
     candump: Option<(BufWriter<File>, String)>,
     plot: Option<Vec<Estimate>>,
+    /// Show the lines read on stderr, when it is a terminal.
+    progress: bool,
+    progress_shown: bool,
 }
 
 impl ReplaySink for Files {
     fn estimate(&mut self, e: &Estimate) -> io::Result<()> {
         if let Some(w) = self.csv.as_mut() {
-            w.serialize(EstimateRow::from(e))
-                .map_err(io::Error::other)?;
+            w.serialize(EstimateRow::from(e)).map_err(csv_io)?;
         }
         if let Some(p) = self.plot.as_mut() {
             p.push(*e);
@@ -64,9 +66,25 @@ impl ReplaySink for Files {
 
     fn output(&mut self, o: &OutputFrame) -> io::Result<()> {
         if let Some((w, iface)) = self.candump.as_mut() {
-            write_frame(w, o.time, iface, o.id, false, &o.data[..o.len])?;
+            write_frame(w, micros(o.time), iface, o.id, false, &o.data[..o.len])?;
         }
         Ok(())
+    }
+
+    fn progress(&mut self, lines: u64) {
+        if self.progress {
+            eprint!("\rfrictiond: replay: {lines} lines");
+            self.progress_shown = true;
+        }
+    }
+}
+
+/// The I/O error inside a csv error stays an I/O error (a closed pipe is seen as one).
+fn csv_io(e: csv::Error) -> io::Error {
+    let message = e.to_string();
+    match e.into_kind() {
+        csv::ErrorKind::Io(e) => e,
+        _ => io::Error::other(message),
     }
 }
 
@@ -103,6 +121,8 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
             .map(|p| super::create(p).map(|w| (w, out_iface.clone())))
             .transpose()?,
         plot: a.plot.as_ref().map(|_| Vec::new()),
+        progress: io::stderr().is_terminal(),
+        progress_shown: false,
     };
     let mut summary = ReplaySummary::default();
     let mut rss = Vec::new();
@@ -125,6 +145,9 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         }
         rss.extend(rss_kib());
     }
+    if files.progress_shown {
+        eprintln!();
+    }
     if let Some(w) = files.csv.as_mut() {
         w.flush()?;
     }
@@ -145,7 +168,7 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
             "output_frames": summary.output_frames,
             "rss_kib_after_each_loop": rss,
         });
-        println!("{out}");
+        writeln!(io::stdout().lock(), "{out}")?;
     }
     eprintln!(
         "frictiond: replay of {}{}: {} lines: {} decoded, {} ignored (unmapped IDs, other \

@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
+use frictiond::sim::can_frames::{LOG_EPOCH, LOG_INTERFACE, write_candump};
 use frictiond::sim::scenario::{Overrides, Steering};
 use frictiond::sim::vehicle::TruthParams;
 use frictiond::sim::{Scenario, ScenarioKind, SensorModel, simulate};
@@ -13,16 +14,16 @@ pub struct Args {
     /// Which of the paper's tests to drive.
     #[arg(long, value_enum)]
     scenario: ScenarioKind,
-    /// Peak front-wheel (road-wheel) steering angle, degrees.
-    #[arg(long)]
+    /// Peak front-wheel (road-wheel) steering angle, degrees (negative: to the right).
+    #[arg(long, allow_negative_numbers = true)]
     steer_deg: Option<f64>,
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     speed_kph: Option<f64>,
     /// Uniform road friction (replaces the scenario's road).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     mu: Option<f64>,
     /// Seconds.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     duration: Option<f64>,
     /// Seed of the sensor noise.
     #[arg(long, default_value_t = 1)]
@@ -44,7 +45,7 @@ pub struct Args {
     #[arg(long)]
     candump: Option<PathBuf>,
     /// Interface name written into the candump log.
-    #[arg(long, default_value = "vcan0")]
+    #[arg(long, default_value = LOG_INTERFACE)]
     can_interface: String,
 }
 
@@ -129,15 +130,13 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         );
     }
     if let Some(path) = &a.candump {
-        let db = frictiond::can::dbc::Database::parse(frictiond::gateway::PROJECT_DBC)
-            .map_err(|e| anyhow::anyhow!("built-in frictiond.dbc: {e}"))?;
+        let db = frictiond::gateway::project_database();
         let mut out = super::create(path)?;
-        let frames = frictiond::gateway::candump::encode_samples(
-            &db,
+        let frames = write_candump(
+            db,
             &samples,
-            config.vehicle.steering_ratio,
-            config.vehicle.track_width,
-            1_700_000_000.0,
+            &config.vehicle,
+            LOG_EPOCH,
             &a.can_interface,
             &mut out,
         )

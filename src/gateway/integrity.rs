@@ -10,6 +10,43 @@ use crate::config::{ChecksumAlgorithm, MessageCheck};
 
 use super::e2e::crc8_j1850_parts;
 
+/// A check that does not fit its message.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum CheckError {
+    #[error("checks: message {message} has no signal {signal}")]
+    NoSignal {
+        /// `checksum` or `counter`.
+        field: &'static str,
+        message: String,
+        signal: String,
+    },
+    #[error("checks: {message}: checksum {signal} must be one whole byte")]
+    ChecksumNotAByte { message: String, signal: String },
+}
+
+impl CheckError {
+    /// The key of the `[[checks]]` entry the error is about.
+    pub fn field(&self) -> &'static str {
+        match self {
+            CheckError::NoSignal { field, .. } => field,
+            CheckError::ChecksumNotAByte { .. } => "checksum",
+        }
+    }
+}
+
+/// Why one frame failed its check. `Copy`, so that rejecting a frame allocates nothing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum IntegrityFault {
+    #[error("payload too short for the checksum")]
+    ShortForChecksum,
+    #[error("payload too short for the counter")]
+    ShortForCounter,
+    #[error("checksum 0x{carried:02X}, computed 0x{computed:02X}")]
+    Checksum { carried: u8, computed: u8 },
+    #[error("alive counter went from {from} to {to}")]
+    Counter { from: u64, to: u64 },
+}
+
 /// A check, resolved against its message.
 #[derive(Debug, Clone)]
 pub struct Integrity {
@@ -27,21 +64,26 @@ pub struct Integrity {
 }
 
 impl Integrity {
-    pub fn new(c: &MessageCheck, m: &MessageDef) -> Result<Self, String> {
-        let find = |name: &str| {
+    pub fn new(c: &MessageCheck, m: &MessageDef) -> Result<Self, CheckError> {
+        let find = |field: &'static str, name: &str| {
             m.signal_index(name)
                 .map(|i| m.signals[i].clone())
-                .ok_or_else(|| format!("checks: message {m} has no signal {name}"))
+                .ok_or_else(|| CheckError::NoSignal {
+                    field,
+                    message: m.to_string(),
+                    signal: name.to_string(),
+                })
         };
         let checksum = match &c.checksum {
             Some(name) => {
-                let s = find(name)?;
+                let s = find("checksum", name)?;
                 // One whole byte: Intel from bit 0 of a byte, Motorola from bit 7 (its MSB).
                 let aligned = if s.little_endian { 0 } else { 7 };
                 if s.size != 8 || s.start_bit % 8 != aligned {
-                    return Err(format!(
-                        "checks: {m}: checksum {name} must be one whole byte"
-                    ));
+                    return Err(CheckError::ChecksumNotAByte {
+                        message: m.to_string(),
+                        signal: name.clone(),
+                    });
                 }
                 let byte = (s.start_bit / 8) as usize;
                 Some((s, c.algorithm, byte))
@@ -50,7 +92,7 @@ impl Integrity {
         };
         let counter = match &c.counter {
             Some(name) => {
-                let s = find(name)?;
+                let s = find("counter", name)?;
                 let modulo = if s.size >= 64 {
                     u64::MAX
                 } else {
@@ -80,7 +122,7 @@ impl Integrity {
 
     /// Checks one frame of the message. Ok(true) means use it; Ok(false) means it was good
     /// but the message is still recovering from a fault; Err is the reason it was bad.
-    pub fn check(&mut self, id: u32, data: &[u8]) -> Result<bool, String> {
+    pub fn check(&mut self, id: u32, data: &[u8]) -> Result<bool, IntegrityFault> {
         match self.verdict(id, data) {
             Ok(()) => {
                 self.bad_streak = 0;
@@ -102,9 +144,9 @@ impl Integrity {
         }
     }
 
-    fn verdict(&mut self, id: u32, data: &[u8]) -> Result<(), String> {
+    fn verdict(&mut self, id: u32, data: &[u8]) -> Result<(), IntegrityFault> {
         if let Some((s, algorithm, byte)) = &self.checksum {
-            let carried = s.raw(data).ok_or("payload too short for the checksum")? as u8;
+            let carried = s.raw(data).ok_or(IntegrityFault::ShortForChecksum)? as u8;
             let computed = match algorithm {
                 ChecksumAlgorithm::Toyota => {
                     let mut sum = (id & 0xFF) + ((id >> 8) & 0xFF) + data.len() as u32;
@@ -122,17 +164,18 @@ impl Integrity {
                 ]),
             };
             if carried != computed {
-                return Err(format!(
-                    "checksum 0x{carried:02X}, computed 0x{computed:02X}"
-                ));
+                return Err(IntegrityFault::Checksum { carried, computed });
             }
         }
         if let Some((s, modulo)) = &self.counter {
-            let value = s.raw(data).ok_or("payload too short for the counter")?;
+            let value = s.raw(data).ok_or(IntegrityFault::ShortForCounter)?;
             if let Some(last) = self.last_counter.replace(value) {
                 let step = value.wrapping_sub(last) % modulo;
                 if step == 0 || step > self.max_step {
-                    return Err(format!("alive counter went from {last} to {value}"));
+                    return Err(IntegrityFault::Counter {
+                        from: last,
+                        to: value,
+                    });
                 }
             }
         }
@@ -161,7 +204,7 @@ mod tests {
             max_bad: 3,
             recover_good: 5,
         };
-        Integrity::new(&c, &db.messages[0]).unwrap()
+        Integrity::new(&c, &db.messages()[0]).unwrap()
     }
 
     /// A frame with Toyota's checksum in byte 7.
@@ -191,7 +234,10 @@ mod tests {
             assert_eq!(i.check(0xB4, &frame(c, false)), Ok(true), "{c}");
         }
         let repeated = i.check(0xB4, &frame(1, false));
-        assert!(repeated.unwrap_err().contains("from 1 to 1"));
+        assert_eq!(
+            repeated.unwrap_err().to_string(),
+            "alive counter went from 1 to 1"
+        );
         assert!(i.check(0xB4, &frame(5, false)).is_err(), "a jump of 4");
     }
 
@@ -200,11 +246,10 @@ mod tests {
         let mut i = integrity(false);
         assert_eq!(i.check(0xB4, &frame(0, false)), Ok(true));
         for _ in 0..3 {
-            assert!(
-                i.check(0xB4, &frame(0, true))
-                    .unwrap_err()
-                    .contains("checksum")
-            );
+            assert!(matches!(
+                i.check(0xB4, &frame(0, true)),
+                Err(IntegrityFault::Checksum { .. })
+            ));
         }
         assert!(i.faulted());
         for k in 0..4 {

@@ -8,25 +8,75 @@
 //! - The output frame is due every `output.period_ms`; it carries the last estimate with its
 //!   status (ok, not excited, input stale, fault), an alive counter and a CRC.
 
-use crate::can::dbc::{Database, MessageDef, SignalDef, id_text};
+use std::fmt;
+use std::ops::{Index, IndexMut};
+
+use crate::can::dbc::{Database, IdText, MessageDef, SignalDef};
 use crate::config::{Combine, Config, InputSignal};
 use crate::estimator::{self, Estimate, FrictionEstimator, Measurement};
 
 use super::e2e::frame_crc;
-use super::integrity::Integrity;
+use super::integrity::{CheckError, Integrity, IntegrityFault};
 
-/// Index of each quantity in the held values.
-const SPEED: usize = 0;
-const STEER: usize = 1;
-const YAW: usize = 2;
-const AY: usize = 3;
-const AX: usize = 4;
-const QUANTITIES: usize = 5;
+/// A quantity the estimator takes from the bus.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Quantity {
+    Speed,
+    /// The road-wheel angle (the steering-wheel angle over the steering ratio).
+    Steer,
+    YawRate,
+    LateralAcceleration,
+    LongitudinalAcceleration,
+}
+
+impl Quantity {
+    /// In the order of [`estimator::PLAUSIBLE`].
+    pub const ALL: [Quantity; 5] = [
+        Quantity::Speed,
+        Quantity::Steer,
+        Quantity::YawRate,
+        Quantity::LateralAcceleration,
+        Quantity::LongitudinalAcceleration,
+    ];
+
+    /// Its table under `[inputs]` in the config.
+    pub fn config_name(self) -> &'static str {
+        match self {
+            Quantity::Speed => "speed",
+            Quantity::Steer => "steering_wheel_angle",
+            Quantity::YawRate => "yaw_rate",
+            Quantity::LateralAcceleration => "lateral_acceleration",
+            Quantity::LongitudinalAcceleration => "longitudinal_acceleration",
+        }
+    }
+
+    /// Its short name and the range a road vehicle can reach, SI.
+    pub fn plausible(self) -> (&'static str, f64, f64) {
+        estimator::PLAUSIBLE[self as usize]
+    }
+}
+
+/// One value per quantity, indexed by [`Quantity`].
+#[derive(Debug, Clone, Copy, Default)]
+struct PerQuantity<T>([T; 5]);
+
+impl<T> Index<Quantity> for PerQuantity<T> {
+    type Output = T;
+    fn index(&self, q: Quantity) -> &T {
+        &self.0[q as usize]
+    }
+}
+
+impl<T> IndexMut<Quantity> for PerQuantity<T> {
+    fn index_mut(&mut self, q: Quantity) -> &mut T {
+        &mut self.0[q as usize]
+    }
+}
 
 /// A configured input, resolved against the DBC.
 #[derive(Debug, Clone)]
 struct Resolved {
-    quantity: usize,
+    quantity: Quantity,
     message: usize,
     signals: Vec<usize>,
     mean: bool,
@@ -44,11 +94,104 @@ struct Held {
 }
 
 /// What became of one frame.
-#[derive(Debug, Clone, PartialEq)]
-pub enum FrameOutcome {
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FrameOutcome<'a> {
     Decoded,
     Unmapped,
-    Rejected(String),
+    Rejected(Rejected<'a>),
+}
+
+/// A frame of a mapped message that was not used: the message and why. Printing it gives
+/// `VEHICLE_DYNAMICS (0x101): 3 bytes, the DBC says 8`; making it allocates nothing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rejected<'a> {
+    pub message: &'a MessageDef,
+    pub reason: RejectReason,
+}
+
+impl fmt::Display for Rejected<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}", self.message, self.reason)
+    }
+}
+
+/// Why a frame of a mapped message was not used.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum RejectReason {
+    #[error("{len} bytes, the DBC says {expected}")]
+    WrongLength { len: usize, expected: usize },
+    /// The frame was good, but its message is still recovering from a fault.
+    #[error("recovering from a fault")]
+    Recovering,
+    #[error(transparent)]
+    Integrity(IntegrityFault),
+    #[error("{} {value} is outside [{}, {}]", .quantity.plausible().0, .quantity.plausible().1, .quantity.plausible().2)]
+    Implausible { quantity: Quantity, value: f64 },
+}
+
+/// A config that does not fit its DBC. [`PipelineError::key`] says which config key it is
+/// about, so the caller can name its line.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PipelineError {
+    #[error("inputs.{} is required", .0.config_name())]
+    MissingInput(Quantity),
+    #[error("inputs.{}: message {message} is not in the DBC", .input.config_name())]
+    NoInputMessage { input: Quantity, message: String },
+    #[error("inputs.{}: message {message} has no signal {signal}", .input.config_name())]
+    NoInputSignal {
+        input: Quantity,
+        /// `signals` or `sign_signal`.
+        field: &'static str,
+        message: String,
+        signal: String,
+    },
+    #[error("checks: message {message} is not in the DBC")]
+    NoCheckedMessage { check: usize, message: String },
+    #[error("checks: message {message} carries no configured input")]
+    CheckedMessageUnused { check: usize, message: String },
+    #[error("{source}")]
+    Check { check: usize, source: CheckError },
+    #[error("output.message {0} is not in the DBC")]
+    NoOutputMessage(String),
+    #[error("output message {message} has no signal {signal}")]
+    NoOutputSignal {
+        message: String,
+        signal: &'static str,
+    },
+    #[error("output message {0} is longer than 8 bytes")]
+    OutputTooLong(String),
+    #[error("output id {} must be a standard ID", IdText(*.0, false))]
+    OutputIdNotStandard(u32),
+    #[error("output id {} collides with input message {input}", IdText(*.id, false))]
+    OutputIdCollides { id: u32, input: String },
+}
+
+impl PipelineError {
+    /// The config key the error is about, as [`crate::config::line_of`] takes it.
+    pub fn key(&self) -> String {
+        match self {
+            PipelineError::MissingInput(q) => format!("inputs.{}", q.config_name()),
+            PipelineError::NoInputMessage { input, .. } => {
+                format!("inputs.{}.message", input.config_name())
+            }
+            PipelineError::NoInputSignal { input, field, .. } => {
+                format!("inputs.{}.{field}", input.config_name())
+            }
+            PipelineError::NoCheckedMessage { check, .. }
+            | PipelineError::CheckedMessageUnused { check, .. } => {
+                format!("checks[{check}].message")
+            }
+            PipelineError::Check { check, source } => {
+                format!("checks[{check}].{}", source.field())
+            }
+            PipelineError::NoOutputMessage(_)
+            | PipelineError::NoOutputSignal { .. }
+            | PipelineError::OutputTooLong(_) => "output.message".into(),
+            PipelineError::OutputIdNotStandard(_) | PipelineError::OutputIdCollides { .. } => {
+                "output.id".into()
+            }
+        }
+    }
 }
 
 /// Status field of the output frame.
@@ -61,13 +204,49 @@ pub enum Status {
     Fault = 3,
 }
 
+/// The signals of the output message, by what they carry.
+struct OutputSignals {
+    crc: SignalDef,
+    counter: SignalDef,
+    status: SignalDef,
+    valid: SignalDef,
+    mu: SignalDef,
+    mu_front: SignalDef,
+    mu_rear: SignalDef,
+    confidence: SignalDef,
+}
+
+impl OutputSignals {
+    fn find(m: &MessageDef) -> Result<Self, PipelineError> {
+        let find = |signal: &'static str| {
+            m.signal_index(signal)
+                .map(|i| m.signals[i].clone())
+                .ok_or_else(|| PipelineError::NoOutputSignal {
+                    message: m.name.clone(),
+                    signal,
+                })
+        };
+        Ok(OutputSignals {
+            crc: find("CRC")?,
+            counter: find("COUNTER")?,
+            status: find("STATUS")?,
+            valid: find("VALID")?,
+            mu: find("MU")?,
+            mu_front: find("MU_FRONT")?,
+            mu_rear: find("MU_REAR")?,
+            confidence: find("CONFIDENCE")?,
+        })
+    }
+}
+
 /// The output message's layout.
 struct Output {
-    message: MessageDef,
+    /// Payload length, bytes.
+    len: usize,
     id: u32,
     data_id: u16,
     period: f64,
-    signal: [usize; 8],
+    signals: OutputSignals,
 }
 
 pub struct Pipeline {
@@ -77,7 +256,7 @@ pub struct Pipeline {
     by_message: Vec<Vec<usize>>,
     /// For each message of the DBC, its counter and checksum check, if configured.
     checks: Vec<Option<Integrity>>,
-    held: [Held; QUANTITIES],
+    held: PerQuantity<Held>,
     estimator: Box<dyn FrictionEstimator + Send>,
     step_period: f64,
     next_step: Option<f64>,
@@ -86,7 +265,6 @@ pub struct Pipeline {
     next_output: Option<f64>,
     counter: u8,
     stale: bool,
-    pub steps: u64,
 }
 
 /// One output frame.
@@ -106,93 +284,83 @@ impl Pipeline {
         config: &Config,
         db: Database,
         output_db: Option<&Database>,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, PipelineError> {
         let inputs_cfg = &config.inputs;
         let required = [
-            ("speed", &inputs_cfg.speed, SPEED),
+            (Quantity::Speed, &inputs_cfg.speed),
+            (Quantity::Steer, &inputs_cfg.steering_wheel_angle),
+            (Quantity::YawRate, &inputs_cfg.yaw_rate),
             (
-                "steering_wheel_angle",
-                &inputs_cfg.steering_wheel_angle,
-                STEER,
+                Quantity::LateralAcceleration,
+                &inputs_cfg.lateral_acceleration,
             ),
-            ("yaw_rate", &inputs_cfg.yaw_rate, YAW),
-            ("lateral_acceleration", &inputs_cfg.lateral_acceleration, AY),
         ];
         let mut inputs = Vec::new();
-        for (name, input, quantity) in required {
+        for (quantity, input) in required {
             let input = input
                 .as_ref()
-                .ok_or_else(|| format!("inputs.{name} is required"))?;
-            inputs.push(resolve(&db, config, name, input, quantity)?);
+                .ok_or(PipelineError::MissingInput(quantity))?;
+            inputs.push(resolve(&db, config, input, quantity)?);
         }
         if let Some(ax) = &inputs_cfg.longitudinal_acceleration {
-            inputs.push(resolve(&db, config, "longitudinal_acceleration", ax, AX)?);
+            inputs.push(resolve(
+                &db,
+                config,
+                ax,
+                Quantity::LongitudinalAcceleration,
+            )?);
         }
-        let mut by_message = vec![Vec::new(); db.messages.len()];
+        let messages = db.messages().len();
+        let mut by_message = vec![Vec::new(); messages];
         for (i, r) in inputs.iter().enumerate() {
             by_message[r.message].push(i);
         }
-        let mut checks: Vec<Option<Integrity>> = vec![None; db.messages.len()];
-        for c in &config.checks {
-            let (index, m) = db
-                .message_by_name(&c.message)
-                .ok_or_else(|| format!("checks: message {} is not in the DBC", c.message))?;
+        let mut checks: Vec<Option<Integrity>> = vec![None; messages];
+        for (check, c) in config.checks.iter().enumerate() {
+            let (index, m) =
+                db.message_by_name(&c.message)
+                    .ok_or_else(|| PipelineError::NoCheckedMessage {
+                        check,
+                        message: c.message.clone(),
+                    })?;
             if by_message[index].is_empty() {
-                return Err(format!("checks: message {m} carries no configured input"));
+                return Err(PipelineError::CheckedMessageUnused {
+                    check,
+                    message: m.to_string(),
+                });
             }
-            checks[index] = Some(Integrity::new(c, m)?);
+            checks[index] = Some(
+                Integrity::new(c, m).map_err(|source| PipelineError::Check { check, source })?,
+            );
         }
         let out = &config.output;
         let (_, message) = output_db
             .unwrap_or(&db)
             .message_by_name(&out.message)
-            .ok_or_else(|| format!("output.message {} is not in the DBC", out.message))?;
-        let mut signal = [0usize; 8];
-        for (slot, name) in [
-            "CRC",
-            "COUNTER",
-            "STATUS",
-            "VALID",
-            "MU",
-            "MU_FRONT",
-            "MU_REAR",
-            "CONFIDENCE",
-        ]
-        .iter()
-        .enumerate()
-        {
-            signal[slot] = message
-                .signal_index(name)
-                .ok_or_else(|| format!("output message {} has no signal {name}", message.name))?;
-        }
+            .ok_or_else(|| PipelineError::NoOutputMessage(out.message.clone()))?;
+        let signals = OutputSignals::find(message)?;
         if message.size > 8 {
-            return Err(format!(
-                "output message {} is longer than 8 bytes",
-                message.name
-            ));
+            return Err(PipelineError::OutputTooLong(message.name.clone()));
         }
         let id = out.id.unwrap_or(message.id);
         if message.extended || id > 0x7FF {
-            return Err(format!(
-                "output id {} must be a standard ID",
-                id_text(id, false)
-            ));
+            return Err(PipelineError::OutputIdNotStandard(id));
         }
         for r in &inputs {
-            let m = &db.messages[r.message];
+            let m = db.message(r.message);
             if !m.extended && m.id == id {
-                return Err(format!(
-                    "output id {} collides with input message {m}",
-                    id_text(id, false)
-                ));
+                return Err(PipelineError::OutputIdCollides {
+                    id,
+                    input: m.to_string(),
+                });
             }
         }
         let output = Output {
-            message: message.clone(),
+            len: message.size,
             id,
             data_id: out.data_id.unwrap_or(id as u16),
             period: out.period_ms as f64 / 1000.0,
-            signal,
+            signals,
         };
         Ok(Pipeline {
             estimator: estimator::build(config.estimator.method, config.estimator_params()),
@@ -201,15 +369,19 @@ impl Pipeline {
             inputs,
             by_message,
             checks,
-            held: [Held::default(); QUANTITIES],
+            held: PerQuantity::default(),
             next_step: None,
             last: None,
             output,
             next_output: None,
             counter: 0,
             stale: true,
-            steps: 0,
         })
+    }
+
+    /// Seconds between estimator steps (`estimator.rate_hz`).
+    pub fn step_period(&self) -> f64 {
+        self.step_period
     }
 
     pub fn database(&self) -> &Database {
@@ -222,10 +394,8 @@ impl Pipeline {
             .inputs
             .iter()
             .map(|r| {
-                (
-                    self.db.messages[r.message].id,
-                    self.db.messages[r.message].extended,
-                )
+                let m = self.db.message(r.message);
+                (m.id, m.extended)
             })
             .collect();
         ids.sort_unstable();
@@ -243,32 +413,36 @@ impl Pipeline {
     }
 
     /// A frame received at `time` (s).
-    pub fn on_frame(&mut self, time: f64, id: u32, extended: bool, data: &[u8]) -> FrameOutcome {
+    pub fn on_frame(
+        &mut self,
+        time: f64,
+        id: u32,
+        extended: bool,
+        data: &[u8],
+    ) -> FrameOutcome<'_> {
         let Some(index) = self.db.message_index(id, extended) else {
             return FrameOutcome::Unmapped;
         };
         if self.by_message[index].is_empty() {
             return FrameOutcome::Unmapped;
         }
-        let m = &self.db.messages[index];
+        let m = self.db.message(index);
+        let reject = |reason| FrameOutcome::Rejected(Rejected { message: m, reason });
         if data.len() != m.size {
-            return FrameOutcome::Rejected(format!(
-                "{m}: {} bytes, the DBC says {}",
-                data.len(),
-                m.size
-            ));
+            return reject(RejectReason::WrongLength {
+                len: data.len(),
+                expected: m.size,
+            });
         }
         if let Some(check) = self.checks[index].as_mut() {
             match check.check(m.id, data) {
                 Ok(true) => {}
-                Ok(false) => {
-                    return FrameOutcome::Rejected(format!("{m}: recovering from a fault"));
-                }
-                Err(why) => return FrameOutcome::Rejected(format!("{m}: {why}")),
+                Ok(false) => return reject(RejectReason::Recovering),
+                Err(fault) => return reject(RejectReason::Integrity(fault)),
             }
         }
         // Decode everything first, so that one implausible signal rejects the whole frame.
-        let mut values = [f64::NAN; QUANTITIES];
+        let mut values = PerQuantity([f64::NAN; 5]);
         for &i in &self.by_message[index] {
             let r = &self.inputs[i];
             let mut sum = 0.0;
@@ -285,11 +459,12 @@ impl Pipeline {
                 sum = -sum;
             }
             let value = sum * r.factor;
-            let (name, lo, hi) = estimator::PLAUSIBLE[r.quantity];
+            let (_, lo, hi) = r.quantity.plausible();
             if !(lo..=hi).contains(&value) {
-                return FrameOutcome::Rejected(format!(
-                    "{m}: {name} {value} is outside [{lo}, {hi}]"
-                ));
+                return reject(RejectReason::Implausible {
+                    quantity: r.quantity,
+                    value,
+                });
             }
             values[r.quantity] = value;
         }
@@ -311,9 +486,11 @@ impl Pipeline {
         })
     }
 
-    /// Advances to `time`: runs the estimator steps that are due, and returns the output
-    /// frames that are due (at most a few, if time jumped).
-    pub fn advance(&mut self, time: f64, out: &mut Vec<OutputFrame>) {
+    /// Advances to `time`: runs the estimator step if one is due, and appends the output
+    /// frames that are due (at most a few, if time jumped) to `out`. Returns true when the
+    /// estimator stepped, so that [`Pipeline::last_estimate`] is new.
+    pub fn advance(&mut self, time: f64, out: &mut Vec<OutputFrame>) -> bool {
+        let mut stepped = false;
         let next = *self.next_step.get_or_insert(time);
         if time >= next {
             self.stale = !self.fresh(time);
@@ -321,14 +498,14 @@ impl Pipeline {
                 let h = &self.held;
                 let m = Measurement {
                     t: time,
-                    speed: h[SPEED].value,
-                    steer: h[STEER].value,
-                    yaw_rate: h[YAW].value,
-                    ay: h[AY].value,
-                    ax: h[AX].value,
+                    speed: h[Quantity::Speed].value,
+                    steer: h[Quantity::Steer].value,
+                    yaw_rate: h[Quantity::YawRate].value,
+                    ay: h[Quantity::LateralAcceleration].value,
+                    ax: h[Quantity::LongitudinalAcceleration].value,
                 };
                 self.last = Some(self.estimator.step(&m));
-                self.steps += 1;
+                stepped = true;
             }
             // Catch up without a burst of steps after a gap: the next step is one period on.
             let mut n = next + self.step_period;
@@ -346,6 +523,7 @@ impl Pipeline {
             }
             self.next_output = Some(n);
         }
+        stepped
     }
 
     /// The last estimate (None before the first step).
@@ -367,32 +545,32 @@ impl Pipeline {
             .map(|e| (e.mu, e.mu_front, e.mu_rear, e.confidence))
             .unwrap_or((0.0, 0.0, 0.0, 0.0));
         let mut data = [0u8; 8];
-        let len = o.message.size;
-        let sig = |i: usize| -> &SignalDef { &o.message.signals[o.signal[i]] };
-        let clamp = |s: &SignalDef, v: f64| v.clamp(s.min.min(s.max), s.max.max(s.min));
-        let put = |s: &SignalDef, v: f64, data: &mut [u8]| {
-            // Values are clamped to the signal's range, so encoding cannot fail.
-            let _ = s.encode(clamp(s, v), data);
+        let payload = &mut data[..o.len];
+        let s = &o.signals;
+        let put = |signal: &SignalDef, value: f64, payload: &mut [u8]| {
+            // Clamped to the signal's range, and the message fits 8 bytes, so this cannot fail.
+            let range = (signal.min.min(signal.max), signal.max.max(signal.min));
+            let _ = signal.encode(value.clamp(range.0, range.1), payload);
         };
-        put(sig(1), f64::from(self.counter), &mut data[..len]);
-        put(sig(2), f64::from(status as u8), &mut data[..len]);
-        put(sig(3), if valid { 1.0 } else { 0.0 }, &mut data[..len]);
-        put(sig(4), mu, &mut data[..len]);
-        put(sig(5), mu_f, &mut data[..len]);
-        put(sig(6), mu_r, &mut data[..len]);
+        put(&s.counter, f64::from(self.counter), payload);
+        put(&s.status, f64::from(status as u8), payload);
+        put(&s.valid, if valid { 1.0 } else { 0.0 }, payload);
+        put(&s.mu, mu, payload);
+        put(&s.mu_front, mu_f, payload);
+        put(&s.mu_rear, mu_r, payload);
         put(
-            sig(7),
+            &s.confidence,
             if valid { conf } else { conf.min(0.49) },
-            &mut data[..len],
+            payload,
         );
-        let crc = frame_crc(o.data_id, &data[..len]);
-        put(sig(0), f64::from(crc), &mut data[..len]);
+        let crc = frame_crc(o.data_id, payload);
+        put(&s.crc, f64::from(crc), payload);
         self.counter = (self.counter + 1) % 16;
         OutputFrame {
             time,
             id: o.id,
             data,
-            len,
+            len: o.len,
             status,
         }
     }
@@ -401,25 +579,36 @@ impl Pipeline {
 fn resolve(
     db: &Database,
     config: &Config,
-    name: &str,
     input: &InputSignal,
-    quantity: usize,
-) -> Result<Resolved, String> {
-    let (message, m) = db
-        .message_by_name(&input.message)
-        .ok_or_else(|| format!("inputs.{name}: message {} is not in the DBC", input.message))?;
-    let find = |s: &str| {
-        m.signal_index(s)
-            .ok_or_else(|| format!("inputs.{name}: message {} has no signal {s}", m.name))
+    quantity: Quantity,
+) -> Result<Resolved, PipelineError> {
+    let (message, m) =
+        db.message_by_name(&input.message)
+            .ok_or_else(|| PipelineError::NoInputMessage {
+                input: quantity,
+                message: input.message.clone(),
+            })?;
+    let find = |field: &'static str, signal: &str| {
+        m.signal_index(signal)
+            .ok_or_else(|| PipelineError::NoInputSignal {
+                input: quantity,
+                field,
+                message: m.name.clone(),
+                signal: signal.to_string(),
+            })
     };
     let signals = input
         .signals
         .iter()
-        .map(|s| find(s))
+        .map(|s| find("signals", s))
         .collect::<Result<Vec<_>, _>>()?;
-    let sign_signal = input.sign_signal.as_deref().map(find).transpose()?;
+    let sign_signal = input
+        .sign_signal
+        .as_deref()
+        .map(|s| find("sign_signal", s))
+        .transpose()?;
     let mut factor = input.unit.to_si() * input.sign * input.scale;
-    if quantity == STEER {
+    if quantity == Quantity::Steer {
         factor /= config.vehicle.steering_ratio;
     }
     Ok(Resolved {

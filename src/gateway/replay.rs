@@ -1,9 +1,11 @@
 //! Replay of a candump log through the same pipeline as the daemon, on the log's timestamps.
 //!
 //! Estimates and output frames are handed to a [`ReplaySink`] as they are made, so a replay
-//! of any length runs in constant memory (the soak test relies on it).
+//! of any length runs in constant memory (the soak test relies on it). The library prints
+//! nothing: progress goes to the sink, and what the replay saw comes back in a
+//! [`ReplaySummary`] for the command to report.
 
-use std::io::{self, BufRead, IsTerminal};
+use std::io::{self, BufRead};
 
 use crate::can::log::{FrameKind, LogCounts, LogLine, parse_line};
 use crate::estimator::Estimate;
@@ -14,7 +16,13 @@ use super::pipeline::{FrameOutcome, OutputFrame, Pipeline};
 pub trait ReplaySink {
     fn estimate(&mut self, e: &Estimate) -> io::Result<()>;
     fn output(&mut self, o: &OutputFrame) -> io::Result<()>;
+    /// Called every [`PROGRESS_EVERY`] lines with the lines read so far (of all replays that
+    /// share the summary), for a progress display.
+    fn progress(&mut self, _lines: u64) {}
 }
+
+/// How many lines apart [`ReplaySink::progress`] is called.
+pub const PROGRESS_EVERY: u64 = 500_000;
 
 /// A sink that keeps everything, for short logs.
 #[derive(Default)]
@@ -58,17 +66,15 @@ pub fn replay(
     sink: &mut dyn ReplaySink,
     summary: &mut ReplaySummary,
 ) -> io::Result<()> {
-    let progress = io::stderr().is_terminal();
     let counts = &mut summary.counts;
-    let mut steps = pipeline.steps;
     let mut last_time = summary.last_time.unwrap_or(f64::NEG_INFINITY);
     let mut due = Vec::new();
     for line in log.lines() {
         let line = line?;
         counts.lines += 1;
         let n = counts.lines;
-        if progress && n.is_multiple_of(500_000) {
-            eprint!("\rfrictiond: replay: {n} lines");
+        if n.is_multiple_of(PROGRESS_EVERY) {
+            sink.progress(n);
         }
         let record = match parse_line(&line) {
             Ok(LogLine::Frame(r)) => r,
@@ -77,7 +83,7 @@ pub fn replay(
                 continue;
             }
             Err(e) => {
-                counts.reject(n, e.0);
+                counts.reject(n, e);
                 continue;
             }
         };
@@ -101,22 +107,17 @@ pub fn replay(
             FrameOutcome::Rejected(why) => counts.reject(n, why),
         }
         due.clear();
-        pipeline.advance(time, &mut due);
-        if pipeline.steps != steps {
-            steps = pipeline.steps;
-            if let Some(e) = pipeline.last_estimate() {
-                summary.steps += 1;
-                summary.valid_steps += u64::from(e.valid);
-                sink.estimate(e)?;
-            }
+        if pipeline.advance(time, &mut due)
+            && let Some(e) = pipeline.last_estimate()
+        {
+            summary.steps += 1;
+            summary.valid_steps += u64::from(e.valid);
+            sink.estimate(e)?;
         }
         for o in &due {
             summary.output_frames += 1;
             sink.output(o)?;
         }
-    }
-    if progress && counts.lines >= 500_000 {
-        eprintln!();
     }
     summary.last_time = last_time.is_finite().then_some(last_time);
     Ok(())

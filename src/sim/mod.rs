@@ -4,6 +4,7 @@
 //!
 //! Deterministic for a given seed, so every run of `reproduce` is the same.
 
+pub mod can_frames;
 pub mod scenario;
 pub mod sensors;
 pub mod vehicle;
