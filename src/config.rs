@@ -228,15 +228,16 @@ impl Default for OutputConfig {
 /// A config file that cannot be used: the file, and why.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("{}: {source}", path.display())]
+    /// The I/O error is the source, so that `{:#}` prints `FILE: why` once.
+    #[error("{}", path.display())]
     Read {
         path: PathBuf,
         source: std::io::Error,
     },
-    #[error("{}{}: {}", path.display(), LineSuffix(source.value_line()), source.without_line())]
+    #[error("{}{}: {}", path.display(), LineSuffix(error.value_line()), error.without_line())]
     Invalid {
         path: PathBuf,
-        source: ConfigParseError,
+        error: ConfigParseError,
     },
 }
 
@@ -358,9 +359,9 @@ impl ConfigFile {
             path: path.to_path_buf(),
             source,
         })?;
-        let config = Config::parse(&text).map_err(|source| ConfigError::Invalid {
+        let config = Config::parse(&text).map_err(|error| ConfigError::Invalid {
             path: path.to_path_buf(),
-            source,
+            error,
         })?;
         Ok(ConfigFile {
             config,

@@ -73,7 +73,8 @@ impl From<&Estimate> for EstimateRow {
 /// A CSV problem, with the file and the line.
 #[derive(Debug, thiserror::Error)]
 pub enum TraceError {
-    #[error("{path}: {source}")]
+    /// The I/O error is the source, so that `{:#}` prints `FILE: why` once.
+    #[error("{path}")]
     Io {
         path: String,
         source: std::io::Error,

@@ -68,18 +68,16 @@ pub struct Database {
 /// A DBC file that cannot be used: the file, and why.
 #[derive(Debug, thiserror::Error)]
 pub enum DbcError {
-    #[error("{}: {source}", path.display())]
+    /// The I/O error is the source, so that `{:#}` prints `FILE: why` once.
+    #[error("{}", path.display())]
     Read {
         path: PathBuf,
         source: std::io::Error,
     },
     #[error("{}: neither UTF-8 nor cp1252", path.display())]
     Encoding { path: PathBuf },
-    #[error("{}: {source}", path.display())]
-    Invalid {
-        path: PathBuf,
-        source: DbcParseError,
-    },
+    #[error("{}: {error}", path.display())]
+    Invalid { path: PathBuf, error: DbcParseError },
 }
 
 /// Why DBC text cannot be used, with the line (and message and signal) it is about.
@@ -179,9 +177,9 @@ impl Database {
                     path: path.to_path_buf(),
                 })?,
         };
-        Self::parse(&text).map_err(|source| DbcError::Invalid {
+        Self::parse(&text).map_err(|error| DbcError::Invalid {
             path: path.to_path_buf(),
-            source,
+            error,
         })
     }
 
@@ -600,6 +598,42 @@ mod tests {
         );
         let e = db("BO_ 100 M: 8 ECU\n SG_ S : 0|8@1+ (1e400,0) [0|0] \"\" ECU\n").unwrap_err();
         assert!(e.contains("factor"), "{e}");
+    }
+
+    #[test]
+    fn errors_are_kinds_to_match_on() {
+        let parse = |body: &str| Database::parse(&format!("{HEAD}{body}")).unwrap_err();
+        assert_eq!(
+            parse("BO_ 74565 M: 8 ECU\n"),
+            DbcParseError::IdWithoutExtendedBit {
+                line: 9,
+                raw: 74565,
+                id: 0x12345
+            }
+        );
+        match parse("BO_ 100 M: 8 ECU\n SG_ S : 60|8@1+ (1,0) [0|0] \"\" ECU\n") {
+            DbcParseError::Signal {
+                at,
+                signal,
+                problem,
+            } => {
+                assert_eq!((at.line, at.name.as_str(), at.id), (9, "M", 100));
+                assert_eq!(signal, "S");
+                assert_eq!(
+                    problem,
+                    SignalProblem::PastTheEnd {
+                        start: 60,
+                        size: 8,
+                        len: 8
+                    }
+                );
+            }
+            other => panic!("{other:?}"),
+        }
+        assert!(matches!(
+            parse("BO_ 100 M: 8 ECU\n SG_ S : 0|8@1+ (1,0 [0|0] \"\" ECU\n"),
+            DbcParseError::Syntax { line: 10, .. }
+        ));
     }
 
     #[test]

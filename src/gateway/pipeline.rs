@@ -149,8 +149,8 @@ pub enum PipelineError {
     NoCheckedMessage { check: usize, message: String },
     #[error("checks: message {message} carries no configured input")]
     CheckedMessageUnused { check: usize, message: String },
-    #[error("{source}")]
-    Check { check: usize, source: CheckError },
+    #[error("{error}")]
+    Check { check: usize, error: CheckError },
     #[error("output.message {0} is not in the DBC")]
     NoOutputMessage(String),
     #[error("output message {message} has no signal {signal}")]
@@ -181,8 +181,8 @@ impl PipelineError {
             | PipelineError::CheckedMessageUnused { check, .. } => {
                 format!("checks[{check}].message")
             }
-            PipelineError::Check { check, source } => {
-                format!("checks[{check}].{}", source.field())
+            PipelineError::Check { check, error } => {
+                format!("checks[{check}].{}", error.field())
             }
             PipelineError::NoOutputMessage(_)
             | PipelineError::NoOutputSignal { .. }
@@ -329,9 +329,8 @@ impl Pipeline {
                     message: m.to_string(),
                 });
             }
-            checks[index] = Some(
-                Integrity::new(c, m).map_err(|source| PipelineError::Check { check, source })?,
-            );
+            checks[index] =
+                Some(Integrity::new(c, m).map_err(|error| PipelineError::Check { check, error })?);
         }
         let out = &config.output;
         let (_, message) = output_db
@@ -620,4 +619,82 @@ fn resolve(
         factor,
         timeout: input.timeout_ms as f64 / 1000.0,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pipeline() -> Pipeline {
+        let config = Config::parse(include_str!("../../examples/frictiond.toml")).unwrap();
+        Pipeline::new(&config, crate::gateway::project_database().clone(), None).unwrap()
+    }
+
+    fn rejected(outcome: FrameOutcome<'_>) -> (RejectReason, String) {
+        match outcome {
+            FrameOutcome::Rejected(r) => (r.reason, r.to_string()),
+            other => panic!("not rejected: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn a_rejected_frame_says_why() {
+        let mut p = pipeline();
+        let (reason, text) = rejected(p.on_frame(0.0, 0x101, false, &[8, 0, 0xD8]));
+        assert_eq!(
+            reason,
+            RejectReason::WrongLength {
+                len: 3,
+                expected: 8
+            }
+        );
+        assert_eq!(text, "VEHICLE_DYNAMICS (0x101): 3 bytes, the DBC says 8");
+        // 300 deg/s of yaw rate: more than a road vehicle can do.
+        let (reason, text) =
+            rejected(p.on_frame(0.0, 0x101, false, &[0x30, 0x75, 0, 0, 0, 0, 0, 0]));
+        let value = 300f64.to_radians();
+        assert_eq!(
+            reason,
+            RejectReason::Implausible {
+                quantity: Quantity::YawRate,
+                value
+            }
+        );
+        assert_eq!(
+            text,
+            format!("VEHICLE_DYNAMICS (0x101): yaw_rate {value} is outside [-5, 5]")
+        );
+        assert_eq!(p.on_frame(0.0, 0x7FF, false, &[]), FrameOutcome::Unmapped);
+    }
+
+    #[test]
+    fn reject_reasons_are_small_copy_values() {
+        fn copy<T: Copy>() {}
+        copy::<RejectReason>();
+        copy::<Rejected<'_>>();
+        assert!(std::mem::size_of::<RejectReason>() <= 24);
+    }
+
+    #[test]
+    fn quantities_follow_the_plausible_table() {
+        let names: Vec<_> = Quantity::ALL.iter().map(|q| q.plausible().0).collect();
+        assert_eq!(names, ["speed", "steer", "yaw_rate", "ay", "ax"]);
+    }
+
+    #[test]
+    fn advance_says_whether_it_stepped() {
+        let mut p = pipeline();
+        let mut out = Vec::new();
+        assert!(!p.advance(0.0, &mut out), "no inputs yet: stale, no step");
+        assert_eq!(out.len(), 1, "the output is due at once, saying stale");
+        assert_eq!(out[0].status, Status::InputStale);
+        for id in [0x101, 0x102, 0x104] {
+            assert_eq!(p.on_frame(0.005, id, false, &[0; 8]), FrameOutcome::Decoded);
+        }
+        assert!(p.advance(0.010, &mut out));
+        assert_eq!(p.last_estimate().map(|e| e.t), Some(0.010));
+        assert!(!p.advance(0.015, &mut out), "the next step is 10 ms on");
+        assert!(p.advance(0.020, &mut out));
+        assert_eq!(p.step_period(), 0.01);
+    }
 }
