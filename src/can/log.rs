@@ -79,13 +79,52 @@ pub enum LogLine<'a> {
 }
 
 /// Why a line that looks like a frame could not be read.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct LogError(pub &'static str);
-
-impl fmt::Display for LogError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.0)
-    }
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum LogError {
+    #[error("no ')' after the timestamp")]
+    NoClosingParen,
+    #[error("no interface name")]
+    NoInterface,
+    #[error("no frame after the interface")]
+    NoFrame,
+    #[error("unexpected text after the frame")]
+    TrailingText,
+    #[error("timestamp without a '.'")]
+    TimestampWithoutDot,
+    #[error("timestamp is not SECONDS.FRACTION")]
+    TimestampNotDecimal,
+    #[error("timestamp is not a number")]
+    TimestampNotNumber,
+    #[error("no '#' in the frame")]
+    NoHash,
+    #[error("bad CAN XL priority")]
+    BadXlPriority,
+    #[error("CAN ID must have 3 (standard) or 8 (extended) hex digits")]
+    IdLength,
+    #[error("CAN ID is not hexadecimal")]
+    IdNotHex,
+    #[error("extended CAN ID above 0x1FFFFFFF")]
+    ExtendedIdTooHigh,
+    #[error("standard CAN ID above 0x7FF")]
+    StandardIdTooHigh,
+    #[error("CAN FD frame without its flags digit")]
+    FdWithoutFlags,
+    #[error("an error frame cannot be a remote frame")]
+    RemoteErrorFrame,
+    #[error("remote frame DLC must be 0 to 8")]
+    RemoteDlcTooHigh,
+    #[error("remote frame DLC must be one digit")]
+    RemoteDlcDigits,
+    #[error("raw DLC after '_' must be 9 to F")]
+    RawDlc,
+    #[error("data is not pairs of hex digits")]
+    DataNotHexPairs,
+    #[error("too many data bytes for the frame type")]
+    TooManyBytes,
+    #[error("CAN FD length must be 0-8, 12, 16, 20, 24, 32, 48 or 64")]
+    FdLength,
+    #[error("a raw DLC above 8 needs 8 data bytes")]
+    RawDlcWithoutEightBytes,
 }
 
 /// Parses one line of a candump log.
@@ -94,21 +133,17 @@ pub fn parse_line(line: &str) -> Result<LogLine<'_>, LogError> {
     if !line.starts_with('(') {
         return Ok(LogLine::NotAFrame);
     }
-    let close = line
-        .find(')')
-        .ok_or(LogError("no ')' after the timestamp"))?;
+    let close = line.find(')').ok_or(LogError::NoClosingParen)?;
     let time = parse_time(&line[1..close])?;
     let mut fields = line[close + 1..].split_ascii_whitespace();
-    let interface = fields.next().ok_or(LogError("no interface name"))?;
-    let frame_text = fields
-        .next()
-        .ok_or(LogError("no frame after the interface"))?;
+    let interface = fields.next().ok_or(LogError::NoInterface)?;
+    let frame_text = fields.next().ok_or(LogError::NoFrame)?;
     match fields.next() {
         None | Some("R") | Some("T") => {}
-        Some(_) => return Err(LogError("unexpected text after the frame")),
+        Some(_) => return Err(LogError::TrailingText),
     }
     if fields.next().is_some() {
-        return Err(LogError("unexpected text after the frame"));
+        return Err(LogError::TrailingText);
     }
     Ok(LogLine::Frame(LogRecord {
         time,
@@ -118,15 +153,13 @@ pub fn parse_line(line: &str) -> Result<LogLine<'_>, LogError> {
 }
 
 fn parse_time(text: &str) -> Result<f64, LogError> {
-    let (secs, frac) = text
-        .split_once('.')
-        .ok_or(LogError("timestamp without a '.'"))?;
+    let (secs, frac) = text.split_once('.').ok_or(LogError::TimestampWithoutDot)?;
     let digits = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
     if !digits(secs) || !digits(frac) || frac.len() > 9 {
-        return Err(LogError("timestamp is not SECONDS.FRACTION"));
+        return Err(LogError::TimestampNotDecimal);
     }
     text.parse::<f64>()
-        .map_err(|_| LogError("timestamp is not a number"))
+        .map_err(|_| LogError::TimestampNotNumber)
 }
 
 fn hex_nibble(b: u8) -> Option<u8> {
@@ -148,13 +181,13 @@ fn parse_hex_u32(s: &str) -> Option<u32> {
 
 /// The frame part, as can-utils' `parse_canframe` reads it.
 pub fn parse_frame(text: &str) -> Result<LogFrame, LogError> {
-    let hash = text.find('#').ok_or(LogError("no '#' in the frame"))?;
+    let hash = text.find('#').ok_or(LogError::NoHash)?;
     let id_text = &text[..hash];
     let rest = &text[hash + 1..];
     // CAN XL: PRIO#VCID:SDT:AF#DATA (the ID part is a 3-digit priority).
     if rest.contains(':') {
         return Ok(LogFrame {
-            id: parse_hex_u32(id_text).ok_or(LogError("bad CAN XL priority"))?,
+            id: parse_hex_u32(id_text).ok_or(LogError::BadXlPriority)?,
             extended: false,
             kind: FrameKind::Xl,
             fd_flags: 0,
@@ -167,12 +200,10 @@ pub fn parse_frame(text: &str) -> Result<LogFrame, LogError> {
         3 => false,
         8 => true,
         _ => {
-            return Err(LogError(
-                "CAN ID must have 3 (standard) or 8 (extended) hex digits",
-            ));
+            return Err(LogError::IdLength);
         }
     };
-    let raw_id = parse_hex_u32(id_text).ok_or(LogError("CAN ID is not hexadecimal"))?;
+    let raw_id = parse_hex_u32(id_text).ok_or(LogError::IdNotHex)?;
     let mut frame = LogFrame {
         id: raw_id,
         extended,
@@ -187,28 +218,28 @@ pub fn parse_frame(text: &str) -> Result<LogFrame, LogError> {
             frame.kind = FrameKind::Error;
             frame.id = raw_id & 0x1FFF_FFFF;
         } else if raw_id > 0x1FFF_FFFF {
-            return Err(LogError("extended CAN ID above 0x1FFFFFFF"));
+            return Err(LogError::ExtendedIdTooHigh);
         }
     } else if raw_id > 0x7FF {
-        return Err(LogError("standard CAN ID above 0x7FF"));
+        return Err(LogError::StandardIdTooHigh);
     }
     let (payload, max_len) = if let Some(fd) = rest.strip_prefix('#') {
         let flags = fd.as_bytes().first().and_then(|&b| hex_nibble(b));
-        let flags = flags.ok_or(LogError("CAN FD frame without its flags digit"))?;
+        let flags = flags.ok_or(LogError::FdWithoutFlags)?;
         frame.kind = FrameKind::Fd;
         frame.fd_flags = flags;
         (&fd[1..], 64)
     } else if let Some(remote) = rest.strip_prefix(['R', 'r']) {
         if frame.kind == FrameKind::Error {
-            return Err(LogError("an error frame cannot be a remote frame"));
+            return Err(LogError::RemoteErrorFrame);
         }
         frame.kind = FrameKind::Remote;
         frame.dlc = match remote.as_bytes() {
             [] => 0,
             [d] => hex_nibble(*d)
                 .filter(|&d| d <= 8)
-                .ok_or(LogError("remote frame DLC must be 0 to 8"))?,
-            _ => return Err(LogError("remote frame DLC must be one digit")),
+                .ok_or(LogError::RemoteDlcTooHigh)?,
+            _ => return Err(LogError::RemoteDlcDigits),
         };
         return Ok(frame);
     } else {
@@ -221,10 +252,7 @@ pub fn parse_frame(text: &str) -> Result<LogFrame, LogError> {
                 [b] => hex_nibble(*b).filter(|&v| v > 8),
                 _ => None,
             };
-            (
-                p,
-                Some(dlc.ok_or(LogError("raw DLC after '_' must be 9 to F"))?),
-            )
+            (p, Some(dlc.ok_or(LogError::RawDlc)?))
         }
         _ => (payload, None),
     };
@@ -240,10 +268,10 @@ pub fn parse_frame(text: &str) -> Result<LogFrame, LogError> {
             bytes.get(i + 1).copied().and_then(hex_nibble),
         ) {
             (Some(h), Some(l)) => (h, l),
-            _ => return Err(LogError("data is not pairs of hex digits")),
+            _ => return Err(LogError::DataNotHexPairs),
         };
         if frame.len == max_len {
-            return Err(LogError("too many data bytes for the frame type"));
+            return Err(LogError::TooManyBytes);
         }
         frame.data[frame.len] = (hi << 4) | lo;
         frame.len += 1;
@@ -251,13 +279,11 @@ pub fn parse_frame(text: &str) -> Result<LogFrame, LogError> {
     }
     if frame.kind == FrameKind::Fd && !matches!(frame.len, 0..=8 | 12 | 16 | 20 | 24 | 32 | 48 | 64)
     {
-        return Err(LogError(
-            "CAN FD length must be 0-8, 12, 16, 20, 24, 32, 48 or 64",
-        ));
+        return Err(LogError::FdLength);
     }
     if let Some(dlc) = raw_dlc {
         if frame.len != 8 {
-            return Err(LogError("a raw DLC above 8 needs 8 data bytes"));
+            return Err(LogError::RawDlcWithoutEightBytes);
         }
         frame.dlc = dlc;
     } else {
@@ -384,8 +410,20 @@ mod tests {
             ("(1.0) vcan0 123#R9", "0 to 8"),
         ] {
             let e = parse_line(l).unwrap_err();
-            assert!(e.0.contains(why), "{l}: {e}");
+            assert!(e.to_string().contains(why), "{l}: {e}");
         }
+    }
+
+    #[test]
+    fn errors_are_kinds_to_match_on() {
+        assert_eq!(
+            parse_line("(1.0) vcan0 1G1#00").unwrap_err(),
+            LogError::IdNotHex
+        );
+        assert_eq!(
+            parse_line("(1.0) vcan0 123#00 X").unwrap_err(),
+            LogError::TrailingText
+        );
     }
 
     #[test]

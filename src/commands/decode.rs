@@ -8,6 +8,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use frictiond::can::dbc::Database;
 use frictiond::can::log::{LogLine, parse_line};
+use frictiond::gateway::pipeline::{RejectReason, Rejected};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -69,13 +70,14 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         let data = r.frame.data();
         if data.len() != m.size {
             rejected += 1;
-            eprintln!(
-                "frictiond: {}:{}: {m}: {} bytes, the DBC says {}",
-                a.log.display(),
-                i + 1,
-                data.len(),
-                m.size
-            );
+            let why = Rejected {
+                message: m,
+                reason: RejectReason::WrongLength {
+                    len: data.len(),
+                    expected: m.size,
+                },
+            };
+            eprintln!("frictiond: {}:{}: {why}", a.log.display(), i + 1);
             continue;
         }
         decoded += 1;
