@@ -1,4 +1,5 @@
-//! CAN side: the DBC codec and the candump log format. No sockets here; the daemon owns those.
+//! CAN side: the DBC codec and the candump log format (read and written). No sockets here; the
+//! daemon owns those.
 
 pub mod dbc;
 pub mod log;

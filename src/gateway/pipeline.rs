@@ -7,6 +7,12 @@
 //!   held values, while all required inputs are fresh (younger than their timeout).
 //! - The output frame is due every `output.period_ms`; it carries the last estimate with its
 //!   status (ok, not excited, input stale, fault), an alive counter and a CRC.
+//! - A frame of a mapped message that cannot be used (wrong length, failed check, implausible
+//!   value) is [`FrameOutcome::Rejected`] with a `Copy` [`RejectReason`]: its text is made only
+//!   when someone prints it, so a flood of bad frames costs no allocation.
+//!
+//! Quantities are a [`Quantity`] enum and the output message's signals named fields, so no
+//! value is found by its position.
 
 use std::fmt;
 use std::ops::{Index, IndexMut};
