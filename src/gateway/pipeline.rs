@@ -384,11 +384,6 @@ impl Pipeline {
         })
     }
 
-    /// Seconds between estimator steps (`estimator.rate_hz`).
-    pub fn step_period(&self) -> f64 {
-        self.step_period
-    }
-
     pub fn database(&self) -> &Database {
         &self.db
     }
@@ -410,6 +405,11 @@ impl Pipeline {
 
     pub fn output_id(&self) -> u32 {
         self.output.id
+    }
+
+    /// Seconds between estimator steps (1 / `estimator.rate_hz`).
+    pub fn step_period(&self) -> f64 {
+        self.step_period
     }
 
     /// Frames rejected by counter and checksum checks so far.
