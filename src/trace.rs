@@ -73,7 +73,8 @@ impl From<&Estimate> for EstimateRow {
 /// A CSV problem, with the file and the line.
 #[derive(Debug, thiserror::Error)]
 pub enum TraceError {
-    #[error("{path}: {source}")]
+    /// The I/O error is the source, so that `{:#}` prints `FILE: why` once.
+    #[error("{path}")]
     Io {
         path: String,
         source: std::io::Error,
@@ -119,9 +120,16 @@ pub fn write_rows<T: Serialize>(
     output: impl Write,
     rows: impl IntoIterator<Item = T>,
 ) -> Result<(), TraceError> {
-    let io = |e: csv::Error| TraceError::Io {
-        path: path.display().to_string(),
-        source: std::io::Error::other(e.to_string()),
+    // An I/O error stays one (a closed pipe must be seen as one).
+    let io = |e: csv::Error| {
+        let message = e.to_string();
+        TraceError::Io {
+            path: path.display().to_string(),
+            source: match e.into_kind() {
+                csv::ErrorKind::Io(source) => source,
+                _ => std::io::Error::other(message),
+            },
+        }
     };
     let mut w = csv::Writer::from_writer(output);
     for row in rows {
