@@ -91,14 +91,19 @@ fn mirrored_sample_streams_give_mirrored_forces_and_the_same_friction() {
 
 #[test]
 fn the_asymmetric_tire_is_the_only_asymmetry_in_a_simulated_turn() {
-    // The paper's tire with p_Ey3 = 0, ideal sensors: the truth simulator's right turn is the
-    // exact mirror of its left, and so must the estimate be (to rounding).
+    // The paper's tire made symmetric, ideal sensors: the truth simulator's right turn is the
+    // exact mirror of its left (camber, roll and wheel slip included), and so must the
+    // estimate be (to rounding).
     use frictiond::reproduce::run;
     use frictiond::sim::scenario::{Overrides, Turn};
     use frictiond::sim::{Scenario, ScenarioKind, SensorModel, simulate};
     let mut truth = TruthParams::default();
+    // The tire's asymmetric terms: p_Ey3 in pure slip, and the slip-angle shifts of the
+    // combined-slip weights (r_By3, r_Hx1).
     for t in truth.tires.iter_mut() {
         t.lateral.p_ey3 = 0.0;
+        t.combined.r_by3 = 0.0;
+        t.combined.r_hx1 = 0.0;
     }
     let sc = Scenario::new(
         ScenarioKind::Sine,

@@ -421,7 +421,7 @@ mod tests {
         // Static camber and the drive slip meet the tire's own asymmetry (p_Ey3) with opposite
         // signs on the two sides: a pull of 1e-7 rad/s, which no sensor resolves.
         assert!(s.vy.abs() < 1e-5 && s.yaw_rate.abs() < 1e-5, "{s:?}");
-        assert!(o.ay.abs() < 1e-9);
+        assert!(o.ay.abs() < 1e-5, "{}", o.ay);
     }
 
     #[test]
