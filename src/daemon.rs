@@ -1,43 +1,55 @@
 //! `frictiond run`: the gateway on a SocketCAN interface.
 //!
-//! One task on a current-thread tokio runtime, so there is nothing to lock:
+//! A [`Daemon`] owns everything the loop touches: the [`Pipeline`], the socket, the
+//! [`Counters`] and the episodes it logs once. [`Daemon::run`] is one task that waits for the
+//! next event and hands it to a method, so a test can build a daemon, drive it with frames and
+//! stop it, all in its own process (the shape of mini-redis's `server::run`):
 //!
-//! - the socket has kernel receive filters for exactly the input IDs (and error frames), and
-//!   every frame goes to the [`Pipeline`] with its arrival time on the monotonic clock;
-//! - a tick at the estimator's rate advances the pipeline even when no frame comes, so the
-//!   output goes out on time with status "input stale" when the inputs stop;
-//! - SIGTERM or SIGINT ends the loop cleanly, with a summary of the counters;
-//! - systemd gets READY once the socket is open, and watchdog pings from the tick, so a loop
-//!   that stops ticking is restarted by systemd;
-//! - a failing socket (interface down, removed) is closed and reopened with backoff; a full
-//!   transmit queue (ENOBUFS) drops that frame. Neither is fatal: each is counted and logged
-//!   once per episode, not per frame.
+//! - a frame: [`Daemon::on_frame`] gives it to the pipeline with its arrival time on the
+//!   monotonic clock. The socket has kernel receive filters for exactly the input IDs (and
+//!   error frames), so the loop never sees the rest of the bus;
+//! - a tick at the pipeline's step period: [`Daemon::on_tick`] advances the pipeline even when
+//!   no frame comes, so the output goes out on time with status "input stale" when the inputs
+//!   stop, and pings the systemd watchdog, so a loop that stops ticking is restarted;
+//! - a failing socket (interface down, removed): [`Daemon::reopen`] closes it and opens it
+//!   again with backoff. A full transmit queue (ENOBUFS) drops that frame. Neither is fatal:
+//!   each is counted and logged once per episode, not per frame;
+//! - the `shutdown` future completes: the loop ends with a summary of the counters. The caller
+//!   decides what shutdown is: `frictiond run` passes SIGTERM or SIGINT, a test a oneshot
+//!   channel. The library installs no signal handlers.
+//!
+//! The daemon runs on whatever runtime its caller gives it; `frictiond run` uses a
+//! current-thread one, so there is nothing to lock. systemd gets READY once the socket is open.
 
-use std::path::Path;
+use std::future::Future;
 use std::time::{Duration, Instant};
 
 use socketcan::tokio::CanSocket;
 use socketcan::{CanFilter, CanFrame, EmbeddedFrame, Frame, SocketOptions, StandardId};
-use tokio::signal::unix::{SignalKind, signal};
 use tracing::{info, warn};
 
 use crate::gateway::pipeline::{FrameOutcome, OutputFrame, Pipeline};
 
 /// Everything the daemon counts.
-#[derive(Debug, Default, Clone, Copy, serde::Serialize)]
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 pub struct Counters {
+    /// Frames read from the socket, of every kind.
     pub received: u64,
     pub decoded: u64,
+    /// Remote frames, and data frames of IDs the pipeline does not map.
     pub unmapped: u64,
     pub rejected: u64,
     pub error_frames: u64,
     pub sent: u64,
+    /// Output frames the socket would not take (a full queue, the interface down).
     pub send_dropped: u64,
+    /// Output frames that are not a valid CAN frame (an ID or length out of range), not sent.
+    pub output_unbuildable: u64,
     pub reopened: u64,
 }
 
 /// Something that happens repeatedly and is logged once per episode.
-#[derive(Default)]
+#[derive(Debug, Default)]
 struct Episode {
     active: bool,
     count: u64,
@@ -60,6 +72,257 @@ impl Episode {
     }
 }
 
+/// How many rejected frames are logged with their reason before only powers of two are.
+const REJECTED_LOGGED_IN_FULL: u64 = 5;
+/// The wait after a failed read before reopening, and the first backoff step.
+const REOPEN_FIRST_DELAY: Duration = Duration::from_millis(100);
+const REOPEN_MAX_DELAY: Duration = Duration::from_secs(2);
+
+/// The gateway on one SocketCAN interface: the pipeline, the socket and what is counted.
+pub struct Daemon {
+    iface: String,
+    pipeline: Pipeline,
+    /// None until the first [`Daemon::reopen`], and while a failed socket is reopened.
+    socket: Option<CanSocket>,
+    /// Time zero of the pipeline's clock.
+    started: Instant,
+    counters: Counters,
+    /// The interface failing (reads fail).
+    down: Episode,
+    /// Output frames the socket does not take.
+    send_failing: Episode,
+    /// Error frames on the bus.
+    bus_errors: Episode,
+    /// Output frames that cannot be built.
+    unbuildable: Episode,
+    rejected_logged: u64,
+    /// The systemd watchdog's interval, when it is on.
+    watchdog: Option<Duration>,
+    last_ping: Instant,
+    /// The output frames due at a tick; kept so a tick allocates nothing.
+    due: Vec<OutputFrame>,
+}
+
+/// What the loop waits for.
+enum Event {
+    Read(std::io::Result<CanFrame>),
+    Tick,
+    Shutdown,
+}
+
+impl Daemon {
+    /// A daemon for `iface`. Nothing is opened yet: [`Daemon::run`] opens the socket (or
+    /// [`Daemon::reopen`], to have it open before the loop starts).
+    pub fn new(iface: &str, pipeline: Pipeline) -> Daemon {
+        let now = Instant::now();
+        Daemon {
+            iface: iface.to_string(),
+            pipeline,
+            socket: None,
+            started: now,
+            counters: Counters::default(),
+            down: Episode::default(),
+            send_failing: Episode::default(),
+            bus_errors: Episode::default(),
+            unbuildable: Episode::default(),
+            rejected_logged: 0,
+            watchdog: sd_notify::watchdog_enabled(),
+            last_ping: now,
+            due: Vec::new(),
+        }
+    }
+
+    pub fn counters(&self) -> Counters {
+        self.counters
+    }
+
+    /// Seconds on the pipeline's clock: monotonic, from the daemon's creation.
+    fn now(&self) -> f64 {
+        self.started.elapsed().as_secs_f64()
+    }
+
+    /// Runs until `shutdown` completes; returns the counters, also logged as "stopped".
+    pub async fn run(mut self, shutdown: impl Future) -> Counters {
+        tokio::pin!(shutdown);
+        let opened = self.socket.is_some()
+            || tokio::select! {
+                _ = self.reopen() => true,
+                _ = &mut shutdown => false,
+            };
+        if opened {
+            info!(
+                iface = %self.iface,
+                inputs = ?self.pipeline.input_ids().iter().map(|(id, _)| format!("0x{id:X}")).collect::<Vec<_>>(),
+                output = format!("0x{:03X}", self.pipeline.output_id()),
+                "running"
+            );
+            let _ = sd_notify::notify(&[sd_notify::NotifyState::Ready]);
+            self.serve(shutdown.as_mut()).await;
+        }
+        let _ = sd_notify::notify(&[sd_notify::NotifyState::Stopping]);
+        info!(counters = ?self.counters, "stopped");
+        self.counters
+    }
+
+    /// The loop, from an open socket until `shutdown` completes.
+    async fn serve(&mut self, mut shutdown: std::pin::Pin<&mut impl Future>) {
+        let period = Duration::from_secs_f64(self.pipeline.step_period());
+        let mut tick = tokio::time::interval(period);
+        tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        loop {
+            let event = match &self.socket {
+                Some(socket) => tokio::select! {
+                    _ = &mut shutdown => Event::Shutdown,
+                    read = socket.read_frame() => Event::Read(read),
+                    _ = tick.tick() => Event::Tick,
+                },
+                // No socket (a reopen cut short): open one before anything else.
+                None => tokio::select! {
+                    _ = &mut shutdown => Event::Shutdown,
+                    _ = self.reopen() => continue,
+                },
+            };
+            match event {
+                Event::Shutdown => return,
+                Event::Read(Ok(frame)) => self.on_frame(frame),
+                Event::Read(Err(e)) => {
+                    if self.down.hit() {
+                        warn!(iface = %self.iface, error = %e, "reading the interface failed; reopening with backoff");
+                    }
+                    self.counters.reopened += 1;
+                    // No ticks until the socket is open again: no frame could go out.
+                    tokio::select! {
+                        _ = &mut shutdown => return,
+                        _ = self.reopen() => {}
+                    }
+                }
+                Event::Tick => self.on_tick(),
+            }
+        }
+    }
+
+    /// One frame read from the socket, at the current time.
+    pub fn on_frame(&mut self, frame: CanFrame) {
+        self.counters.received += 1;
+        if let Some(failures) = self.down.clear() {
+            info!(iface = %self.iface, failures, "the interface works again");
+        }
+        let f = match frame {
+            CanFrame::Error(e) => {
+                self.counters.error_frames += 1;
+                if self.bus_errors.hit() {
+                    warn!(iface = %self.iface, error = ?e.into_error(), "error frames on the bus (counted; logged once per episode)");
+                }
+                return;
+            }
+            CanFrame::Remote(_) => {
+                self.counters.unmapped += 1;
+                return;
+            }
+            CanFrame::Data(f) => f,
+        };
+        if self.bus_errors.clear().is_some() {
+            info!(iface = %self.iface, "no more error frames");
+        }
+        let t = self.now();
+        match self
+            .pipeline
+            .on_frame(t, f.raw_id(), f.is_extended(), f.data())
+        {
+            FrameOutcome::Decoded => self.counters.decoded += 1,
+            FrameOutcome::Unmapped => self.counters.unmapped += 1,
+            FrameOutcome::Rejected(why) => {
+                self.counters.rejected += 1;
+                // The first few with their reason, then a count now and then.
+                if self.rejected_logged < REJECTED_LOGGED_IN_FULL
+                    || self.counters.rejected.is_power_of_two()
+                {
+                    warn!(reason = %why, total = self.counters.rejected, "frame rejected");
+                    self.rejected_logged += 1;
+                }
+            }
+        }
+    }
+
+    /// Advances the pipeline to the current time, sends the output frames that are due and
+    /// pings the systemd watchdog.
+    pub fn on_tick(&mut self) {
+        let mut due = std::mem::take(&mut self.due);
+        due.clear();
+        self.pipeline.advance(self.now(), &mut due);
+        for o in &due {
+            self.send(o);
+        }
+        self.due = due;
+        if let Some(interval) = self.watchdog
+            && self.last_ping.elapsed() >= interval / 2
+        {
+            let _ = sd_notify::notify(&[sd_notify::NotifyState::Watchdog]);
+            self.last_ping = Instant::now();
+        }
+    }
+
+    fn send(&mut self, o: &OutputFrame) {
+        let Some(frame) = to_frame(o) else {
+            self.counters.output_unbuildable += 1;
+            if self.unbuildable.hit() {
+                warn!(
+                    id = format!("0x{:X}", o.id),
+                    len = o.len,
+                    "the output frame is not a valid CAN frame; not sent (counted; logged once)"
+                );
+            }
+            return;
+        };
+        let written = match &self.socket {
+            Some(socket) => socket.try_write_frame(frame),
+            None => Err(std::io::ErrorKind::NotConnected.into()),
+        };
+        match written {
+            Ok(()) => {
+                self.counters.sent += 1;
+                if let Some(dropped) = self.send_failing.clear() {
+                    info!(iface = %self.iface, dropped, "transmitting again");
+                }
+            }
+            Err(e) => {
+                self.counters.send_dropped += 1;
+                if self.send_failing.hit() {
+                    warn!(iface = %self.iface, error = %e, "cannot transmit (queue full or interface down); dropping output frames");
+                }
+            }
+        }
+    }
+
+    /// Closes the socket (if one is open) and opens it again, retrying with backoff until it
+    /// works. Dropped midway (at shutdown), it leaves the daemon without a socket.
+    pub async fn reopen(&mut self) {
+        if self.socket.take().is_some() {
+            // A moment for the interface before the first try.
+            tokio::time::sleep(REOPEN_FIRST_DELAY).await;
+        }
+        let mut delay = REOPEN_FIRST_DELAY;
+        let mut logged = false;
+        loop {
+            match open(&self.iface, &self.pipeline) {
+                Ok(s) => {
+                    self.socket = Some(s);
+                    return;
+                }
+                Err(e) => {
+                    if !logged {
+                        warn!(iface = %self.iface, error = %e, "cannot open the CAN interface; retrying with backoff");
+                        logged = true;
+                    }
+                }
+            }
+            tokio::time::sleep(delay).await;
+            delay = (delay * 2).min(REOPEN_MAX_DELAY);
+        }
+    }
+}
+
+/// A socket on `iface` that passes the pipeline's input IDs and error frames.
 fn open(iface: &str, pipeline: &Pipeline) -> std::io::Result<CanSocket> {
     let socket = CanSocket::open(iface)?;
     let mut filters: Vec<CanFilter> = pipeline
@@ -85,163 +348,95 @@ fn open(iface: &str, pipeline: &Pipeline) -> std::io::Result<CanSocket> {
     Ok(socket)
 }
 
-/// Opens the socket, retrying with backoff until it works or a signal arrives.
-async fn open_with_backoff(
-    iface: &str,
-    pipeline: &Pipeline,
-    stop: &mut tokio::sync::watch::Receiver<bool>,
-) -> Option<CanSocket> {
-    let mut delay = Duration::from_millis(100);
-    let mut logged = false;
-    loop {
-        match open(iface, pipeline) {
-            Ok(s) => return Some(s),
-            Err(e) => {
-                if !logged {
-                    warn!(%iface, error = %e, "cannot open the CAN interface; retrying with backoff");
-                    logged = true;
-                }
-            }
-        }
-        tokio::select! {
-            _ = tokio::time::sleep(delay) => {}
-            _ = stop.changed() => return None,
-        }
-        delay = (delay * 2).min(Duration::from_secs(2));
-    }
-}
-
+/// The CAN frame of an output frame; None if its ID is not a standard ID or its length is
+/// over 8 (the pipeline checks both when it is built, so this is a guard, not a path).
 fn to_frame(o: &OutputFrame) -> Option<CanFrame> {
-    CanFrame::new(StandardId::new(o.id as u16)?, &o.data[..o.len])
+    let id = StandardId::new(u16::try_from(o.id).ok()?)?;
+    CanFrame::new(id, o.data.get(..o.len)?)
 }
 
-/// Runs until SIGTERM/SIGINT.
-pub fn run(
-    config_path: &Path,
-    iface: &str,
-    mut pipeline: Pipeline,
-    rate_hz: f64,
-) -> anyhow::Result<Counters> {
-    let runtime = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()?;
-    runtime.block_on(async move {
-        let (stop_tx, mut stop_rx) = tokio::sync::watch::channel(false);
-        let mut sigterm = signal(SignalKind::terminate())?;
-        let mut sigint = signal(SignalKind::interrupt())?;
-        tokio::spawn(async move {
-            tokio::select! {
-                _ = sigterm.recv() => info!("SIGTERM: shutting down"),
-                _ = sigint.recv() => info!("SIGINT: shutting down"),
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::can::dbc::Database;
+    use crate::config::Config;
+    use crate::gateway::PROJECT_DBC;
+    use socketcan::{CanErrorFrame, CanRemoteFrame};
+
+    /// A daemon of examples/frictiond.toml that has no socket (none is needed to count frames).
+    fn unopened_daemon() -> Daemon {
+        let config = Config::parse(include_str!("../examples/frictiond.toml")).unwrap();
+        let db = Database::parse(PROJECT_DBC).unwrap();
+        Daemon::new("vcan-unopened", Pipeline::new(&config, db, None).unwrap())
+    }
+
+    fn data_frame(id: u16, data: &[u8]) -> CanFrame {
+        CanFrame::new(StandardId::new(id).unwrap(), data).unwrap()
+    }
+
+    #[test]
+    fn frames_are_counted_by_what_became_of_them() {
+        let mut daemon = unopened_daemon();
+        // VEHICLE_DYNAMICS (0x101) of the wrong length, then a good one; an ID the example
+        // does not map; a remote frame; an error frame.
+        daemon.on_frame(data_frame(0x101, &[0]));
+        daemon.on_frame(data_frame(0x101, &[0; 8]));
+        daemon.on_frame(data_frame(0x555, &[0; 8]));
+        let remote = CanRemoteFrame::new_remote(StandardId::new(0x101).unwrap(), 8).unwrap();
+        daemon.on_frame(CanFrame::Remote(remote));
+        let error = CanErrorFrame::new_error(0x004, &[0, 0x08, 0, 0, 0, 0, 0, 0]).unwrap();
+        daemon.on_frame(CanFrame::Error(error));
+        assert_eq!(
+            daemon.counters(),
+            Counters {
+                received: 5,
+                decoded: 1,
+                unmapped: 2,
+                rejected: 1,
+                error_frames: 1,
+                ..Counters::default()
             }
-            let _ = stop_tx.send(true);
-        });
-
-        let start = Instant::now();
-        let now = move || start.elapsed().as_secs_f64();
-        let mut counters = Counters::default();
-        let mut down = Episode::default();
-        let mut enobufs = Episode::default();
-        let mut errors = Episode::default();
-        let mut rejected_logged = 0u64;
-        let watchdog = sd_notify::watchdog_enabled();
-        let mut last_ping = Instant::now();
-
-        let Some(mut socket) = open_with_backoff(iface, &pipeline, &mut stop_rx).await else {
-            return Ok(counters);
-        };
-        info!(
-            config = %config_path.display(),
-            %iface,
-            inputs = ?pipeline.input_ids().iter().map(|(id, _)| format!("0x{id:X}")).collect::<Vec<_>>(),
-            output = format!("0x{:03X}", pipeline.output_id()),
-            "running"
         );
-        let _ = sd_notify::notify(&[sd_notify::NotifyState::Ready]);
-        let mut tick = tokio::time::interval(Duration::from_secs_f64(1.0 / rate_hz));
-        tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-        let mut due = Vec::new();
-        loop {
-            tokio::select! {
-                _ = stop_rx.changed() => break,
-                read = socket.read_frame() => match read {
-                    Ok(frame) => {
-                        counters.received += 1;
-                        if let Some(n) = down.clear() {
-                            info!(%iface, failures = n, "the interface works again");
-                        }
-                        match frame {
-                            CanFrame::Error(e) => {
-                                counters.error_frames += 1;
-                                if errors.hit() {
-                                    warn!(%iface, error = ?e.into_error(), "error frames on the bus (counted; logged once per episode)");
-                                }
-                            }
-                            CanFrame::Remote(_) => counters.unmapped += 1,
-                            CanFrame::Data(f) => {
-                                if errors.clear().is_some() {
-                                    info!(%iface, "no more error frames");
-                                }
-                                let t = now();
-                                match pipeline.on_frame(t, f.raw_id(), f.is_extended(), f.data()) {
-                                    FrameOutcome::Decoded => counters.decoded += 1,
-                                    FrameOutcome::Unmapped => counters.unmapped += 1,
-                                    FrameOutcome::Rejected(why) => {
-                                        counters.rejected += 1;
-                                        // The first few with their reason, then a count now and then.
-                                        if rejected_logged < 5 || counters.rejected.is_power_of_two() {
-                                            warn!(reason = %why, total = counters.rejected, "frame rejected");
-                                            rejected_logged += 1;
-                                        }
-                                    }
-                                }
-                            }
-                        }
-                    }
-                    Err(e) => {
-                        if down.hit() {
-                            warn!(%iface, error = %e, "reading the interface failed; reopening with backoff");
-                        }
-                        counters.reopened += 1;
-                        drop(socket);
-                        tokio::time::sleep(Duration::from_millis(100)).await;
-                        match open_with_backoff(iface, &pipeline, &mut stop_rx).await {
-                            Some(s) => socket = s,
-                            None => break,
-                        }
-                    }
-                },
-                _ = tick.tick() => {
-                    due.clear();
-                    pipeline.advance(now(), &mut due);
-                    for o in &due {
-                        let Some(frame) = to_frame(o) else { continue };
-                        match socket.try_write_frame(frame) {
-                            Ok(()) => {
-                                counters.sent += 1;
-                                if let Some(n) = enobufs.clear() {
-                                    info!(%iface, dropped = n, "transmitting again");
-                                }
-                            }
-                            Err(e) => {
-                                counters.send_dropped += 1;
-                                if enobufs.hit() {
-                                    warn!(%iface, error = %e, "cannot transmit (queue full or interface down); dropping output frames");
-                                }
-                            }
-                        }
-                    }
-                    if let Some(interval) = watchdog
-                        && last_ping.elapsed() >= interval / 2
-                    {
-                        let _ = sd_notify::notify(&[sd_notify::NotifyState::Watchdog]);
-                        last_ping = Instant::now();
-                    }
-                }
-            }
+    }
+
+    #[test]
+    fn an_output_frame_due_without_a_socket_is_counted_as_dropped() {
+        let mut daemon = unopened_daemon();
+        // The first tick is the first output period: one frame is due.
+        daemon.on_tick();
+        let c = daemon.counters();
+        assert_eq!((c.sent, c.send_dropped, c.output_unbuildable), (0, 1, 0));
+    }
+
+    fn output(id: u32, len: usize) -> OutputFrame {
+        OutputFrame {
+            time: 0.0,
+            id,
+            data: [0; 8],
+            len,
+            status: crate::gateway::pipeline::Status::Ok,
         }
-        let _ = sd_notify::notify(&[sd_notify::NotifyState::Stopping]);
-        info!(?counters, "stopped");
-        Ok(counters)
-    })
+    }
+
+    #[test]
+    fn only_standard_ids_and_classic_lengths_make_output_frames() {
+        assert!(to_frame(&output(0x3A0, 8)).is_some());
+        assert!(to_frame(&output(0x7FF, 0)).is_some());
+        assert!(to_frame(&output(0x800, 8)).is_none());
+        // Not truncated to 16 bits (0x107FF would become 0x7FF).
+        assert!(to_frame(&output(0x1_07FF, 8)).is_none());
+        assert!(to_frame(&output(0x3A0, 9)).is_none());
+    }
+
+    #[test]
+    fn an_episode_is_logged_at_its_start_and_reports_its_count_at_its_end() {
+        let mut e = Episode::default();
+        assert_eq!(e.clear(), None);
+        assert!(e.hit());
+        assert!(!e.hit());
+        assert!(!e.hit());
+        assert_eq!(e.clear(), Some(3));
+        assert_eq!(e.clear(), None);
+        assert!(e.hit());
+    }
 }

@@ -1,9 +1,13 @@
-//! `frictiond run`: the daemon.
+//! `frictiond run`: the daemon, with the process around it: logging, the config, a
+//! current-thread runtime and the signals (SIGTERM, SIGINT) that stop it. The loop itself is
+//! [`frictiond::daemon::Daemon`].
 
 use std::fmt;
 use std::path::Path;
 
-use tracing::{Event, Level, Subscriber};
+use frictiond::daemon::Daemon;
+use tokio::signal::unix::{SignalKind, signal};
+use tracing::{Event, Level, Subscriber, info};
 use tracing_subscriber::fmt::format::{Format, Writer};
 use tracing_subscriber::fmt::{FmtContext, FormatEvent, FormatFields};
 use tracing_subscriber::registry::LookupSpan;
@@ -29,8 +33,29 @@ pub fn run(config_path: &Path, interface: Option<&str>) -> anyhow::Result<()> {
         .map(str::to_string)
         .or_else(|| config.can.as_ref().map(|c| c.interface.clone()))
         .ok_or_else(|| anyhow::anyhow!("{}: no can.interface", config_path.display()))?;
-    frictiond::daemon::run(config_path, &iface, pipeline, config.estimator.rate_hz)?;
-    Ok(())
+    info!(config = %config_path.display(), %iface, "starting");
+    // One thread: the loop is one task, so nothing is shared and nothing is locked.
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    runtime.block_on(async {
+        let shutdown = shutdown_signal()?;
+        Daemon::new(&iface, pipeline).run(shutdown).await;
+        Ok(())
+    })
+}
+
+/// Completes at the first SIGTERM (systemd's stop) or SIGINT (Ctrl-C). The handlers are
+/// installed here, before the daemon starts, so a signal that comes early is not lost.
+fn shutdown_signal() -> anyhow::Result<impl Future<Output = ()>> {
+    let mut sigterm = signal(SignalKind::terminate())?;
+    let mut sigint = signal(SignalKind::interrupt())?;
+    Ok(async move {
+        tokio::select! {
+            _ = sigterm.recv() => info!("SIGTERM: shutting down"),
+            _ = sigint.recv() => info!("SIGINT: shutting down"),
+        }
+    })
 }
 
 /// Starts each line with its syslog priority (`<4>` for a warning): the journal takes that

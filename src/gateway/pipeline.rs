@@ -237,6 +237,11 @@ impl Pipeline {
         self.output.id
     }
 
+    /// Seconds between estimator steps (1 / `estimator.rate_hz`).
+    pub fn step_period(&self) -> f64 {
+        self.step_period
+    }
+
     /// Frames rejected by counter and checksum checks so far.
     pub fn integrity_failures(&self) -> u64 {
         self.checks.iter().flatten().map(|c| c.failures).sum()
