@@ -1,21 +1,15 @@
 //! The `frictiond` command line, driven from outside as a user would.
 
-use std::path::PathBuf;
-use std::process::Command;
+mod support;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_frictiond"))
-}
-
-fn temp(name: &str) -> PathBuf {
-    std::env::temp_dir().join(format!("frictiond-cli-{}-{name}", std::process::id()))
-}
+use support::{frictiond, temp_dir};
 
 #[test]
 fn simulate_then_estimate_writes_the_documented_columns() {
-    let drive = temp("drive.csv");
-    let out = temp("est.csv");
-    let s = bin()
+    let dir = temp_dir();
+    let drive = dir.path().join("drive.csv");
+    let out = dir.path().join("est.csv");
+    let s = frictiond()
         .args(["simulate", "--scenario", "ramp", "--duration", "4", "--csv"])
         .arg(&drive)
         .status()
@@ -29,7 +23,7 @@ fn simulate_then_estimate_writes_the_documented_columns() {
     );
     assert_eq!(text.lines().count(), 1 + 401, "100 Hz for 4 s, both ends");
 
-    let o = bin()
+    let o = frictiond()
         .arg("estimate")
         .arg(&drive)
         .args(["--method", "mhe", "--stats", "--csv"])
@@ -51,9 +45,10 @@ fn simulate_then_estimate_writes_the_documented_columns() {
 
 #[test]
 fn a_bad_config_names_the_file_and_key() {
-    let cfg = temp("bad.toml");
+    let dir = temp_dir();
+    let cfg = dir.path().join("bad.toml");
     std::fs::write(&cfg, "[vehicle]\nmass = 1200\nwheelbase = 2.6\n").unwrap();
-    let o = bin()
+    let o = frictiond()
         .args([
             "simulate",
             "--scenario",
@@ -76,13 +71,14 @@ fn a_bad_config_names_the_file_and_key() {
 
 #[test]
 fn a_malformed_csv_names_the_line() {
-    let input = temp("broken.csv");
+    let dir = temp_dir();
+    let input = dir.path().join("broken.csv");
     std::fs::write(
         &input,
         "t,speed,steer,yaw_rate,ay,ax\n0,20,0,0,0,0\n0.01,20,zero,0,0,0\n",
     )
     .unwrap();
-    let o = bin()
+    let o = frictiond()
         .arg("estimate")
         .arg(&input)
         .args(["--csv", "/dev/null"])
@@ -95,7 +91,7 @@ fn a_malformed_csv_names_the_line() {
 
 #[test]
 fn help_lists_the_subcommands() {
-    let o = bin().arg("--help").output().unwrap();
+    let o = frictiond().arg("--help").output().unwrap();
     let text = String::from_utf8_lossy(&o.stdout);
     for cmd in ["simulate", "estimate", "reproduce"] {
         assert!(text.contains(cmd), "{text}");
@@ -105,18 +101,22 @@ fn help_lists_the_subcommands() {
 #[test]
 fn a_config_whose_output_collides_with_an_input_is_refused() {
     let example = std::fs::read_to_string("examples/frictiond.toml").unwrap();
-    let cfg = std::path::Path::new("examples").join(format!("collide-{}.toml", std::process::id()));
+    // In a temporary directory, so the DBC's path is made absolute.
+    let dir = temp_dir();
+    let cfg = dir.path().join("collide.toml");
+    let dbc = concat!(env!("CARGO_MANIFEST_DIR"), "/dbc/frictiond.dbc");
     std::fs::write(
         &cfg,
-        example.replace("period_ms = 100", "period_ms = 100\nid = 0x101"),
+        example
+            .replace("\"../dbc/frictiond.dbc\"", &format!("{dbc:?}"))
+            .replace("period_ms = 100", "period_ms = 100\nid = 0x101"),
     )
     .unwrap();
-    let o = bin()
+    let o = frictiond()
         .args(["check", "--config"])
         .arg(&cfg)
         .output()
         .unwrap();
-    let _ = std::fs::remove_file(&cfg);
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
@@ -127,7 +127,7 @@ fn a_config_whose_output_collides_with_an_input_is_refused() {
 
 #[test]
 fn check_prints_the_resolved_mapping() {
-    let o = bin()
+    let o = frictiond()
         .args(["check", "--config", "examples/toyota-rav4.toml"])
         .output()
         .unwrap();

@@ -3,23 +3,13 @@
 
 mod support;
 
-use std::path::PathBuf;
-use std::process::Command;
-
-use support::{check_frames, replay_json, simulate_candump};
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_frictiond"))
-}
-
-fn temp(name: &str) -> PathBuf {
-    std::env::temp_dir().join(format!("frictiond-replay-{}-{name}", std::process::id()))
-}
+use support::{check_frames, frictiond, replay_json, simulate_candump, temp_dir};
 
 #[test]
 fn a_simulated_drive_replayed_converges_and_its_frames_check_out() {
-    let log = temp("ramp.log");
-    let out = temp("ramp-out.log");
+    let dir = temp_dir();
+    let log = dir.path().join("ramp.log");
+    let out = dir.path().join("ramp-out.log");
     simulate_candump("ramp", 10, &[], &log);
     let summary = replay_json(&[
         log.to_str().unwrap(),
@@ -82,7 +72,8 @@ fn the_real_rav4_drive_replays_without_inventing_friction() {
 
 #[test]
 fn malformed_lines_are_counted_with_their_line_numbers() {
-    let log = temp("bad.log");
+    let dir = temp_dir();
+    let log = dir.path().join("bad.log");
     std::fs::write(
         &log,
         "(1700000000.000000) vcan0 101#0800D8FF00000000\n\
@@ -92,7 +83,7 @@ fn malformed_lines_are_counted_with_their_line_numbers() {
          (1700000000.030000) vcan0 7FF#00\n",
     )
     .unwrap();
-    let o = bin()
+    let o = frictiond()
         .arg("replay")
         .arg(&log)
         .args(["--config", "examples/frictiond.toml"])
@@ -116,6 +107,7 @@ fn malformed_lines_are_counted_with_their_line_numbers() {
 
 #[test]
 fn corrupted_checksums_on_the_real_drive_fault_the_output_and_it_recovers() {
+    let dir = temp_dir();
     // The RAV4 drive with the checksum of 20 SPEED frames in a row flipped (ID 0x3A0 is free
     // on that bus).
     let text = std::fs::read_to_string("../shared/data/logs/comma2k19_rav4_seg40.log").unwrap();
@@ -135,8 +127,8 @@ fn corrupted_checksums_on_the_real_drive_fault_the_output_and_it_recovers() {
             format!("{head}#{}{last:02X}", &data[..14])
         })
         .collect();
-    let log = temp("rav4-corrupt.log");
-    let out = temp("rav4-corrupt-out.log");
+    let log = dir.path().join("rav4-corrupt.log");
+    let out = dir.path().join("rav4-corrupt-out.log");
     std::fs::write(&log, corrupted.join("\n") + "\n").unwrap();
     let summary = replay_json(&[
         log.to_str().unwrap(),

@@ -5,9 +5,7 @@
 
 mod support;
 
-use std::path::PathBuf;
-
-use support::{replay_json, simulate_candump};
+use support::{replay_json, simulate_candump, temp_dir};
 
 fn assert_flat(rss: &[serde_json::Value]) {
     let kib: Vec<u64> = rss.iter().map(|v| v.as_u64().unwrap()).collect();
@@ -50,8 +48,8 @@ fn the_rav4_drive_looped_for_ten_minutes_runs_in_flat_memory() {
 
 #[test]
 fn an_hour_of_synthetic_driving_runs_in_flat_memory() {
-    let log: PathBuf =
-        std::env::temp_dir().join(format!("frictiond-soak-{}.log", std::process::id()));
+    let dir = temp_dir();
+    let log = dir.path().join("sine.log");
     simulate_candump("sine", 600, &["--steer-deg", "3"], &log);
     let s = replay_json(&[
         log.to_str().unwrap(),
@@ -70,5 +68,4 @@ fn an_hour_of_synthetic_driving_runs_in_flat_memory() {
     );
     assert!(s["valid_steps"].as_u64().unwrap() > 0);
     assert_flat(s["rss_kib_after_each_loop"].as_array().unwrap());
-    let _ = std::fs::remove_file(&log);
 }

@@ -12,6 +12,8 @@ use socketcan::{
     CanAnyFrame, CanFdFrame, CanFilter, CanFrame, EmbeddedFrame, ExtendedId, Frame, Socket,
     SocketOptions, StandardId,
 };
+use support::process::Process;
+use support::vcan::*;
 use support::*;
 
 const TIMEOUT: Duration = Duration::from_secs(5);
@@ -97,7 +99,9 @@ fn frames_from_cansend_arrive_on_our_socket() {
 #[test]
 fn a_log_played_by_canplayer_arrives_complete_and_in_order() {
     // 300 frames, mixed IDs and lengths, 1 ms apart, recorded on "can0".
-    let mut log = tempfile("canplayer.log");
+    let dir = temp_dir();
+    let log_path = dir.path().join("canplayer.log");
+    let mut log = std::io::BufWriter::new(std::fs::File::create(&log_path).unwrap());
     let mut expected = Vec::new();
     for i in 0..300u32 {
         let f = if i % 3 == 0 {
@@ -108,7 +112,7 @@ fn a_log_played_by_canplayer_arrives_complete_and_in_order() {
             std_frame((0x200 + i) as u16, &data)
         };
         writeln!(
-            log.1,
+            log,
             "({}.{:06}) can0 {}",
             1_700_000_000 + i / 1000,
             (i % 1000) * 1000,
@@ -117,14 +121,15 @@ fn a_log_played_by_canplayer_arrives_complete_and_in_order() {
         .unwrap();
         expected.push(candump_text(&f));
     }
-    log.1.flush().unwrap();
+    log.flush().unwrap();
+    drop(log);
     // Read while canplayer plays: a socket left unread fills its receive buffer and the
     // kernel drops what does not fit (about 280 classic frames with the default buffer).
     let socket = open(VCAN);
     let count = expected.len();
     let reader = std::thread::spawn(move || collect(&socket, |_| true, count, TIMEOUT));
     std::thread::sleep(Duration::from_millis(100));
-    let status = canplayer(&[&format!("{VCAN}=can0")], &log.0);
+    let status = canplayer(&[&format!("{VCAN}=can0")], &log_path);
     assert!(status.success(), "canplayer: {status}");
     let got: Vec<String> = reader.join().unwrap().iter().map(candump_text).collect();
     assert_eq!(got.len(), expected.len(), "frames lost");
@@ -199,13 +204,6 @@ fn can_fd_frames_round_trip_on_the_fd_interface() {
     );
 }
 
-/// A file in the temp dir, unique per test process and name.
-fn tempfile(name: &str) -> (std::path::PathBuf, std::fs::File) {
-    let path = std::env::temp_dir().join(format!("frictiond-{}-{name}", std::process::id()));
-    let f = std::fs::File::create(&path).unwrap();
-    (path, f)
-}
-
 // ---- The gateway on vcan: frictiond run, fed by canplayer, watched by candump. ----
 
 use std::process::{Command, Stdio};
@@ -223,11 +221,11 @@ fn mean_mu_after(frames: &[serde_json::Value], from: f64) -> f64 {
 /// QEMU's software emulation on a loaded host canplayer itself can stall that long.
 const TEST_TIMEOUT_MS: u64 = 200;
 
-/// examples/frictiond.toml with the test's input timeouts, in the temp dir.
-fn daemon_config() -> std::path::PathBuf {
+/// examples/frictiond.toml with the test's input timeouts, written into `dir`.
+fn daemon_config(dir: &std::path::Path) -> std::path::PathBuf {
     let dbc = concat!(env!("CARGO_MANIFEST_DIR"), "/dbc/frictiond.dbc");
-    let (path, mut f) = tempfile("daemon.toml");
-    f.write_all(daemon_config_text(dbc).as_bytes()).unwrap();
+    let path = dir.join("daemon.toml");
+    std::fs::write(&path, daemon_config_text(dbc)).unwrap();
     path
 }
 
@@ -246,13 +244,15 @@ fn daemon_config_text(dbc: &str) -> String {
         )
 }
 
-/// `frictiond run` on vcan0, once it says it is running (its socket is open then).
+/// `frictiond run` on vcan0, once it says it is running (its socket is open then, and its
+/// config read: the config's directory goes when this returns).
 fn start_daemon() -> Process {
+    let dir = temp_dir();
     let p = Process::spawn(
         frictiond()
             .arg("run")
             .arg("--config")
-            .arg(daemon_config())
+            .arg(daemon_config(dir.path()))
             .args(["--interface", VCAN])
             .stderr(Stdio::piped()),
     );
@@ -262,7 +262,8 @@ fn start_daemon() -> Process {
 
 #[test]
 fn a_synthetic_drive_through_the_daemon_converges_and_goes_stale_when_inputs_stop() {
-    let drive = tempfile("drive.log").0;
+    let dir = temp_dir();
+    let drive = dir.path().join("drive.log");
     simulate_candump("ramp", 7, &[], &drive);
 
     let mut daemon = start_daemon();
@@ -285,10 +286,10 @@ fn a_synthetic_drive_through_the_daemon_converges_and_goes_stale_when_inputs_sto
     assert!(log.contains("SIGTERM") && log.contains("stopped"), "{log}");
     dump.terminate(TIMEOUT);
     let captured = dump.stdout_text();
-    let capture = tempfile("capture.log");
-    std::fs::write(&capture.0, &captured).unwrap();
+    let capture = dir.path().join("capture.log");
+    std::fs::write(&capture, &captured).unwrap();
 
-    let checked = check_frames(&capture.0);
+    let checked = check_frames(&capture);
     assert_eq!(checked["crc_bad"], 0, "CRC errors");
     assert_eq!(checked["counter_bad"], 0, "counter jumps");
     let frames = checked["frames"].as_array().unwrap().clone();
@@ -328,7 +329,7 @@ fn a_synthetic_drive_through_the_daemon_converges_and_goes_stale_when_inputs_sto
     }
 
     // Offline replay of the same drive gives the same estimate.
-    let offline = tempfile("offline.log").0;
+    let offline = dir.path().join("offline.log");
     let s = frictiond()
         .arg("replay")
         .arg(&drive)
@@ -363,6 +364,227 @@ fn bad_frames_are_counted_and_do_not_stop_the_daemon() {
     assert!(
         log.contains("decoded: 1"),
         "the good frame still decodes: {log}"
+    );
+}
+
+// ---- The daemon in this process: built by the test, fed on vcan0, stopped by a oneshot. ----
+
+use frictiond::can::dbc::Database;
+use frictiond::config::Config;
+use frictiond::daemon::{Counters, Daemon};
+use frictiond::gateway::pipeline::Pipeline;
+
+/// The pipeline of the test config, built as `frictiond run` builds it.
+fn test_pipeline() -> Pipeline {
+    let dir = temp_dir();
+    let path = daemon_config(dir.path());
+    let config = Config::load(&path).unwrap();
+    let db = Database::load(&config.dbc_path(&path).unwrap()).unwrap();
+    Pipeline::new(&config, db, None).unwrap()
+}
+
+/// A [`Daemon`] on vcan0, run on a thread of its own with a current-thread runtime (as
+/// `frictiond run` runs it) until [`InProcessDaemon::stop`]. Dropped without `stop` (a test
+/// that fails), the oneshot's sender goes and the daemon shuts down all the same.
+struct InProcessDaemon {
+    stop: tokio::sync::oneshot::Sender<()>,
+    thread: std::thread::JoinHandle<Counters>,
+}
+
+impl InProcessDaemon {
+    /// Returns with the daemon's socket open: every frame sent on vcan0 from now on reaches it.
+    fn start() -> Self {
+        let runtime = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .unwrap();
+        let mut daemon = Daemon::new(VCAN, test_pipeline());
+        runtime.block_on(async {
+            tokio::time::timeout(TIMEOUT, daemon.reopen())
+                .await
+                .expect("the daemon did not open vcan0")
+        });
+        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+        let thread = std::thread::spawn(move || {
+            runtime.block_on(daemon.run(async {
+                let _ = stopped.await;
+            }))
+        });
+        InProcessDaemon { stop, thread }
+    }
+
+    /// Shuts the daemon down and returns its counters; fails the test if `run` has not
+    /// returned within [`TIMEOUT`].
+    fn stop(self) -> Counters {
+        let _ = self.stop.send(());
+        let deadline = std::time::Instant::now() + TIMEOUT;
+        while !self.thread.is_finished() {
+            assert!(
+                std::time::Instant::now() < deadline,
+                "the daemon did not stop within {TIMEOUT:?} of the shutdown"
+            );
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        self.thread.join().expect("the daemon's thread panicked")
+    }
+}
+
+/// What a drive through the in-process daemon gave.
+struct Drive {
+    counters: Counters,
+    /// Frames of the drive log that the daemon's kernel filter passes (its input IDs).
+    input_frames: u64,
+    /// Every FRICTION_ESTIMATE frame candump saw, as cantools decoded it.
+    outputs: Vec<serde_json::Value>,
+    /// The capture's time of the last input frame.
+    last_input: f64,
+}
+
+impl Drive {
+    /// The output frames of the `seconds` before the inputs stopped.
+    fn settled(&self, seconds: f64) -> Vec<&serde_json::Value> {
+        self.outputs
+            .iter()
+            .filter(|f| {
+                let t = f["t"].as_f64().unwrap();
+                t <= self.last_input && t >= self.last_input - seconds
+            })
+            .collect()
+    }
+
+    fn settled_mu(&self) -> f64 {
+        let settled = self.settled(2.0);
+        settled
+            .iter()
+            .map(|f| f["MU"].as_f64().unwrap())
+            .sum::<f64>()
+            / settled.len() as f64
+    }
+}
+
+/// `frictiond simulate --scenario ramp` (7 s, plus `extra`) played by canplayer through an
+/// in-process daemon, with candump watching from before the daemon starts until after it
+/// stops, so it sees every frame the daemon sent.
+fn drive_in_process(extra: &[&str]) -> Drive {
+    let dir = temp_dir();
+    let log = dir.path().join("drive.log");
+    simulate_candump("ramp", 7, extra, &log);
+    let inputs = [" 101#", " 102#", " 104#"];
+    let input_frames = std::fs::read_to_string(&log)
+        .unwrap()
+        .lines()
+        .filter(|l| inputs.iter().any(|id| l.contains(id)))
+        .count() as u64;
+
+    require_tool("candump");
+    let mut dump = Process::spawn(
+        Command::new("candump")
+            .args(["-L", &format!("{VCAN},3A0:7FF,101:7FF")])
+            .stdout(Stdio::piped()),
+    );
+    std::thread::sleep(SPAWN_SETTLE);
+    let daemon = InProcessDaemon::start();
+    assert!(canplayer(&[], &log).success());
+    std::thread::sleep(Duration::from_millis(300));
+    let counters = daemon.stop();
+    std::thread::sleep(Duration::from_millis(300));
+    dump.terminate(TIMEOUT);
+    let captured = dump.stdout_text();
+    let last_input = captured
+        .lines()
+        .filter(|l| l.contains(" 101#"))
+        .filter_map(|l| l[1..l.find(')')?].parse::<f64>().ok())
+        .fold(f64::NAN, f64::max);
+    let capture = dir.path().join("capture.log");
+    std::fs::write(&capture, &captured).unwrap();
+    let checked = check_frames(&capture);
+    assert_eq!(checked["crc_bad"], 0, "CRC errors");
+    assert_eq!(checked["counter_bad"], 0, "counter jumps");
+    Drive {
+        counters,
+        input_frames,
+        outputs: checked["frames"].as_array().unwrap().clone(),
+        last_input,
+    }
+}
+
+/// Every input frame decoded, every output frame sent and seen, nothing else counted.
+fn assert_clean_counters(drive: &Drive) {
+    let c = drive.counters;
+    assert_eq!(
+        c,
+        Counters {
+            received: drive.input_frames,
+            decoded: drive.input_frames,
+            sent: drive.outputs.len() as u64,
+            ..Counters::default()
+        },
+        "the counters of a clean drive"
+    );
+}
+
+/// Valid with status ok at the end of the drive, μ within the left-turn test's 0.015 of the
+/// road's 0.4; returns the settled μ.
+fn assert_converged(drive: &Drive, what: &str) -> f64 {
+    let settled = drive.settled(2.0);
+    assert!(
+        settled.len() >= 15,
+        "{what}: {} settled frames",
+        settled.len()
+    );
+    assert!(
+        settled
+            .iter()
+            .rev()
+            .take(10)
+            .all(|f| f["VALID"] == 1.0 && f["STATUS"] == 0.0),
+        "{what}: the last frames while driving are valid: {settled:?}"
+    );
+    let mu = drive.settled_mu();
+    assert!((mu - 0.4).abs() <= 0.015, "{what}: live mu {mu}");
+    mu
+}
+
+#[test]
+fn in_process_a_right_turn_converges_as_its_mirror_image_does() {
+    let right = drive_in_process(&["--steer-deg=-3"]);
+    let left = drive_in_process(&["--steer-deg=3"]);
+    assert_clean_counters(&right);
+    assert_clean_counters(&left);
+    let mu_right = assert_converged(&right, "right turn");
+    let mu_left = assert_converged(&left, "left turn");
+    eprintln!("settled mu: right turn {mu_right:.4}, left turn {mu_left:.4}");
+    assert!(
+        (mu_right - mu_left).abs() <= 0.005,
+        "right {mu_right} vs left {mu_left}"
+    );
+}
+
+#[test]
+fn in_process_bad_frames_are_counted_and_the_shutdown_returns_the_counters() {
+    let daemon = InProcessDaemon::start();
+    // Wrong lengths for a mapped ID, an ID the kernel filter drops, and a good frame.
+    for frame in ["101#00", "101#0011", "555#00112233", "101#0000000000000000"] {
+        cansend(VCAN, frame);
+    }
+    let socket = open(VCAN);
+    let outputs = collect(&socket, with_id(0x3A0), 2, TIMEOUT);
+    assert_eq!(outputs.len(), 2, "output frames while the inputs are bad");
+    let c = daemon.stop();
+    assert_eq!(
+        (
+            c.received,
+            c.rejected,
+            c.decoded,
+            c.unmapped,
+            c.error_frames
+        ),
+        (3, 2, 1, 0, 0),
+        "{c:?}"
+    );
+    assert!(
+        c.sent >= 2 && c.send_dropped == 0 && c.output_unbuildable == 0,
+        "{c:?}"
     );
 }
 
@@ -479,9 +701,10 @@ fn outputs_while(inputs_too: bool, during: impl FnOnce()) -> (Vec<Output>, Optio
         .lines()
         .find(|l| l.contains(" 101#"))
         .and_then(|l| l[1..l.find(')')?].parse::<f64>().ok());
-    let capture = tempfile("outputs.log");
-    std::fs::write(&capture.0, &text).unwrap();
-    let frames = check_frames(&capture.0)["frames"]
+    let dir = temp_dir();
+    let capture = dir.path().join("outputs.log");
+    std::fs::write(&capture, &text).unwrap();
+    let frames = check_frames(&capture)["frames"]
         .as_array()
         .unwrap()
         .iter()
@@ -579,7 +802,8 @@ fn a_flood_of_mapped_and_unmapped_ids_leaves_the_output_period_intact() {
 
 #[test]
 fn inputs_that_stop_and_return_go_stale_then_valid_again() {
-    let drive = tempfile("gap.log").0;
+    let dir = temp_dir();
+    let drive = dir.path().join("gap.log");
     simulate_candump("ramp", 9, &[], &drive);
     // Cut the frames of 5.0 s ≤ t < 6.0 s: the inputs stop for a second.
     let text = std::fs::read_to_string(&drive).unwrap();
@@ -731,7 +955,8 @@ fn wall_clock() -> f64 {
 
 #[test]
 fn under_systemd_a_sigkilled_daemon_is_restarted_with_a_fresh_counter_and_no_stale_valid_mu() {
-    let drive = tempfile("systemd-drive.log").0;
+    let dir = temp_dir();
+    let drive = dir.path().join("systemd-drive.log");
     simulate_candump("ramp", 14, &[], &drive);
     let _unit = BenchUnit::install();
     // Type=notify: this returns once the daemon has told systemd it is ready.
