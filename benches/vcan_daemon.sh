@@ -7,6 +7,8 @@ set -eu
 BIN=${BIN:-target/release/frictiond}
 SECONDS_OF_DRIVE=${SECONDS_OF_DRIVE:-30}
 T=$(mktemp -d)
+# Removed however the script ends, a failed step included (set -e).
+trap 'rm -rf "$T"' EXIT
 sh scripts/vcan-up
 modprobe can-gw 2>/dev/null || true
 
@@ -81,4 +83,3 @@ print(f"input -> FRICTION_ESTIMATE latency: median {q(lat,0.5):.0f} us, p99 {q(l
 print(f"cangw forwarding vcan0 -> vcan1:    median {q(gw,0.5):.0f} us, p99 {q(gw,0.99):.0f} us over {len(gw)} frames")
 print(f"offline replay of the RAV4 log here: {replay_ms} ms")
 PY
-rm -rf "$T"

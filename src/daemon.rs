@@ -176,7 +176,7 @@ impl Daemon {
                     read = socket.read_frame() => Event::Read(read),
                     _ = tick.tick() => Event::Tick,
                 },
-                // No socket (a reopen cut short): open one before anything else.
+                // Not reached from `run`, which opens the socket first; without one, open it.
                 None => tokio::select! {
                     _ = &mut shutdown => Event::Shutdown,
                     _ = self.reopen() => continue,
