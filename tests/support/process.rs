@@ -75,10 +75,25 @@ impl Process {
         while !err.contains(pattern) {
             assert!(
                 Instant::now() < deadline,
-                "{} did not print {pattern:?} within {timeout:?}",
-                self.name
+                "{} did not print {pattern:?} within {timeout:?} ({}); its stderr so far:\n{}",
+                self.name,
+                self.state(),
+                err.lines.lock().unwrap().join("\n")
             );
             thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// The child's state letter from /proc (R, S, Z once it has exited), or "gone": for messages.
+    fn state(&self) -> String {
+        // try_wait needs &mut; /proc says as much without reaping the child.
+        match std::fs::read_to_string(format!("/proc/{}/stat", self.child.id())) {
+            Ok(stat) => stat
+                .rsplit_once(") ")
+                .and_then(|(_, rest)| rest.split(' ').next())
+                .map(|state| format!("state {state}"))
+                .unwrap_or_else(|| "running".into()),
+            Err(_) => "gone".into(),
         }
     }
 
