@@ -256,9 +256,20 @@ fn start_daemon() -> Process {
             .args(["--interface", VCAN])
             .stderr(Stdio::piped()),
     );
-    p.wait_for_stderr("running", TIMEOUT);
+    let start = std::time::Instant::now();
+    p.wait_for_stderr("running", DAEMON_START_TIMEOUT);
+    eprintln!(
+        "frictiond run: running after {:.2} s",
+        start.elapsed().as_secs_f64()
+    );
     p
 }
+
+/// How long `frictiond run` may take to open its socket. Under QEMU's software emulation on a
+/// loaded host (load average 6 on 2 cores) two starts of seven took over 5 s between reading
+/// the config and opening the socket, in each of two runs, while the same tests on their own
+/// passed; 20 s is not a claim about the daemon, only room for the emulator.
+const DAEMON_START_TIMEOUT: Duration = Duration::from_secs(20);
 
 #[test]
 fn a_synthetic_drive_through_the_daemon_converges_and_goes_stale_when_inputs_stop() {
