@@ -60,6 +60,7 @@ fn smhe_problem() -> SmheProblem {
         steer: 0.0436,
         dt: 0.01,
         speed: 16.7,
+        front_longitudinal: 260.0,
     };
     let prior = Axles::new(2300.0, 1540.0);
     let limit = Axles::new(8000.0, 6000.0);

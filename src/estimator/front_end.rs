@@ -82,6 +82,10 @@ impl FrontEnd {
                 steer: m.steer,
                 dt,
                 speed: m.speed,
+                front_longitudinal: p
+                    .vehicle
+                    .longitudinal_forces(m.ax, m.speed, self.forces.front, m.steer)
+                    .front,
             },
             self.forces,
             loads.map(|load| limit_scale * load),

@@ -172,8 +172,8 @@ impl EstimatorParams {
     }
 
     /// Loads (Eq. 17) and tire models of both axles for a measurement, with the lateral load
-    /// transfer of its `a_y` and the drive force that the front lateral force `fy_front`
-    /// implies with it.
+    /// transfer and the wheel cambers (body roll) of its `a_y`, and the drive force that the
+    /// front lateral force `fy_front` implies with it.
     pub fn axle_models(&self, m: &Measurement, fy_front: f64) -> AxleModels {
         let loads = self.vehicle.axle_loads(m.ax);
         let transfer = if self.lateral_load_transfer {
@@ -184,9 +184,16 @@ impl EstimatorParams {
         let fx = self
             .vehicle
             .longitudinal_forces(m.ax, m.speed, fy_front, m.steer);
-        let terms = loads.zip(transfer).zip(fx).map(|((load, transfer), fx)| {
-            tire::AxleTerms::new(&self.tire, load, 0.5 * transfer).with_longitudinal(fx)
-        });
+        let cambers = self.vehicle.wheel_cambers(m.ay);
+        let terms =
+            loads
+                .zip(transfer)
+                .zip(fx)
+                .zip(cambers)
+                .map(|(((load, transfer), fx), cambers)| {
+                    tire::AxleTerms::cambered(&self.tire, load, 0.5 * transfer, cambers)
+                        .with_longitudinal(fx)
+                });
         AxleModels { loads, terms }
     }
 }

@@ -82,6 +82,10 @@ pub struct SmheInput {
     pub steer: f64,
     pub dt: f64,
     pub speed: f64,
+    /// Longitudinal (drive or brake) force on the front axle, N: steered, it pushes sideways
+    /// by `F_xf sin δ` and turns the car by `l_f F_xf sin δ`, which Eq. 1 leaves out and the
+    /// S-MHE would otherwise put on `F_yf`.
+    pub front_longitudinal: f64,
 }
 
 impl SmheProblem {
@@ -107,7 +111,14 @@ impl SmheProblem {
                 input.dt * vehicle.lf * cos / vehicle.yaw_inertia,
                 -input.dt * vehicle.lr / vehicle.yaw_inertia,
             ),
-            c: Vector2::new(0.0, input.yaw_rate_prev),
+            c: {
+                let push = input.front_longitudinal * input.steer.sin();
+                let push = if push.is_finite() { push } else { 0.0 };
+                Vector2::new(
+                    push / vehicle.mass,
+                    input.yaw_rate_prev + input.dt * vehicle.lf * push / vehicle.yaw_inertia,
+                )
+            },
             measured: Vector2::new(input.ay, input.yaw_rate),
             prior: Vector2::new(prior.front, prior.rear),
             weights,
@@ -322,6 +333,7 @@ mod tests {
             steer: rng.random_range(-0.1..0.1),
             dt,
             speed,
+            front_longitudinal: 0.0,
         };
         let prior = Axles {
             front: rng.random_range(-8000.0..8000.0),
@@ -389,39 +401,66 @@ mod tests {
         assert!(x.iter().all(|x| x.is_finite()), "{x}");
     }
 
-    #[test]
-    fn recovers_forces_from_consistent_measurements() {
+    /// Measurements made by `truth` lateral forces with `drive` on the (steered) front axle.
+    fn consistent_input(truth: Axles<f64>, drive: f64, steer: f64, dt: f64) -> SmheInput {
         let vehicle = VehicleParams::default();
-        let truth = Axles {
-            front: 3000.0,
-            rear: 2500.0,
-        };
-        let steer = 0.03;
         let (ay, yaw_acc) = vehicle.accelerations(truth, steer);
-        let dt = 0.01;
-        let input = SmheInput {
-            ay,
-            yaw_rate: 0.2 + yaw_acc * dt,
+        let push = drive * steer.sin();
+        SmheInput {
+            ay: ay + push / vehicle.mass,
+            yaw_rate: 0.2 + (yaw_acc + vehicle.lf * push / vehicle.yaw_inertia) * dt,
             yaw_rate_prev: 0.2,
             steer,
             dt,
             speed: 20.0,
-        };
+            front_longitudinal: drive,
+        }
+    }
+
+    fn converge(input: &SmheInput) -> Axles<f64> {
+        let vehicle = VehicleParams::default();
         let mut prior = Axles::default();
         let limit = Axles::both(8000.0);
         // Repeated steps with the same data converge on the truth.
         for _ in 0..2000 {
             let p = SmheProblem::new(
                 &vehicle,
-                default_smhe_weights(dt),
-                &input,
+                default_smhe_weights(input.dt),
+                input,
                 prior,
                 limit,
                 1.0,
             );
             prior = solve_fast(&p).unwrap().forces;
         }
-        assert!((prior.front - truth.front).abs() < 5.0, "{prior:?}");
-        assert!((prior.rear - truth.rear).abs() < 5.0, "{prior:?}");
+        prior
+    }
+
+    #[test]
+    fn recovers_forces_from_consistent_measurements() {
+        let truth = Axles {
+            front: 3000.0,
+            rear: 2500.0,
+        };
+        let forces = converge(&consistent_input(truth, 0.0, 0.03, 0.01));
+        assert!((forces.front - truth.front).abs() < 5.0, "{forces:?}");
+        assert!((forces.rear - truth.rear).abs() < 5.0, "{forces:?}");
+    }
+
+    #[test]
+    fn a_steered_drive_force_is_not_taken_for_lateral_force() {
+        // 2 kN of traction at 6° of steer pushes the car sideways by 209 N.
+        let truth = Axles {
+            front: 3000.0,
+            rear: 2500.0,
+        };
+        let mut input = consistent_input(truth, 2000.0, 0.1, 0.01);
+        let forces = converge(&input);
+        assert!((forces.front - truth.front).abs() < 5.0, "{forces:?}");
+        assert!((forces.rear - truth.rear).abs() < 5.0, "{forces:?}");
+        // Left out, it lands on the front axle.
+        input.front_longitudinal = 0.0;
+        let blind = converge(&input);
+        assert!(blind.front - truth.front > 150.0, "{blind:?}");
     }
 }

@@ -12,6 +12,8 @@
 
 use serde::Deserialize;
 
+use super::vehicle::WheelCambers;
+
 /// Coefficients of the lateral MF 5.2 model. The defaults are Table 4 of the paper, with its
 /// `F_0` read as the nominal load `F_z0`, its `p_Dx3` as `p_Dy3` (it only multiplies `γ²`,
 /// zero here) and `ζ_1` = 1.
@@ -129,10 +131,15 @@ impl TireParams {
     /// The load-dependent terms of the model for one tire at load `fz` (N, clamped to be
     /// non-negative).
     pub fn load_terms(&self, fz: f64) -> LoadTerms {
+        self.load_terms_at(fz, 0.0)
+    }
+
+    /// The same at a wheel camber `camber` (rad) on top of the tire's own `inclination`.
+    pub fn load_terms_at(&self, fz: f64, camber: f64) -> LoadTerms {
         let fz = fz.max(0.0);
         let fz0 = self.fz0 * self.lambda_fz0;
         let dfz = (fz - fz0) / fz0;
-        let gamma_y = self.inclination * self.lambda_gamma_y;
+        let gamma_y = (self.inclination + camber) * self.lambda_gamma_y;
         let shy = (self.p_hy1 + self.p_hy2 * dfz) * self.lambda_hy
             + self.p_hy3 * gamma_y * self.zeta_0
             + self.zeta_4
@@ -240,11 +247,22 @@ pub struct AxleTerms {
 
 impl AxleTerms {
     pub fn new(tire: &TireParams, axle_load: f64, transfer: f64) -> Self {
+        Self::cambered(tire, axle_load, transfer, WheelCambers::default())
+    }
+
+    /// The axle with its wheels at the inclinations `cambers` (from body roll and static
+    /// camber, see [`VehicleParams::wheel_cambers`](super::vehicle::VehicleParams::wheel_cambers)).
+    pub fn cambered(
+        tire: &TireParams,
+        axle_load: f64,
+        transfer: f64,
+        cambers: WheelCambers,
+    ) -> Self {
         let half = 0.5 * axle_load;
         let transfer = transfer.abs().min(half.max(0.0));
         AxleTerms {
-            inner: tire.load_terms(half - transfer),
-            outer: tire.load_terms(half + transfer),
+            inner: tire.load_terms_at(half - transfer, cambers.inner),
+            outer: tire.load_terms_at(half + transfer, cambers.outer),
             fx_per_tire: 0.0,
         }
     }

@@ -38,6 +38,26 @@ pub struct VehicleParams {
     /// Rolling-resistance coefficient: traction the driven axle carries beyond `m a_x`, as a
     /// share of the weight. Default 0.
     pub rolling_resistance: f64,
+    /// Body roll per g of lateral acceleration, degrees (typically 3–7). With the two keys
+    /// below it gives each wheel the camber (inclination) that roll leans it by, which the
+    /// tire model's camber terms turn into force. Default 0: upright wheels.
+    pub roll_gradient_deg_per_g: f64,
+    /// Camber change per degree of body roll, front and rear axle: 1 leans the wheel with the
+    /// body, 0 keeps it upright (typically 0.5–0.9).
+    pub camber_per_roll_front: f64,
+    pub camber_per_roll_rear: f64,
+    /// Static camber, degrees; negative with the tops of the wheels inward (the usual).
+    pub static_camber_front_deg: f64,
+    pub static_camber_rear_deg: f64,
+}
+
+/// The inclination of an axle's two wheels, rad, positive with the top to the right (ISO
+/// 8855, about the forward axis). Inner and outer as in the turn the lateral acceleration
+/// says (left inner for `a_y ≥ 0`).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct WheelCambers {
+    pub inner: f64,
+    pub outer: f64,
 }
 
 /// The driven axle(s).
@@ -63,6 +83,11 @@ impl Default for VehicleParams {
             drive: Drive::Front,
             drag_area: 0.0,
             rolling_resistance: 0.0,
+            roll_gradient_deg_per_g: 0.0,
+            camber_per_roll_front: 0.0,
+            camber_per_roll_rear: 0.0,
+            static_camber_front_deg: 0.0,
+            static_camber_rear_deg: 0.0,
         }
     }
 }
@@ -148,6 +173,32 @@ impl VehicleParams {
         )
     }
 
+    /// The wheels' inclination at lateral acceleration `ay` (m/s²). A left turn rolls the body
+    /// to the right, and the suspension leans both wheels of an axle with it by its camber
+    /// change; static camber tilts the tops inward, which is to the right for a left wheel.
+    pub fn wheel_cambers(&self, ay: f64) -> Axles<WheelCambers> {
+        let roll = self.roll_gradient_deg_per_g.to_radians() * ay / GRAVITY;
+        let axle = |per_roll: f64, static_deg: f64| {
+            let (lean, tilt) = (per_roll * roll, static_deg.to_radians());
+            let (left, right) = (lean - tilt, lean + tilt);
+            if ay >= 0.0 {
+                WheelCambers {
+                    inner: left,
+                    outer: right,
+                }
+            } else {
+                WheelCambers {
+                    inner: right,
+                    outer: left,
+                }
+            }
+        };
+        Axles {
+            front: axle(self.camber_per_roll_front, self.static_camber_front_deg),
+            rear: axle(self.camber_per_roll_rear, self.static_camber_rear_deg),
+        }
+    }
+
     /// Rejects parameters that make the model meaningless, naming the key.
     pub fn validate(&self) -> Result<(), String> {
         let positive = [
@@ -172,6 +223,27 @@ impl VehicleParams {
             if !(value.is_finite() && value >= 0.0) {
                 return Err(format!(
                     "vehicle.{key} must be a non-negative number, got {value}"
+                ));
+            }
+        }
+        for (key, value, limit) in [
+            (
+                "roll_gradient_deg_per_g",
+                self.roll_gradient_deg_per_g,
+                20.0,
+            ),
+            ("camber_per_roll_front", self.camber_per_roll_front, 2.0),
+            ("camber_per_roll_rear", self.camber_per_roll_rear, 2.0),
+            (
+                "static_camber_front_deg",
+                self.static_camber_front_deg,
+                10.0,
+            ),
+            ("static_camber_rear_deg", self.static_camber_rear_deg, 10.0),
+        ] {
+            if !(value.is_finite() && value.abs() <= limit) {
+                return Err(format!(
+                    "vehicle.{key} must be a number within ±{limit}, got {value}"
                 ));
             }
         }

@@ -371,7 +371,16 @@ impl TruthParams {
     /// The estimator's parameters for this car, as a config with its `[vehicle]` and `[tire]`
     /// tables would give them: what a user who knows the car could configure.
     pub fn estimator_params(&self) -> crate::estimator::EstimatorParams {
-        crate::estimator::EstimatorParams::new(self.vehicle.clone(), self.tires[0].lateral.clone())
+        let sp = &self.suspension;
+        let vehicle = VehicleParams {
+            roll_gradient_deg_per_g: (sp.roll_gradient * GRAVITY).to_degrees(),
+            camber_per_roll_front: sp.camber_per_roll.front,
+            camber_per_roll_rear: sp.camber_per_roll.rear,
+            static_camber_front_deg: sp.static_camber.front.to_degrees(),
+            static_camber_rear_deg: sp.static_camber.rear.to_degrees(),
+            ..self.vehicle.clone()
+        };
+        crate::estimator::EstimatorParams::new(vehicle, self.tires[0].lateral.clone())
     }
 
     /// Outputs at a state without stepping.
@@ -478,6 +487,36 @@ mod tests {
             o.slip_ratio
         );
         assert!(o.slip_ratio[2].abs() < 1e-6, "{:?}", o.slip_ratio);
+    }
+
+    #[test]
+    fn the_estimator_configured_from_the_truth_sees_the_truths_cambers() {
+        // The same geometry written twice (the truth in radians per wheel, the estimator from
+        // its config keys per inner and outer wheel) must agree, in both directions.
+        for car in crate::sim::cars::Car::ALL {
+            let truth = car.truth();
+            let vehicle = truth.estimator_params().vehicle;
+            for ay in [-6.0, -2.0, 0.5, 4.0] {
+                let state = State {
+                    ay_lagged: ay,
+                    ..Default::default()
+                };
+                let wheels = truth.cambers(&state);
+                let axles = vehicle.wheel_cambers(ay);
+                // A left turn (a_y > 0) has its left wheels (FL, RL) inside.
+                let (inner, outer) = if ay >= 0.0 { (0, 1) } else { (1, 0) };
+                for (axle, offset) in [(axles.front, 0), (axles.rear, 2)] {
+                    assert!(
+                        (axle.inner - wheels[offset + inner]).abs() < 1e-12,
+                        "{car} {ay}"
+                    );
+                    assert!(
+                        (axle.outer - wheels[offset + outer]).abs() < 1e-12,
+                        "{car} {ay}"
+                    );
+                }
+            }
+        }
     }
 
     #[test]
