@@ -139,3 +139,65 @@ fn check_prints_the_resolved_mapping() {
         "{text}"
     );
 }
+
+#[test]
+fn every_simulated_car_is_estimated_with_its_own_parameters_turning_either_way() {
+    let dir = temp_dir();
+    for car in ["paper", "hatchback", "suv"] {
+        for steer in ["3", "-3"] {
+            let drive = dir.path().join(format!("{car}{steer}.csv"));
+            let out = dir.path().join(format!("{car}{steer}-est.csv"));
+            let s = frictiond()
+                .args(["simulate", "--scenario", "ramp", "--vehicle", car])
+                .args(["--steer-deg", steer, "--csv"])
+                .arg(&drive)
+                .status()
+                .unwrap();
+            assert!(s.success());
+            let s = frictiond()
+                .args(["estimate", "--vehicle", car, "--csv"])
+                .arg(&out)
+                .arg(&drive)
+                .status()
+                .unwrap();
+            assert!(s.success());
+            let mut reader = csv::Reader::from_path(&out).unwrap();
+            let rows: Vec<csv::StringRecord> = reader.records().map(|r| r.unwrap()).collect();
+            let last_two_s: Vec<&csv::StringRecord> = rows
+                .iter()
+                .filter(|r| r[0].parse::<f64>().unwrap() >= 8.0)
+                .collect();
+            for r in &last_two_s {
+                assert_eq!(&r[4], "1", "{car} {steer}: not valid at t {}", &r[0]);
+                let mu: f64 = r[1].parse().unwrap();
+                assert!(
+                    (mu - 0.4).abs() <= 0.01,
+                    "{car} {steer}: mu {mu} at t {}",
+                    &r[0]
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn an_unknown_vehicle_is_refused_with_the_list() {
+    let o = frictiond()
+        .args([
+            "simulate",
+            "--scenario",
+            "ramp",
+            "--vehicle",
+            "tractor",
+            "--csv",
+            "x.csv",
+        ])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("paper") && err.contains("hatchback") && err.contains("suv"),
+        "{err}"
+    );
+}

@@ -7,6 +7,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use frictiond::estimator::{self, Method};
+use frictiond::sim::cars::Car;
 use frictiond::trace::{EstimateRow, read_samples, write_rows};
 
 #[derive(clap::Args)]
@@ -15,7 +16,11 @@ pub struct Args {
     input: PathBuf,
     #[arg(long, value_enum, default_value_t = Method::Hierarchical)]
     method: Method,
-    /// TOML with [vehicle] and [tire] tables.
+    /// Estimate with this simulated car's own vehicle and tire parameters, as its config
+    /// would give them (the car `frictiond simulate --vehicle` drove).
+    #[arg(long, value_enum, default_value_t = Car::Paper)]
+    vehicle: Car,
+    /// TOML with [vehicle] and [tire] tables; replaces the car's parameters.
     #[arg(long)]
     config: Option<PathBuf>,
     /// Where to write t,mu,mu_front,mu_rear,valid,confidence,fy_front,fy_rear.
@@ -28,10 +33,13 @@ pub struct Args {
 
 pub fn run(a: &Args) -> anyhow::Result<()> {
     let (input, method, csv) = (&a.input, a.method, &a.csv);
-    let config = super::load_config(a.config.as_deref())?;
+    let params = match &a.config {
+        Some(path) => super::load_config(Some(path))?.estimator_params(),
+        None => a.vehicle.truth().estimator_params(),
+    };
     let file = File::open(input).with_context(|| format!("cannot open {}", input.display()))?;
     let samples = read_samples(input, std::io::BufReader::new(file))?;
-    let mut est = estimator::build(method, config.estimator_params());
+    let mut est = estimator::build(method, params);
     let mut rows = Vec::with_capacity(samples.len());
     let mut times = Vec::with_capacity(samples.len());
     for s in &samples {

@@ -4,8 +4,8 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use frictiond::sim::can_frames::{LOG_EPOCH, LOG_INTERFACE, write_candump};
+use frictiond::sim::cars::Car;
 use frictiond::sim::scenario::{Overrides, Steering};
-use frictiond::sim::vehicle::TruthParams;
 use frictiond::sim::{Scenario, ScenarioKind, SensorModel, simulate};
 use frictiond::trace::write_rows;
 
@@ -34,7 +34,11 @@ pub struct Args {
     /// A CSV of `t,steer_deg` points (front-wheel angle) replacing the scenario's steering.
     #[arg(long)]
     steer_profile: Option<PathBuf>,
-    /// TOML with [vehicle] and [tire] tables, used for the truth vehicle.
+    /// Which simulated car drives.
+    #[arg(long, value_enum, default_value_t = Car::Paper)]
+    vehicle: Car,
+    /// TOML with [vehicle] and [tire] tables that replace the car's vehicle and (lateral)
+    /// tire parameters in the truth model.
     #[arg(long)]
     config: Option<PathBuf>,
     /// Where to write the samples.
@@ -104,14 +108,13 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         );
     }
     let scenario = Scenario::new(a.scenario, &overrides);
-    let truth = TruthParams {
-        vehicle: config.vehicle.clone(),
-        tires: std::array::from_fn(|_| frictiond::sim::tire::TruthTire {
-            lateral: config.tire.clone(),
-            ..Default::default()
-        }),
-        ..Default::default()
-    };
+    let mut truth = a.vehicle.truth();
+    if a.config.is_some() {
+        truth.vehicle = config.vehicle.clone();
+        for tire in truth.tires.iter_mut() {
+            tire.lateral = config.tire.clone();
+        }
+    }
     let sensors = SensorModel {
         enabled: !a.no_noise,
         seed: a.seed,
@@ -125,8 +128,9 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
     if let Some(csv) = &a.csv {
         write_rows(csv, super::create(csv)?, &samples)?;
         eprintln!(
-            "frictiond: simulated {} ({:.1} s, {} samples) into {}",
+            "frictiond: simulated {} on the {} car ({:.1} s, {} samples) into {}",
             scenario.kind,
+            a.vehicle,
             scenario.duration,
             samples.len(),
             csv.display()
@@ -138,7 +142,7 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         let frames = write_candump(
             db,
             &samples,
-            &config.vehicle,
+            &truth.vehicle,
             LOG_EPOCH,
             &a.can_interface,
             &mut out,
