@@ -51,8 +51,11 @@ fn mirrored(m: &Measurement) -> Measurement {
 
 fn symmetric_params() -> EstimatorParams {
     let truth = TruthParams::default();
+    // The tire's asymmetric terms: p_Ey3, and the slip-angle shift of the combined-slip
+    // weight (r_By3).
     let tire = TireParams {
         p_ey3: 0.0,
+        r_by3: 0.0,
         ..truth.tires[0].lateral.clone()
     };
     EstimatorParams::new(truth.vehicle, tire)
@@ -102,7 +105,7 @@ fn the_asymmetric_tire_is_the_only_asymmetry_in_a_simulated_turn() {
     // combined-slip weights (r_By3, r_Hx1).
     for t in truth.tires.iter_mut() {
         t.lateral.p_ey3 = 0.0;
-        t.combined.r_by3 = 0.0;
+        t.lateral.r_by3 = 0.0;
         t.combined.r_hx1 = 0.0;
     }
     let sc = Scenario::new(

@@ -36,21 +36,17 @@ fn the_paper_s_ramps_on_its_car_meet_the_paper_s_bar_in_both_directions() {
     }
 }
 
-/// Issue 9's target is 2 % on every ramp, car and direction. Measured (seed 1): met
-/// everywhere except the SUV's 6° ramp at μ 0.8 (-2.3 %, -2.1 %) and the hatchback's right
-/// 6° ramp (+2.2 %); and the 2° ramps, where no car is ever valid, read up to 4 % off (the
-/// SUV -4 %). Asserted as measured, so that nothing slides back; the target stays open.
+/// Issue 9's target: every car, with its own parameters, within 2 % on every ramp in both
+/// directions. Measured (seed 1): the worst is the SUV, -1.9 % on the 2° ramp (never valid:
+/// a held, partly converged value) and -1.8 % on the 6° ramp at μ 0.8.
 #[test]
-fn every_car_settles_near_the_truth_on_every_ramp_in_both_directions() {
+fn every_car_settles_within_two_percent_on_every_ramp_in_both_directions() {
     let mut failures = Vec::new();
     for car in &REPORT.cars {
         for r in &car.ramps {
             for turn in Turn::BOTH {
                 let run = &r.runs.get(turn).smhe_itm;
-                // Where the estimate is ever valid it is what an ECU gets: 2.5 %. A ramp too
-                // gentle to be valid gives a held, partly converged value: 5 %.
-                let bound = if run.valid_share >= 0.1 { 0.025 } else { 0.05 };
-                if r.error(run).abs() > bound {
+                if r.error(run).abs() > 0.02 {
                     failures.push(format!(
                         "{} {:.1} deg mu {} {} km/h {turn}: {:.4} ({:+.2} %, {:.0} % valid)",
                         car.car,
@@ -111,8 +107,9 @@ fn mirror_images_agree_on_every_car() {
 }
 
 /// The paper's car turning left meets the original bar (mean error 0.01, back within 5 % in
-/// 1 s after each step). Turning right, and on the hatchback, the mean error is 0.011-0.012
-/// and the paper's car takes 2.0 s after the 0.5 -> 0.3 step (the rear axle slides, the S-MHE
+/// 1 s after each step), and so do the others' mean errors except the hatchback's (0.011: its
+/// low-shape-factor tire is rarely excited enough to be valid, 37 % of the drive). The paper's
+/// car turning right takes 2.0 s after the 0.5 -> 0.3 step (the rear axle slides, the S-MHE
 /// force lags it and the rear μ reads low for a while; with a symmetric tire both directions
 /// take 1.0-1.1 s there, so the left turn's 0.2 s is the tire's asymmetry). Asserted as
 /// measured; the target (0.01 everywhere) stays open.
@@ -121,8 +118,16 @@ fn friction_steps_are_followed_on_every_car_in_both_directions() {
     let mut failures = Vec::new();
     for car in &REPORT.cars {
         for turn in Turn::BOTH {
-            let original = car.car == Car::Paper && turn == Turn::Left;
-            let (mae_bound, recovery_bound) = if original { (0.01, 1.0) } else { (0.0125, 2.5) };
+            let mae_bound = if car.car == Car::Hatchback {
+                0.0125
+            } else {
+                0.01
+            };
+            let recovery_bound = if car.car == Car::Paper && turn == Turn::Right {
+                2.5
+            } else {
+                1.0
+            };
             let steps = &car.mu_steps.get(turn).smhe_itm;
             if steps.mae.is_nan() || steps.mae > mae_bound {
                 failures.push(format!("{} {turn}: mean abs error {}", car.car, steps.mae));

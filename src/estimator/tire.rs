@@ -53,6 +53,21 @@ pub struct TireParams {
     pub zeta_4: f64,
     /// Inclination (camber) angle γ in rad; the paper takes it as zero.
     pub inclination: f64,
+    /// Longitudinal slip stiffness `K_x = F_z (p_Kx1 + p_Kx2 df_z) exp(p_Kx3 df_z)` (MF 5.2
+    /// Eq. 4.E15): how much wheel slip a drive or brake force takes.
+    pub p_kx1: f64,
+    pub p_kx2: f64,
+    pub p_kx3: f64,
+    /// The combined-slip weight `G_yκ` of the lateral force (MF 5.2 Eq. 4.E58–4.E67): how
+    /// much side force a tire keeps while it also slips longitudinally.
+    pub r_by1: f64,
+    pub r_by2: f64,
+    pub r_by3: f64,
+    pub r_cy1: f64,
+    pub r_ey1: f64,
+    pub r_ey2: f64,
+    pub r_hy1: f64,
+    pub r_hy2: f64,
 }
 
 impl Default for TireParams {
@@ -90,6 +105,18 @@ impl Default for TireParams {
             zeta_3: 1.0,
             zeta_4: 1.0,
             inclination: 0.0,
+            // Not in the paper: from the same tire property file as Table 4.
+            p_kx1: 19.4,
+            p_kx2: -0.13,
+            p_kx3: 0.171,
+            r_by1: 6.38,
+            r_by2: 7.95,
+            r_by3: -0.06,
+            r_cy1: 1.10,
+            r_ey1: 0.23,
+            r_ey2: 0.41,
+            r_hy1: 0.0007,
+            r_hy2: 0.024,
         }
     }
 }
@@ -115,6 +142,37 @@ pub struct LoadTerms {
     /// `E_y` for positive and for negative `α_y` (Eq. 9), before the `E_y ≤ 1` clamp.
     ey_pos: f64,
     ey_neg: f64,
+    /// Longitudinal slip stiffness `K_x`, N per unit slip.
+    kx: f64,
+    /// The combined-slip weight's coefficients at this load.
+    combined: CombinedLateral,
+}
+
+/// MF 5.2's weight `G_yκ` of the lateral force under longitudinal slip, at one load.
+#[derive(Debug, Clone, Copy)]
+pub struct CombinedLateral {
+    r_by1: f64,
+    r_by2: f64,
+    r_by3: f64,
+    c: f64,
+    e: f64,
+    shift: f64,
+}
+
+impl CombinedLateral {
+    /// `G_yκ(κ, α)`: 1 without longitudinal slip, falling towards 0 as the tire slides
+    /// lengthwise. Even in κ to first order: at the few thousandths of slip that cruising
+    /// takes it is 1 to within 1e-4, which is why a friction ellipse (a sliding tire's limit)
+    /// overstates what traction costs in side force.
+    pub fn weight(&self, kappa: f64, alpha: f64) -> f64 {
+        let b = self.r_by1 * (self.r_by2 * (alpha - self.r_by3)).atan().cos();
+        let shape = |x: f64| {
+            let bx = b * x;
+            (self.c * (bx - self.e * (bx - bx.atan())).atan()).cos()
+        };
+        let g = shape(kappa + self.shift) / shape(self.shift);
+        if g.is_finite() { g.max(0.0) } else { 1.0 }
+    }
 }
 
 /// The MF force and its partial derivatives at one operating point.
@@ -164,6 +222,15 @@ impl TireParams {
             svy_per_mu,
             ey_pos: ey_base * (1.0 - ey_sign_term),
             ey_neg: ey_base * (1.0 + ey_sign_term),
+            kx: fz * (self.p_kx1 + self.p_kx2 * dfz) * (self.p_kx3 * dfz).exp(),
+            combined: CombinedLateral {
+                r_by1: self.r_by1,
+                r_by2: self.r_by2,
+                r_by3: self.r_by3,
+                c: self.r_cy1,
+                e: (self.r_ey1 + self.r_ey2 * dfz).min(1.0),
+                shift: self.r_hy1 + self.r_hy2 * dfz,
+            },
         }
     }
 
@@ -177,6 +244,16 @@ impl LoadTerms {
     /// Cornering stiffness `K_y` (N/rad, negative with the paper's signs).
     pub fn cornering_stiffness(&self) -> f64 {
         self.ky
+    }
+
+    /// Longitudinal slip stiffness `K_x` (N per unit slip).
+    pub fn slip_stiffness(&self) -> f64 {
+        self.kx
+    }
+
+    /// The combined-slip weight of the lateral force at this load.
+    pub fn combined_lateral(&self) -> CombinedLateral {
+        self.combined
     }
 
     /// `sin[C arctan{Bα − E(Bα − arctan Bα)}]` and its derivative with respect to `Bα`.
@@ -267,10 +344,10 @@ impl AxleTerms {
         }
     }
 
-    /// The same axle with a longitudinal force `fx` (N, whole axle) on it. The friction
-    /// ellipse then leaves each tire `√(1 − (F_x/μF_z)²)` of its lateral force: the paper's
-    /// pure-slip model has no combined slip, but a driven axle cornering at constant speed
-    /// carries the drag, and at the lateral limit that share is what shows.
+    /// The same axle with a longitudinal force `fx` (N, whole axle) on it, shared by its two
+    /// tires. Each then slips lengthwise by `κ = F_x / K_x` (its slip stiffness: the linear
+    /// part of the longitudinal curve, right for traction and braking well below the limit)
+    /// and keeps `G_yκ(κ, α)` of its side force (MF 5.2 combined slip).
     pub fn with_longitudinal(mut self, fx: f64) -> Self {
         self.fx_per_tire = if fx.is_finite() { 0.5 * fx } else { 0.0 };
         self
@@ -278,25 +355,17 @@ impl AxleTerms {
 
     fn tire_force(&self, t: &LoadTerms, alpha: f64, mu: f64) -> ForcePoint {
         let p = t.force(alpha, mu);
-        let grip = mu * t.fz;
-        if self.fx_per_tire == 0.0 || grip <= 0.0 {
+        if self.fx_per_tire == 0.0 || t.kx <= 0.0 {
             return p;
         }
-        let ratio = (self.fx_per_tire / grip).powi(2);
-        if ratio >= 1.0 {
-            return ForcePoint {
-                fy: 0.0,
-                dfy_dalpha: 0.0,
-                dfy_dmu: 0.0,
-            };
-        }
-        let k = (1.0 - ratio).sqrt();
-        // ratio ∝ μ⁻², so dk/dμ = ratio / (μ k).
-        let dk_dmu = ratio / (mu * k);
+        // Past a slip of 0.2 the linear law means nothing; the tire slides there anyway.
+        let kappa = (self.fx_per_tire / t.kx).clamp(-0.2, 0.2);
+        let g = t.combined.weight(kappa, alpha);
+        // κ does not depend on μ here, and ∂G/∂α is of order κ²: the derivatives scale by G.
         ForcePoint {
-            fy: k * p.fy,
-            dfy_dalpha: k * p.dfy_dalpha,
-            dfy_dmu: k * p.dfy_dmu + p.fy * dk_dmu,
+            fy: g * p.fy,
+            dfy_dalpha: g * p.dfy_dalpha,
+            dfy_dmu: g * p.dfy_dmu,
         }
     }
 
@@ -552,9 +621,17 @@ mod tests {
     fn drive_force_takes_its_share_and_derivatives_stay_exact() {
         let t = TireParams::default();
         let free = AxleTerms::new(&t, 7000.0, 300.0);
-        let driven = free.with_longitudinal(600.0);
         let (a, mu) = (-3.0 * DEG, 0.4);
-        assert!(driven.force(a, mu).fy < free.force(a, mu).fy);
+        // Cruising traction (600 N: drag at 110 km/h) costs nothing measurable in side force;
+        // hard traction (3 kN, 0.25 g) costs about 1 %.
+        let cruising = free.with_longitudinal(600.0).force(a, mu).fy;
+        assert!(
+            (cruising / free.force(a, mu).fy - 1.0).abs() < 1e-3,
+            "{cruising}"
+        );
+        let driven = free.with_longitudinal(3000.0);
+        let share = driven.force(a, mu).fy / free.force(a, mu).fy;
+        assert!(share < 0.995 && share > 0.97, "{share}");
         let h = 1e-6;
         let p = driven.force(a, mu);
         let dm = (driven.force(a, mu + h).fy - driven.force(a, mu - h).fy) / (2.0 * h);

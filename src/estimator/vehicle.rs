@@ -49,6 +49,9 @@ pub struct VehicleParams {
     /// Static camber, degrees; negative with the tops of the wheels inward (the usual).
     pub static_camber_front_deg: f64,
     pub static_camber_rear_deg: f64,
+    /// Share of the lateral load transfer the front axle takes: its share of the roll
+    /// stiffness (anti-roll bars), typically 0.5–0.65. Default: its share of the static load.
+    pub front_roll_share: Option<f64>,
 }
 
 /// The inclination of an axle's two wheels, rad, positive with the top to the right (ISO
@@ -88,6 +91,7 @@ impl Default for VehicleParams {
             camber_per_roll_rear: 0.0,
             static_camber_front_deg: 0.0,
             static_camber_rear_deg: 0.0,
+            front_roll_share: None,
         }
     }
 }
@@ -110,13 +114,14 @@ impl VehicleParams {
     }
 
     /// Lateral load transfer per axle (N moved from the inner to the outer tire) at lateral
-    /// acceleration `ay`: `m a_y h_g / t`, shared between the axles like the static load (the
-    /// roll-stiffness split is not a parameter of the paper's model).
+    /// acceleration `ay`: `m a_y h_g / t`, shared between the axles by `front_roll_share` (not
+    /// a parameter of the paper's model; without it, like the static load).
     pub fn lateral_transfer(&self, ay: f64) -> Axles<f64> {
         let total = self.mass * ay.abs() * self.cg_height / self.track_width;
+        let front = self.front_roll_share.unwrap_or(self.lr / self.wheelbase());
         Axles {
-            front: total * self.lr / self.wheelbase(),
-            rear: total * self.lf / self.wheelbase(),
+            front: total * front,
+            rear: total * (1.0 - front),
         }
     }
 
@@ -246,6 +251,13 @@ impl VehicleParams {
                     "vehicle.{key} must be a number within ±{limit}, got {value}"
                 ));
             }
+        }
+        if let Some(share) = self.front_roll_share
+            && !(share.is_finite() && (0.0..=1.0).contains(&share))
+        {
+            return Err(format!(
+                "vehicle.front_roll_share must be within [0, 1], got {share}"
+            ));
         }
         if !(self.cg_height.is_finite() && self.cg_height >= 0.0) {
             return Err(format!(

@@ -74,6 +74,7 @@ fn hatchback() -> TruthParams {
         p_vy3: -0.25,
         p_vy4: -0.2,
         lambda_cy: 1.0,
+        p_kx1: 20.0,
         ..TireParams::default()
     };
     let tire = TruthTire {
@@ -82,7 +83,6 @@ fn hatchback() -> TruthParams {
             p_cx1: 1.6,
             p_dx1: 1.1,
             p_dx2: -0.06,
-            p_kx1: 20.0,
             ..CombinedSlipParams::default()
         },
         radius: 0.30,
@@ -137,6 +137,7 @@ fn suv() -> TruthParams {
         p_vy3: -0.2,
         p_vy4: -0.3,
         lambda_cy: 1.0,
+        p_kx1: 17.0,
         ..TireParams::default()
     };
     let tire = TruthTire {
@@ -145,7 +146,6 @@ fn suv() -> TruthParams {
             p_cx1: 1.65,
             p_dx1: 1.0,
             p_dx2: -0.05,
-            p_kx1: 17.0,
             ..CombinedSlipParams::default()
         },
         radius: 0.37,

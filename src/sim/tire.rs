@@ -18,8 +18,10 @@
 
 use crate::estimator::tire::TireParams;
 
-/// MF 5.2 longitudinal (pure slip) and combined-slip coefficients. The defaults are those of
-/// the tire property file the paper's lateral coefficients (Table 4) come from.
+/// MF 5.2 longitudinal (pure slip) and combined-slip coefficients beyond those the estimator
+/// has too (the slip stiffness `p_Kx*` and the lateral weight `r_By*`… live in
+/// [`TireParams`]). The defaults are those of the tire property file the paper's lateral
+/// coefficients (Table 4) come from.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CombinedSlipParams {
     pub p_cx1: f64,
@@ -30,9 +32,6 @@ pub struct CombinedSlipParams {
     pub p_ex2: f64,
     pub p_ex3: f64,
     pub p_ex4: f64,
-    pub p_kx1: f64,
-    pub p_kx2: f64,
-    pub p_kx3: f64,
     pub p_hx1: f64,
     pub p_hx2: f64,
     pub p_vx1: f64,
@@ -45,14 +44,6 @@ pub struct CombinedSlipParams {
     pub r_ex1: f64,
     pub r_ex2: f64,
     pub r_hx1: f64,
-    pub r_by1: f64,
-    pub r_by2: f64,
-    pub r_by3: f64,
-    pub r_cy1: f64,
-    pub r_ey1: f64,
-    pub r_ey2: f64,
-    pub r_hy1: f64,
-    pub r_hy2: f64,
     pub r_vy1: f64,
     pub r_vy2: f64,
     pub r_vy3: f64,
@@ -72,9 +63,6 @@ impl Default for CombinedSlipParams {
             p_ex2: -0.122,
             p_ex3: -0.063,
             p_ex4: 0.0,
-            p_kx1: 19.4,
-            p_kx2: -0.13,
-            p_kx3: 0.171,
             p_hx1: -0.0005,
             p_hx2: 8.42e-5,
             p_vx1: 0.0,
@@ -87,14 +75,6 @@ impl Default for CombinedSlipParams {
             r_ex1: 0.078,
             r_ex2: -0.16,
             r_hx1: 0.0045181,
-            r_by1: 6.38,
-            r_by2: 7.95,
-            r_by3: -0.06,
-            r_cy1: 1.10,
-            r_ey1: 0.23,
-            r_ey2: 0.41,
-            r_hy1: 0.0007,
-            r_hy2: 0.024,
             r_vy1: 0.0,
             r_vy2: 0.0,
             r_vy3: 0.0,
@@ -108,8 +88,9 @@ impl Default for CombinedSlipParams {
 /// One tire of the truth model.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TruthTire {
-    /// Lateral pure-slip coefficients (the estimator's model; its `inclination` is ignored
-    /// here, the wheel's own is used).
+    /// Lateral pure-slip coefficients, the slip stiffness and the lateral combined-slip
+    /// weight (the estimator's model; its `inclination` is ignored here, the wheel's own is
+    /// used).
     pub lateral: TireParams,
     pub combined: CombinedSlipParams,
     /// Rolling radius, m.
@@ -173,7 +154,7 @@ impl TruthTire {
         let e = ((p.p_ex1 + p.p_ex2 * dfz + p.p_ex3 * dfz * dfz)
             * (1.0 - p.p_ex4 * kappa_x.signum()))
         .min(1.0);
-        let k = s.fz * (p.p_kx1 + p.p_kx2 * dfz) * (p.p_kx3 * dfz).exp();
+        let k = self.lateral.load_terms(s.fz).slip_stiffness();
         let b = k / (c * d);
         let bk = b * kappa_x;
         let svx = s.fz * (p.p_vx1 + p.p_vx2 * dfz) * p.lambda_vx * s.mu;
@@ -204,11 +185,11 @@ impl TruthTire {
         let g_xa = weight_shape(b_xa, p.r_cx1, e_xa, s.alpha + shx_alpha)
             / weight_shape(b_xa, p.r_cx1, e_xa, shx_alpha);
 
-        let shy_kappa = p.r_hy1 + p.r_hy2 * dfz;
-        let b_yk = p.r_by1 * (p.r_by2 * (s.alpha - p.r_by3)).atan().cos();
-        let e_yk = (p.r_ey1 + p.r_ey2 * dfz).min(1.0);
-        let g_yk = weight_shape(b_yk, p.r_cy1, e_yk, s.kappa + shy_kappa)
-            / weight_shape(b_yk, p.r_cy1, e_yk, shy_kappa);
+        let g_yk = self
+            .lateral
+            .load_terms(s.fz)
+            .combined_lateral()
+            .weight(s.kappa, s.alpha);
         let l = &self.lateral;
         let mu_y = (l.p_dy1 + l.p_dy2 * dfz) * (1.0 - l.p_dy3 * s.gamma * s.gamma) * s.mu;
         let dvy_kappa = mu_y

@@ -378,6 +378,7 @@ impl TruthParams {
             camber_per_roll_rear: sp.camber_per_roll.rear,
             static_camber_front_deg: sp.static_camber.front.to_degrees(),
             static_camber_rear_deg: sp.static_camber.rear.to_degrees(),
+            front_roll_share: Some(self.front_roll_share),
             ..self.vehicle.clone()
         };
         crate::estimator::EstimatorParams::new(vehicle, self.tires[0].lateral.clone())
