@@ -533,7 +533,8 @@ impl fmt::Display for CarReport {
                 let runs = r.runs.get(turn);
                 let cell =
                     |run: &RampRun| format!("{:.4} ({:+.2} %)", run.settled, 100.0 * r.error(run));
-                let paper = |pick: fn(&ByMethod<f64>) -> f64| match &r.case.paper {
+                let paper_figures = r.case.paper.filter(|_| self.car == Car::Paper);
+                let paper = |pick: fn(&ByMethod<f64>) -> f64| match &paper_figures {
                     Some(p) => format!(
                         "{:.3} ({:+.2} %)",
                         pick(p),
