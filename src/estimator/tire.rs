@@ -353,19 +353,33 @@ impl AxleTerms {
         self
     }
 
-    fn tire_force(&self, t: &LoadTerms, alpha: f64, mu: f64) -> ForcePoint {
-        let p = t.force(alpha, mu);
+    /// `G_yκ` of one tire at slip `alpha`: 1 without a longitudinal force. It does not depend
+    /// on μ, so the inverse computes it once per sample, not per iteration.
+    fn combined_weight(&self, t: &LoadTerms, alpha: f64) -> f64 {
         if self.fx_per_tire == 0.0 || t.kx <= 0.0 {
-            return p;
+            return 1.0;
         }
         // Past a slip of 0.2 the linear law means nothing; the tire slides there anyway.
         let kappa = (self.fx_per_tire / t.kx).clamp(-0.2, 0.2);
-        let g = t.combined.weight(kappa, alpha);
-        // κ does not depend on μ here, and ∂G/∂α is of order κ²: the derivatives scale by G.
+        t.combined.weight(kappa, alpha)
+    }
+
+    /// The weights of the inner and the outer tire.
+    fn combined_weights(&self, alpha: f64) -> (f64, f64) {
+        (
+            self.combined_weight(&self.inner, alpha),
+            self.combined_weight(&self.outer, alpha),
+        )
+    }
+
+    /// The axle's force with the tires' combined-slip weights given. κ does not depend on μ
+    /// here, and ∂G/∂α is of order κ²: each tire's derivatives scale by its G.
+    fn force_weighted(&self, alpha: f64, mu: f64, (g_inner, g_outer): (f64, f64)) -> ForcePoint {
+        let (a, b) = (self.inner.force(alpha, mu), self.outer.force(alpha, mu));
         ForcePoint {
-            fy: g * p.fy,
-            dfy_dalpha: g * p.dfy_dalpha,
-            dfy_dmu: g * p.dfy_dmu,
+            fy: g_inner * a.fy + g_outer * b.fy,
+            dfy_dalpha: g_inner * a.dfy_dalpha + g_outer * b.dfy_dalpha,
+            dfy_dmu: g_inner * a.dfy_dmu + g_outer * b.dfy_dmu,
         }
     }
 
@@ -388,15 +402,7 @@ impl AxleTerms {
 
     /// The axle's force and its derivatives.
     pub fn force(&self, alpha: f64, mu: f64) -> ForcePoint {
-        let (a, b) = (
-            self.tire_force(&self.inner, alpha, mu),
-            self.tire_force(&self.outer, alpha, mu),
-        );
-        ForcePoint {
-            fy: a.fy + b.fy,
-            dfy_dalpha: a.dfy_dalpha + b.dfy_dalpha,
-            dfy_dmu: a.dfy_dmu + b.dfy_dmu,
-        }
+        self.force_weighted(alpha, mu, self.combined_weights(alpha))
     }
 
     /// Solves `F_y(α, μ) = fy` for μ in `[lo, hi]`: the inverse tire model (Eq. 28–31) taken to
@@ -415,10 +421,12 @@ impl AxleTerms {
         } else {
             0.5 * (lo + hi)
         };
+        let g = self.combined_weights(alpha);
+        let force = |mu: f64| self.force_weighted(alpha, mu, g);
         // Fast path: the force grows in magnitude with μ at a fixed slip, so the local slope
         // tells which side the root is on. From the last estimate two or three evaluations
         // are the usual cost. 1e-7 is four orders below the noise of one sample's μ.
-        let (mu, point) = self.newton(alpha, fy, start, lo, hi, 1e-7, |p| p.dfy_dmu > 0.0);
+        let (mu, point) = Self::newton(&force, fy, start, lo, hi, 1e-7, |p| p.dfy_dmu > 0.0);
         if (point.fy - fy).abs() <= 1e-6 * fy.abs().max(1.0) {
             return MuSolution {
                 mu,
@@ -428,18 +436,18 @@ impl AxleTerms {
         }
         // Far past the peak the force is not monotone in μ: evaluate both ends, to tell an
         // unreachable force, and take the orientation from them.
-        let (f_lo, f_hi) = (self.force(alpha, lo).fy, self.force(alpha, hi).fy);
+        let (f_lo, f_hi) = (force(lo).fy, force(hi).fy);
         let (ra, rb) = (f_lo - fy, f_hi - fy);
         if !(ra.is_finite() && rb.is_finite()) || ra.signum() == rb.signum() {
             let mu = if ra.abs() < rb.abs() { lo } else { hi };
             return MuSolution {
                 mu,
-                point: self.force(alpha, mu),
+                point: force(mu),
                 bracketed: false,
             };
         }
         let increasing = rb > ra;
-        let (mu, point) = self.newton(alpha, fy, start, lo, hi, 1e-10, |_| increasing);
+        let (mu, point) = Self::newton(&force, fy, start, lo, hi, 1e-10, |_| increasing);
         MuSolution {
             mu,
             point,
@@ -449,11 +457,10 @@ impl AxleTerms {
 
     /// Newton's method on `F(α, μ) = fy`, kept inside a bracket `[lo, hi]` that every
     /// evaluation narrows, falling back to bisection when a step would leave it.
-    /// `increasing(point)` says whether the force grows with μ there.
-    #[allow(clippy::too_many_arguments)]
+    /// `increasing(point)` says whether the force grows with μ there; `force(μ)` is the
+    /// axle's force at the sample's slip.
     fn newton(
-        &self,
-        alpha: f64,
+        force: &impl Fn(f64) -> ForcePoint,
         fy: f64,
         start: f64,
         lo: f64,
@@ -463,7 +470,7 @@ impl AxleTerms {
     ) -> (f64, ForcePoint) {
         let (mut a, mut b) = (lo, hi);
         let mut mu = start;
-        let mut point = self.force(alpha, mu);
+        let mut point = force(mu);
         for _ in 0..80 {
             let r = point.fy - fy;
             let dr = point.dfy_dmu;
@@ -483,7 +490,7 @@ impl AxleTerms {
             };
             let done = (next - mu).abs() < tolerance || b - a < tolerance;
             mu = next;
-            point = self.force(alpha, mu);
+            point = force(mu);
             if done {
                 break;
             }
