@@ -32,7 +32,7 @@ use super::axles::Axles;
 use super::friction::{Observability, sample_weight, shrunk};
 use super::front_end::FrontEnd;
 use super::mhe_qp::QpWorkspace;
-use super::tire::AxleTerms;
+use super::tire::{AxleAtSlip, AxleTerms};
 use super::vehicle::GRAVITY;
 use super::{Estimate, EstimatorParams, FrictionEstimator, Measurement};
 
@@ -86,8 +86,8 @@ struct WindowSample {
     yaw_rate: f64,
     steer_cos: f64,
     speed: f64,
-    alpha: Axles<f64>,
-    terms: Axles<AxleTerms>,
+    /// The tire models at the sample's slip angles.
+    axles: Axles<AxleAtSlip>,
     /// Time to the next sample (0 for the newest).
     dt: f64,
 }
@@ -273,8 +273,8 @@ fn evaluate(
     e.cost = 0.0;
     let mut yaw = window[0].yaw_rate;
     for (k, s) in window.iter().enumerate() {
-        let f = s.terms.front.force(s.alpha.front, mu[k]);
-        let r = s.terms.rear.force(s.alpha.rear, mu[k]);
+        let f = s.axles.front.force(mu[k]);
+        let r = s.axles.rear.force(mu[k]);
         e.ay[k] = (f.fy * s.steer_cos + r.fy) / v.mass;
         e.day[k] = (f.dfy_dmu * s.steer_cos + r.dfy_dmu) / v.mass;
         e.yaw[k] = yaw;
@@ -448,8 +448,10 @@ impl FrictionEstimator for TraditionalMhe {
             yaw_rate: s.m.yaw_rate,
             steer_cos: s.m.steer.cos(),
             speed: s.m.speed,
-            alpha,
-            terms: s.models.terms,
+            axles: Axles {
+                front: s.models.terms.front.at_slip(alpha.front),
+                rear: s.models.terms.rear.at_slip(alpha.rear),
+            },
             dt: 0.0,
         });
         if self.window.len() < self.p.mhe.window() {

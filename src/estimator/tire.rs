@@ -421,8 +421,8 @@ impl AxleTerms {
         } else {
             0.5 * (lo + hi)
         };
-        let g = self.combined_weights(alpha);
-        let force = |mu: f64| self.force_weighted(alpha, mu, g);
+        let axle = self.at_slip(alpha);
+        let force = |mu: f64| axle.force(mu);
         // Fast path: the force grows in magnitude with μ at a fixed slip, so the local slope
         // tells which side the root is on. From the last estimate two or three evaluations
         // are the usual cost. 1e-7 is four orders below the noise of one sample's μ.
@@ -496,6 +496,33 @@ impl AxleTerms {
             }
         }
         (mu, point)
+    }
+}
+
+/// An axle at one slip angle, evaluated again and again at varying μ (the inverse, the MHE's
+/// window): its combined-slip weights depend on the slip angle only, so they are computed once.
+#[derive(Debug, Clone, Copy)]
+pub struct AxleAtSlip {
+    terms: AxleTerms,
+    alpha: f64,
+    weights: (f64, f64),
+}
+
+impl AxleAtSlip {
+    /// The axle's force and its derivatives at friction `mu`.
+    pub fn force(&self, mu: f64) -> ForcePoint {
+        self.terms.force_weighted(self.alpha, mu, self.weights)
+    }
+}
+
+impl AxleTerms {
+    /// The axle held at slip angle `alpha`.
+    pub fn at_slip(&self, alpha: f64) -> AxleAtSlip {
+        AxleAtSlip {
+            terms: *self,
+            alpha,
+            weights: self.combined_weights(alpha),
+        }
     }
 }
 
