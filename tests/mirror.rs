@@ -13,7 +13,7 @@ use frictiond::sim::vehicle::TruthParams;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use support::{check_frames, replay_json, simulate_candump};
+use support::{check_frames, replay_json, simulate_candump, temp_dir};
 
 /// A plausible but random drive: speed, steer, yaw rate and accelerations as random walks,
 /// so that the estimator sees straight stretches, turns both ways and everything between.
@@ -138,11 +138,10 @@ fn the_asymmetric_tire_is_the_only_asymmetry_in_a_simulated_turn() {
 
 #[test]
 fn a_right_hand_drive_replayed_as_can_traffic_converges_like_the_left_one() {
-    let dir = std::env::temp_dir().join(format!("frictiond-mirror-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = temp_dir();
     let settled = ["3", "-3"].map(|steer| {
-        let log = dir.join(format!("ramp{steer}.log"));
-        let out = dir.join(format!("ramp{steer}-out.log"));
+        let log = dir.path().join(format!("ramp{steer}.log"));
+        let out = dir.path().join(format!("ramp{steer}-out.log"));
         simulate_candump("ramp", 10, &[&format!("--steer-deg={steer}")], &log);
         let summary = replay_json(&[
             log.to_str().unwrap(),
@@ -166,7 +165,6 @@ fn a_right_hand_drive_replayed_as_can_traffic_converges_like_the_left_one() {
         }
         last.iter().map(|f| f["MU"].as_f64().unwrap()).sum::<f64>() / last.len() as f64
     });
-    let _ = std::fs::remove_dir_all(&dir);
     assert!(
         (settled[0] - settled[1]).abs() <= 0.005,
         "left {} right {}",
