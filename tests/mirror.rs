@@ -4,16 +4,13 @@
 //!   symmetric (`p_Ey3 = 0`), give mirrored forces and lateral velocity and the same μ;
 //! - on the truth simulator, with the paper's asymmetric tire and unmirrored sensor biases:
 //!   the paper's tests agree left and right (asserted in `tests/paper.rs`);
-//! - the real-car path: a right-hand drive as CAN traffic through `replay`.
-
-mod support;
+//! - the real-car path: both directions as CAN traffic through `replay` (`tests/replay.rs`)
+//!   and through the daemon on vcan (`tests/vcan.rs`).
 
 use frictiond::estimator::{self, EstimatorParams, Measurement, Method, TireParams};
 use frictiond::sim::vehicle::TruthParams;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-
-use support::{check_frames, replay_json, simulate_candump, temp_dir};
 
 /// A plausible but random drive: speed, steer, yaw rate and accelerations as random walks,
 /// so that the estimator sees straight stretches, turns both ways and everything between.
@@ -134,41 +131,4 @@ fn the_asymmetric_tire_is_the_only_asymmetry_in_a_simulated_turn() {
         .expect("the right-hand sine is valid somewhere");
     assert!(mean < 0.03, "{mean}");
     assert!(r.valid_share() > 0.05, "{}", r.valid_share());
-}
-
-#[test]
-fn a_right_hand_drive_replayed_as_can_traffic_converges_like_the_left_one() {
-    let dir = temp_dir();
-    let settled = ["3", "-3"].map(|steer| {
-        let log = dir.path().join(format!("ramp{steer}.log"));
-        let out = dir.path().join(format!("ramp{steer}-out.log"));
-        simulate_candump("ramp", 10, &[&format!("--steer-deg={steer}")], &log);
-        let summary = replay_json(&[
-            log.to_str().unwrap(),
-            "--config",
-            "examples/frictiond.toml",
-            "--candump-out",
-            out.to_str().unwrap(),
-        ]);
-        assert_eq!(summary["counts"]["rejected"], 0, "{summary}");
-        let checked = check_frames(&out);
-        assert_eq!(checked["crc_bad"], 0);
-        let frames = checked["frames"].as_array().unwrap().clone();
-        let t_end = frames.last().unwrap()["t"].as_f64().unwrap();
-        let last: Vec<_> = frames
-            .iter()
-            .filter(|f| f["t"].as_f64().unwrap() >= t_end - 2.0)
-            .collect();
-        for f in &last {
-            assert_eq!(f["VALID"], 1.0, "steer {steer}: {f}");
-            assert!((f["MU"].as_f64().unwrap() - 0.4).abs() <= 0.01, "{f}");
-        }
-        last.iter().map(|f| f["MU"].as_f64().unwrap()).sum::<f64>() / last.len() as f64
-    });
-    assert!(
-        (settled[0] - settled[1]).abs() <= 0.005,
-        "left {} right {}",
-        settled[0],
-        settled[1]
-    );
 }

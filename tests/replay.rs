@@ -6,47 +6,61 @@ mod support;
 use support::{check_frames, frictiond, replay_json, simulate_candump, temp_dir};
 
 #[test]
-fn a_simulated_drive_replayed_converges_and_its_frames_check_out() {
+fn a_simulated_drive_replayed_converges_and_its_frames_check_out_turning_either_way() {
     let dir = temp_dir();
-    let log = dir.path().join("ramp.log");
-    let out = dir.path().join("ramp-out.log");
-    simulate_candump("ramp", 10, &[], &log);
-    let summary = replay_json(&[
-        log.to_str().unwrap(),
-        "--config",
-        "examples/frictiond.toml",
-        "--candump-out",
-        out.to_str().unwrap(),
-    ]);
-    let c = &summary["counts"];
-    let total = c["decoded"].as_u64().unwrap()
-        + c["ignored"].as_u64().unwrap()
-        + c["rejected"].as_u64().unwrap();
-    assert_eq!(total, c["lines"].as_u64().unwrap());
-    assert_eq!(c["rejected"], 0);
+    // The default ramp (2.5°, a left turn) and its mirror image.
+    let settled = ["2.5", "-2.5"].map(|steer| {
+        let log = dir.path().join(format!("ramp{steer}.log"));
+        let out = dir.path().join(format!("ramp{steer}-out.log"));
+        simulate_candump("ramp", 10, &["--steer-deg", steer], &log);
+        let summary = replay_json(&[
+            log.to_str().unwrap(),
+            "--config",
+            "examples/frictiond.toml",
+            "--candump-out",
+            out.to_str().unwrap(),
+        ]);
+        let c = &summary["counts"];
+        let total = c["decoded"].as_u64().unwrap()
+            + c["ignored"].as_u64().unwrap()
+            + c["rejected"].as_u64().unwrap();
+        assert_eq!(total, c["lines"].as_u64().unwrap());
+        assert_eq!(c["rejected"], 0);
 
-    let checked = check_frames(&out);
-    assert_eq!(checked["crc_bad"], 0);
-    assert_eq!(checked["counter_bad"], 0);
-    let frames = checked["frames"].as_array().unwrap();
-    assert!(frames.len() >= 100, "{} frames", frames.len());
-    // The last 2 s: valid, status ok, μ within 0.01 of the truth 0.4.
-    let t_end = frames.last().unwrap()["t"].as_f64().unwrap();
-    for f in frames
-        .iter()
-        .filter(|f| f["t"].as_f64().unwrap() >= t_end - 2.0)
-    {
-        assert_eq!(f["VALID"], 1.0, "{f}");
-        assert_eq!(f["STATUS"], 0.0, "{f}");
-        assert!((f["MU"].as_f64().unwrap() - 0.4).abs() <= 0.01, "{f}");
-    }
-    // Before any steering: not excited or stale, never valid.
-    for f in frames
-        .iter()
-        .filter(|f| f["t"].as_f64().unwrap() < frames[0]["t"].as_f64().unwrap() + 1.0)
-    {
-        assert_eq!(f["VALID"], 0.0, "{f}");
-    }
+        let checked = check_frames(&out);
+        assert_eq!(checked["crc_bad"], 0);
+        assert_eq!(checked["counter_bad"], 0);
+        let frames = checked["frames"].as_array().unwrap();
+        assert!(frames.len() >= 100, "{} frames", frames.len());
+        // The last 2 s: valid, status ok, μ within 0.01 of the truth 0.4.
+        let t_end = frames.last().unwrap()["t"].as_f64().unwrap();
+        let last: Vec<_> = frames
+            .iter()
+            .filter(|f| f["t"].as_f64().unwrap() >= t_end - 2.0)
+            .collect();
+        for f in &last {
+            assert_eq!(f["VALID"], 1.0, "steer {steer}: {f}");
+            assert_eq!(f["STATUS"], 0.0, "steer {steer}: {f}");
+            assert!(
+                (f["MU"].as_f64().unwrap() - 0.4).abs() <= 0.01,
+                "steer {steer}: {f}"
+            );
+        }
+        // Before any steering: not excited or stale, never valid.
+        for f in frames
+            .iter()
+            .filter(|f| f["t"].as_f64().unwrap() < frames[0]["t"].as_f64().unwrap() + 1.0)
+        {
+            assert_eq!(f["VALID"], 0.0, "steer {steer}: {f}");
+        }
+        last.iter().map(|f| f["MU"].as_f64().unwrap()).sum::<f64>() / last.len() as f64
+    });
+    assert!(
+        (settled[0] - settled[1]).abs() <= 0.005,
+        "left {} right {}",
+        settled[0],
+        settled[1]
+    );
 }
 
 #[test]

@@ -246,6 +246,12 @@ impl LoadTerms {
         self.ky
     }
 
+    /// `μ_y / μ` (Eq. 31): the peak lateral friction per unit road friction, with its load
+    /// and camber terms (negative with the paper's signs).
+    pub fn friction_ratio(&self) -> f64 {
+        self.mu_y0
+    }
+
     /// Longitudinal slip stiffness `K_x` (N per unit slip).
     pub fn slip_stiffness(&self) -> f64 {
         self.kx

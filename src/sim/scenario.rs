@@ -53,9 +53,7 @@ impl Steering {
             Steering::Scripted(ref points) => interpolate(points, t),
         }
     }
-}
 
-impl Steering {
     /// The same profile steering the other way: the mirror image of the drive.
     pub fn mirrored(&self) -> Steering {
         match *self {

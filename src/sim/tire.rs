@@ -16,7 +16,7 @@
 //! longitudinal slip `κ = (ω R − u)/|u|`, positive when driving; inclination positive with the
 //! top of the wheel to the right (rotation about the forward axis).
 
-use crate::estimator::tire::TireParams;
+use crate::estimator::tire::{LoadTerms, TireParams};
 
 /// MF 5.2 longitudinal (pure slip) and combined-slip coefficients beyond those the estimator
 /// has too (the slip stiffness `p_Kx*` and the lateral weight `r_By*`… live in
@@ -89,8 +89,8 @@ impl Default for CombinedSlipParams {
 #[derive(Debug, Clone, PartialEq)]
 pub struct TruthTire {
     /// Lateral pure-slip coefficients, the slip stiffness and the lateral combined-slip
-    /// weight (the estimator's model; its `inclination` is ignored here, the wheel's own is
-    /// used).
+    /// weight (the estimator's model; the wheel's inclination is added to its `inclination`,
+    /// which the cars leave at 0).
     pub lateral: TireParams,
     pub combined: CombinedSlipParams,
     /// Rolling radius, m.
@@ -139,8 +139,18 @@ fn weight_shape(b: f64, c: f64, e: f64, x: f64) -> f64 {
 }
 
 impl TruthTire {
+    /// The lateral model's load- and camber-dependent terms at this tire's state: computed once
+    /// per evaluation and shared by the longitudinal and the lateral force.
+    fn terms(&self, s: &TireState) -> LoadTerms {
+        self.lateral.load_terms_at(s.fz, s.gamma)
+    }
+
     /// Longitudinal force in pure slip (Eq. 4.E9–4.E18).
     pub fn fx_pure(&self, s: &TireState) -> f64 {
+        self.fx_pure_at(s, &self.terms(s))
+    }
+
+    fn fx_pure_at(&self, s: &TireState, terms: &LoadTerms) -> f64 {
         let p = &self.combined;
         let fz0 = self.lateral.fz0 * self.lateral.lambda_fz0;
         if s.fz <= 0.0 || s.mu <= 0.0 {
@@ -154,8 +164,7 @@ impl TruthTire {
         let e = ((p.p_ex1 + p.p_ex2 * dfz + p.p_ex3 * dfz * dfz)
             * (1.0 - p.p_ex4 * kappa_x.signum()))
         .min(1.0);
-        let k = self.lateral.load_terms(s.fz).slip_stiffness();
-        let b = k / (c * d);
+        let b = terms.slip_stiffness() / (c * d);
         let bk = b * kappa_x;
         let svx = s.fz * (p.p_vx1 + p.p_vx2 * dfz) * p.lambda_vx * s.mu;
         d * (c * (bk - e * (bk - bk.atan())).atan()).sin() + svx
@@ -163,11 +172,7 @@ impl TruthTire {
 
     /// Lateral force in pure slip at the wheel's inclination (Eq. 4.E19–4.E30).
     pub fn fy_pure(&self, s: &TireState) -> f64 {
-        let at_camber = TireParams {
-            inclination: s.gamma,
-            ..self.lateral.clone()
-        };
-        at_camber.force(s.alpha, s.mu, s.fz)
+        self.terms(s).force(s.alpha, s.mu).fy
     }
 
     /// Both forces in combined slip (Eq. 4.E50–4.E67).
@@ -176,6 +181,7 @@ impl TruthTire {
             return TireForces::default();
         }
         let p = &self.combined;
+        let terms = self.terms(s);
         let fz0 = self.lateral.fz0 * self.lateral.lambda_fz0;
         let dfz = (s.fz - fz0) / fz0;
 
@@ -185,22 +191,17 @@ impl TruthTire {
         let g_xa = weight_shape(b_xa, p.r_cx1, e_xa, s.alpha + shx_alpha)
             / weight_shape(b_xa, p.r_cx1, e_xa, shx_alpha);
 
-        let g_yk = self
-            .lateral
-            .load_terms(s.fz)
-            .combined_lateral()
-            .weight(s.kappa, s.alpha);
-        let l = &self.lateral;
-        let mu_y = (l.p_dy1 + l.p_dy2 * dfz) * (1.0 - l.p_dy3 * s.gamma * s.gamma) * s.mu;
-        let dvy_kappa = mu_y
+        let g_yk = terms.combined_lateral().weight(s.kappa, s.alpha);
+        let dvy_kappa = terms.friction_ratio()
+            * s.mu
             * s.fz
             * (p.r_vy1 + p.r_vy2 * dfz + p.r_vy3 * s.gamma)
             * (p.r_vy4 * s.alpha).atan().cos();
         let svy_kappa = dvy_kappa * (p.r_vy5 * (p.r_vy6 * s.kappa).atan()).sin();
 
         TireForces {
-            fx: g_xa * self.fx_pure(s),
-            fy: g_yk * self.fy_pure(s) + svy_kappa,
+            fx: g_xa * self.fx_pure_at(s, &terms),
+            fy: g_yk * terms.force(s.alpha, s.mu).fy + svy_kappa,
         }
     }
 }

@@ -520,6 +520,59 @@ mod tests {
         }
     }
 
+    /// Drives `car` straight at 25 m/s towards `target` (m/s) for `seconds` on μ 0.8.
+    fn change_speed(car: crate::sim::cars::Car, target: f64, seconds: f64) -> (State, Outputs) {
+        let p = car.truth();
+        let mut s = State::rolling(&p, 25.0);
+        let input = Inputs {
+            steer: 0.0,
+            speed_target: target,
+        };
+        let road = |_: f64| 0.8;
+        for _ in 0..(seconds / 1e-3) as usize {
+            s = p.step(&s, &input, &road, 1e-3);
+        }
+        (s, p.outputs(&s, &input, &road))
+    }
+
+    #[test]
+    fn braking_slows_every_car_with_every_wheel_slipping_backwards() {
+        for car in crate::sim::cars::Car::ALL {
+            // 0.1 s into a 1.5 m/s speed cut the controller asks for 0.15-0.3 g (by mass): every wheel
+            // slips a little, none locks.
+            let (s, o) = change_speed(car, 23.5, 0.1);
+            assert!(
+                s.vx < 24.9 && o.ax < -1.0,
+                "{car}: {} m/s, a_x {}",
+                s.vx,
+                o.ax
+            );
+            for (i, k) in o.slip_ratio.iter().enumerate() {
+                assert!(*k < 0.0 && *k > -0.05, "{car} wheel {i}: slip {k}");
+            }
+            // The brake balance puts more on the front.
+            assert!(o.fx_front < o.fx_rear && o.fx_rear < 0.0, "{car}: {o:?}");
+            // The truth has no ABS: asking for 0.8 g on μ 0.8 locks the unloaded rear wheels.
+            let (_, hard) = change_speed(car, 10.0, 1.0);
+            assert!(hard.slip_ratio[2] < -0.5, "{car}: {:?}", hard.slip_ratio);
+        }
+    }
+
+    #[test]
+    fn traction_slips_the_driven_wheels_forwards() {
+        use crate::sim::cars::Car;
+        for car in Car::ALL {
+            let (_, o) = change_speed(car, 35.0, 1.0);
+            assert!(o.ax > 1.0, "{car}: a_x {}", o.ax);
+            let (front, rear) = (o.slip_ratio[0], o.slip_ratio[2]);
+            assert!(front > 0.0, "{car}: front slip {front}");
+            match car.truth().vehicle.drive {
+                Drive::Front => assert!(rear.abs() < 1e-3, "{car}: rear slip {rear}"),
+                Drive::Rear | Drive::All => assert!(rear > 0.0, "{car}: rear slip {rear}"),
+            }
+        }
+    }
+
     #[test]
     fn body_roll_leans_both_wheels_of_an_axle_out_of_the_turn() {
         let (_, left, _) = settle(0.03, 16.7, 0.8, 6.0);
