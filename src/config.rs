@@ -20,8 +20,9 @@ use crate::estimator::{EstimatorParams, TireParams, VehicleParams};
 pub struct Config {
     #[serde(default)]
     pub vehicle: VehicleParams,
-    #[serde(default)]
-    pub tire: TireParams,
+    /// The MF 5.2 tire: Table 4's coefficients with the keys given replaced. Without a `[tire]`
+    /// table, [`TireParams::generic`] sized to the vehicle (see [`Config::tire_params`]).
+    pub tire: Option<TireParams>,
     /// The bus side; needed by `run` and `replay`, not by `simulate`/`estimate`.
     pub can: Option<CanConfig>,
     #[serde(default)]
@@ -412,7 +413,8 @@ impl Config {
                 .to_string();
             return Err((key, ValueProblem::Vehicle(message)));
         }
-        validate_tire(&self.tire).map_err(|(key, problem)| (format!("tire.{key}"), problem))?;
+        validate_tire(&self.tire_params())
+            .map_err(|(key, problem)| (format!("tire.{key}"), problem))?;
         let rate = self.estimator.rate_hz;
         if !(rate.is_finite() && (1.0..=1000.0).contains(&rate)) {
             return Err((
@@ -481,7 +483,15 @@ impl Config {
     }
 
     pub fn estimator_params(&self) -> EstimatorParams {
-        EstimatorParams::new(self.vehicle.clone(), self.tire.clone())
+        EstimatorParams::new(self.vehicle.clone(), self.tire_params())
+    }
+
+    /// The tire the estimator uses: the `[tire]` table's, or without one the generic tire at
+    /// the vehicle's nominal wheel load.
+    pub fn tire_params(&self) -> TireParams {
+        self.tire
+            .clone()
+            .unwrap_or_else(|| TireParams::generic(self.vehicle.nominal_wheel_load()))
     }
 }
 
@@ -614,11 +624,16 @@ mod tests {
     use super::*;
 
     #[test]
-    fn empty_file_is_the_paper() {
+    fn empty_file_is_the_paper_car_on_the_generic_tire() {
         let c = Config::parse("").unwrap();
         assert_eq!(c, Config::default());
         assert_eq!(c.vehicle.mass, 1231.0);
-        assert_eq!(c.tire.lambda_cy, 2.0);
+        let tire = c.tire_params();
+        assert_eq!(tire, TireParams::generic(1231.0 * 9.81 / 4.0));
+        // An empty [tire] table is Table 4's tire.
+        let table4 = Config::parse("[tire]\n").unwrap().tire_params();
+        assert_eq!(table4, TireParams::default());
+        assert_eq!(table4.lambda_cy, 2.0);
     }
 
     #[test]
@@ -626,8 +641,8 @@ mod tests {
         let c = Config::parse("[vehicle]\nmass = 1500\n[tire]\np_cy1 = 1.3\n").unwrap();
         assert_eq!(c.vehicle.mass, 1500.0);
         assert_eq!(c.vehicle.lf, 1.04);
-        assert_eq!(c.tire.p_cy1, 1.3);
-        assert_eq!(c.tire.p_dy1, -0.9);
+        assert_eq!(c.tire_params().p_cy1, 1.3);
+        assert_eq!(c.tire_params().p_dy1, -0.9);
     }
 
     fn error(text: &str) -> String {

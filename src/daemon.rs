@@ -18,6 +18,11 @@
 //!   decides what shutdown is: `frictiond run` passes SIGTERM or SIGINT, a test a oneshot
 //!   channel. The library installs no signal handlers.
 //!
+//! With a state directory ([`Daemon::keeping_calibration`]) the pipeline's calibration (see
+//! [`crate::estimator::calibration`]) is saved there every [`CALIBRATION_SAVE_PERIOD`] and at
+//! shutdown, once it has converged and has learnt more than the file holds; `frictiond run`
+//! applies it at the next start.
+//!
 //! The daemon runs on whatever runtime its caller gives it; `frictiond run` uses a
 //! current-thread one, so there is nothing to lock. systemd gets READY once the socket is open.
 
@@ -28,6 +33,7 @@ use socketcan::tokio::CanSocket;
 use socketcan::{CanFilter, CanFrame, EmbeddedFrame, Frame, SocketOptions, StandardId};
 use tracing::{info, warn};
 
+use crate::calibration_store::{self, LearntFor, LearntKeys, StoredCalibration};
 use crate::gateway::pipeline::{FrameOutcome, OutputFrame, Pipeline};
 
 /// Everything the daemon counts.
@@ -78,6 +84,19 @@ const REJECTED_LOGGED_IN_FULL: u64 = 5;
 const REOPEN_FIRST_DELAY: Duration = Duration::from_millis(100);
 const REOPEN_MAX_DELAY: Duration = Duration::from_secs(2);
 
+/// How often a converged calibration is saved while the daemon runs.
+pub const CALIBRATION_SAVE_PERIOD: Duration = Duration::from_secs(300);
+/// A calibration is saved only once each value is known to this share of itself.
+pub const CALIBRATION_SAVE_SHARE: f64 = 0.03;
+
+/// Where the calibration is kept, and what was last written there.
+struct CalibrationKeeping {
+    dir: std::path::PathBuf,
+    learnt_for: LearntFor,
+    saved_samples: u64,
+    last_save: Instant,
+}
+
 /// The gateway on one SocketCAN interface: the pipeline, the socket and what is counted.
 pub struct Daemon {
     iface: String,
@@ -101,6 +120,7 @@ pub struct Daemon {
     last_ping: Instant,
     /// The output frames due at a tick; kept so a tick allocates nothing.
     due: Vec<OutputFrame>,
+    calibration: Option<CalibrationKeeping>,
 }
 
 /// What the loop waits for.
@@ -129,6 +149,53 @@ impl Daemon {
             watchdog: sd_notify::watchdog_enabled(),
             last_ping: now,
             due: Vec::new(),
+            calibration: None,
+        }
+    }
+
+    /// Saves the pipeline's calibration into `dir` (see the module doc), as learnt for the
+    /// configured vehicle `learnt_for`. The pipeline must have its calibration enabled.
+    pub fn keeping_calibration(mut self, dir: std::path::PathBuf, learnt_for: LearntFor) -> Self {
+        self.calibration = Some(CalibrationKeeping {
+            dir,
+            learnt_for,
+            saved_samples: 0,
+            last_save: Instant::now(),
+        });
+        self
+    }
+
+    /// Writes the calibration if it has converged and learnt more since the last write.
+    fn save_calibration(&mut self) {
+        let Some(keep) = &mut self.calibration else {
+            return;
+        };
+        keep.last_save = Instant::now();
+        let Some(c) = self
+            .pipeline
+            .calibration()
+            .filter(|c| c.is_converged(CALIBRATION_SAVE_SHARE) && c.samples > keep.saved_samples)
+        else {
+            return;
+        };
+        let stored = StoredCalibration {
+            version: calibration_store::VERSION,
+            learnt_for: keep.learnt_for,
+            vehicle: LearntKeys::from(&c),
+        };
+        match calibration_store::save(&keep.dir, &stored) {
+            Ok(()) => {
+                keep.saved_samples = c.samples;
+                info!(
+                    steering_ratio = c.steering_ratio,
+                    tire_stiffness_front = c.stiffness.front,
+                    tire_stiffness_rear = c.stiffness.rear,
+                    samples = c.samples,
+                    dir = %keep.dir.display(),
+                    "calibration saved"
+                );
+            }
+            Err(e) => warn!(dir = %keep.dir.display(), error = %e, "cannot save the calibration"),
         }
     }
 
@@ -160,6 +227,7 @@ impl Daemon {
             self.serve(shutdown.as_mut()).await;
         }
         let _ = sd_notify::notify(&[sd_notify::NotifyState::Stopping]);
+        self.save_calibration();
         info!(counters = ?self.counters, "stopped");
         self.counters
     }
@@ -254,6 +322,13 @@ impl Daemon {
             self.send(o);
         }
         self.due = due;
+        if self
+            .calibration
+            .as_ref()
+            .is_some_and(|k| k.last_save.elapsed() >= CALIBRATION_SAVE_PERIOD)
+        {
+            self.save_calibration();
+        }
         if let Some(interval) = self.watchdog
             && self.last_ping.elapsed() >= interval / 2
         {

@@ -4,9 +4,11 @@
 //!   traditional-MHE baseline). No I/O, no clock.
 //! - [`sim`]: a truth simulator richer than the estimator's model, and the paper's scenarios.
 //! - [`config`]: the TOML configuration.
+//! - [`calibration_store`]: what calibration learnt, kept in the state directory.
 //! - [`trace`]: the CSV formats of sensor samples and estimates.
 //! - [`reproduce`]: the paper's tests, run with both methods.
 
+pub mod calibration_store;
 pub mod can;
 pub mod config;
 pub mod daemon;

@@ -34,6 +34,9 @@ enum Command {
     Replay(commands::replay::Args),
     /// Print each frame's signals, decoded with frictiond's codec.
     Decode(commands::decode::Args),
+    /// Learn the axles' cornering stiffness and the steering ratio from candump logs of
+    /// ordinary driving, and print them as TOML keys to merge into the config.
+    Calibrate(commands::calibrate::Args),
     /// Validate a config against its DBC and print the resolved mapping.
     Check(commands::check::Args),
     /// Run the paper's tests with both methods and print the results beside the paper's.
@@ -47,10 +50,11 @@ fn main() -> ExitCode {
         Command::Simulate(a) => commands::simulate::run(a),
         Command::Estimate(a) => commands::estimate::run(a),
         Command::Reproduce(a) => commands::reproduce::run(a),
-        Command::Run(a) => commands::run::run(&a.config, a.interface.as_deref()),
+        Command::Run(a) => commands::run::run(a),
         Command::Replay(a) => commands::replay::run(a),
         Command::Decode(a) => commands::decode::run(a),
         Command::Check(a) => commands::check::run(a),
+        Command::Calibrate(a) => commands::calibrate::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

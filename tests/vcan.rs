@@ -931,7 +931,9 @@ impl BenchUnit {
             format!(
                 "[Service]\nExecStart=\n\
                  ExecStart={BENCH_DIR}/frictiond run --config {BENCH_DIR}/frictiond.toml --interface {VCAN}\n\
-                 ReadOnlyPaths=\nReadOnlyPaths={BENCH_DIR}\n"
+                 ReadOnlyPaths=\nReadOnlyPaths={BENCH_DIR}\n\
+                 # The bench keeps no state (the VM sees the host's /var read-only).\n\
+                 StateDirectory=\n"
             ),
         )
         .unwrap();

@@ -1,6 +1,7 @@
 //! Subcommand implementations: argument handling and I/O around the library. The library's
 //! errors are typed and know no files; here each gets the file (and line) it is about.
 
+pub mod calibrate;
 pub mod check;
 pub mod decode;
 pub mod demo;
@@ -27,6 +28,10 @@ pub struct RunArgs {
     /// Override the config's can.interface.
     #[arg(long)]
     pub interface: Option<String>,
+    /// Where the learnt calibration is kept across restarts (default: $STATE_DIRECTORY, which
+    /// systemd's StateDirectory= sets; without either, nothing is learnt or kept).
+    #[arg(long)]
+    pub state_dir: Option<PathBuf>,
 }
 
 /// The config file, or the paper's defaults.
@@ -46,7 +51,17 @@ pub fn create(path: &Path) -> anyhow::Result<BufWriter<File>> {
 /// start from. Every error names the file, and the line of the config key it is about.
 pub fn load_gateway(config_path: &Path) -> anyhow::Result<(Config, Pipeline)> {
     let file = ConfigFile::load(config_path)?;
-    let config = &file.config;
+    let pipeline = build_gateway(&file, &file.config, config_path)?;
+    Ok((file.config, pipeline))
+}
+
+/// The pipeline of `config`, which is `file`'s config or one made from it (with learnt
+/// values applied); errors name `file`'s lines.
+pub fn build_gateway(
+    file: &ConfigFile,
+    config: &Config,
+    config_path: &Path,
+) -> anyhow::Result<Pipeline> {
     let dbc = config.dbc_path(config_path).ok_or_else(|| {
         anyhow::anyhow!(
             "{}: a [can] table with interface and dbc is needed",
@@ -58,9 +73,8 @@ pub fn load_gateway(config_path: &Path) -> anyhow::Result<(Config, Pipeline)> {
         .output_dbc_path(config_path)
         .map(|p| Database::load(&p))
         .transpose()?;
-    let pipeline = Pipeline::new(config, db, output_db.as_ref())
-        .map_err(|e| anyhow::anyhow!("{}: {e}", file.at(&e.key())))?;
-    Ok((file.config, pipeline))
+    Pipeline::new(config, db, output_db.as_ref())
+        .map_err(|e| anyhow::anyhow!("{}: {e}", file.at(&e.key())))
 }
 
 /// `(t, mu_true)` from a `simulate` CSV.

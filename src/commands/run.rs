@@ -3,16 +3,20 @@
 //! [`frictiond::daemon::Daemon`].
 
 use std::fmt;
-use std::path::Path;
+use std::path::PathBuf;
 
+use frictiond::calibration_store::{self, LearntFor};
+use frictiond::config::ConfigFile;
 use frictiond::daemon::Daemon;
+use frictiond::estimator::calibration::CalibrationTuning;
 use tokio::signal::unix::{SignalKind, signal};
-use tracing::{Event, Level, Subscriber, info};
+use tracing::{Event, Level, Subscriber, info, warn};
 use tracing_subscriber::fmt::format::{Format, Writer};
 use tracing_subscriber::fmt::{FmtContext, FormatEvent, FormatFields};
 use tracing_subscriber::registry::LookupSpan;
 
-pub fn run(config_path: &Path, interface: Option<&str>) -> anyhow::Result<()> {
+pub fn run(a: &super::RunArgs) -> anyhow::Result<()> {
+    let (config_path, interface) = (a.config.as_path(), a.interface.as_deref());
     // Logs go to stderr, which systemd puts in the journal; RUST_LOG overrides the level.
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
@@ -28,11 +32,41 @@ pub fn run(config_path: &Path, interface: Option<&str>) -> anyhow::Result<()> {
     } else {
         logs.init();
     }
-    let (config, pipeline) = super::load_gateway(config_path)?;
+    let file = ConfigFile::load(config_path)?;
+    let mut config = file.config.clone();
+    // The state directory: systemd may give several, colon-separated; the first is ours.
+    let state_dir = a.state_dir.clone().or_else(|| {
+        let dirs = std::env::var_os("STATE_DIRECTORY")?;
+        let first = dirs.to_str()?.split(':').next()?.to_string();
+        Some(PathBuf::from(first))
+    });
+    let learnt_for = LearntFor::of(&file.config.vehicle);
+    if let Some(dir) = &state_dir {
+        match calibration_store::load(dir, &file.config.vehicle) {
+            Ok(Some(stored)) => {
+                let k = &stored.vehicle;
+                info!(
+                    steering_ratio = k.steering_ratio,
+                    tire_stiffness_front = k.tire_stiffness_front,
+                    tire_stiffness_rear = k.tire_stiffness_rear,
+                    samples = k.samples,
+                    "calibration loaded from {}",
+                    dir.join(calibration_store::FILE_NAME).display()
+                );
+                k.apply(&mut config.vehicle);
+            }
+            Ok(None) => info!(dir = %dir.display(), "no calibration yet: learning from the drive"),
+            Err(e) => warn!("{e}; learning again from the config"),
+        }
+    }
+    let mut pipeline = super::build_gateway(&file, &config, config_path)?;
     let iface = interface
         .map(str::to_string)
         .or_else(|| config.can.as_ref().map(|c| c.interface.clone()))
         .ok_or_else(|| anyhow::anyhow!("{}: no can.interface", config_path.display()))?;
+    if state_dir.is_some() {
+        pipeline.enable_calibration(config.estimator_params(), CalibrationTuning::default());
+    }
     info!(config = %config_path.display(), %iface, "starting");
     // One thread: the loop is one task, so nothing is shared and nothing is locked.
     let runtime = tokio::runtime::Builder::new_current_thread()
@@ -40,7 +74,11 @@ pub fn run(config_path: &Path, interface: Option<&str>) -> anyhow::Result<()> {
         .build()?;
     runtime.block_on(async {
         let shutdown = shutdown_signal()?;
-        Daemon::new(&iface, pipeline).run(shutdown).await;
+        let mut daemon = Daemon::new(&iface, pipeline);
+        if let Some(dir) = state_dir {
+            daemon = daemon.keeping_calibration(dir, learnt_for);
+        }
+        daemon.run(shutdown).await;
         Ok(())
     })
 }

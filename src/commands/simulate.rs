@@ -112,7 +112,7 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
     if a.config.is_some() {
         truth.vehicle = config.vehicle.clone();
         for tire in truth.tires.iter_mut() {
-            tire.lateral = config.tire.clone();
+            tire.lateral = config.tire_params();
         }
     }
     let sensors = SensorModel {

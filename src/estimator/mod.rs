@@ -17,6 +17,7 @@
 //! Signs are ISO 8855 throughout (x forward, y left, z up; left turn positive) and units SI.
 
 pub mod axles;
+pub mod calibration;
 pub mod friction;
 pub mod front_end;
 pub mod hierarchical;
@@ -135,6 +136,10 @@ pub struct EstimatorParams {
     /// Split each axle's load between its tires by the lateral load transfer of the measured
     /// `a_y` (see [`tire::AxleTerms`]). Off is the plain single-track reading.
     pub lateral_load_transfer: bool,
+    /// Each axle's cornering stiffness relative to what the tire gives at its static load
+    /// (MF 5.2's `λ_Kyα` per axle): 1 unless `[vehicle]` sets `tire_stiffness_front/rear`
+    /// (see [`EstimatorParams::new`] and [`calibration`]).
+    pub stiffness_scale: Axles<f64>,
 }
 
 impl Default for EstimatorParams {
@@ -150,6 +155,7 @@ impl Default for EstimatorParams {
             min_speed: 5.0,
             max_gap: 0.5,
             lateral_load_transfer: true,
+            stiffness_scale: Axles::both(1.0),
         }
     }
 }
@@ -162,13 +168,23 @@ pub struct AxleModels {
 }
 
 impl EstimatorParams {
-    /// The default configuration for this vehicle and tire.
+    /// The default configuration for this vehicle and tire, with the axles' stiffness scaled
+    /// to the vehicle's `tire_stiffness_front/rear` where it gives them.
     pub fn new(vehicle: VehicleParams, tire: TireParams) -> Self {
-        EstimatorParams {
+        let mut p = EstimatorParams {
             vehicle,
             tire,
             ..Default::default()
-        }
+        };
+        let own = calibration::static_stiffness(&p);
+        let target = Axles {
+            front: p.vehicle.tire_stiffness_front,
+            rear: p.vehicle.tire_stiffness_rear,
+        };
+        p.stiffness_scale = own
+            .zip(target)
+            .map(|(own, target)| target.map_or(1.0, |k| k / own));
+        p
     }
 
     /// Loads (Eq. 17) and tire models of both axles for a measurement, with the lateral load
@@ -185,15 +201,16 @@ impl EstimatorParams {
             .vehicle
             .longitudinal_forces(m.ax, m.speed, fy_front, m.steer);
         let cambers = self.vehicle.wheel_cambers(m.ay);
-        let terms =
-            loads
-                .zip(transfer)
-                .zip(fx)
-                .zip(cambers)
-                .map(|(((load, transfer), fx), cambers)| {
-                    tire::AxleTerms::cambered(&self.tire, load, 0.5 * transfer, cambers)
-                        .with_longitudinal(fx)
-                });
+        let terms = loads
+            .zip(transfer)
+            .zip(fx)
+            .zip(cambers)
+            .map(|(((load, transfer), fx), cambers)| {
+                tire::AxleTerms::cambered(&self.tire, load, 0.5 * transfer, cambers)
+                    .with_longitudinal(fx)
+            })
+            .zip(self.stiffness_scale)
+            .map(|(terms, scale)| terms.with_stiffness_scale(scale));
         AxleModels { loads, terms }
     }
 }

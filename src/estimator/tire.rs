@@ -186,6 +186,22 @@ pub struct ForcePoint {
 }
 
 impl TireParams {
+    /// The tire of a car whose tire coefficients nobody has: Table 4's curve shape (the MF
+    /// 5.2 coefficients of a passenger-car tire), rated at the car's own nominal wheel load
+    /// (`λ_Fz0`), with a peak friction ratio of 0.97 at that load (`p_Dy1`: the middle of the
+    /// 0.95–1.01 that the simulator's three tires have at theirs). Its cornering stiffness is
+    /// Table 4's: calibration ([`super::calibration`]) replaces it per axle. What the linear
+    /// range cannot show is the tire's own peak friction ratio: a real tire whose peak is x %
+    /// above or below 0.97 at its nominal load reads μ x % off.
+    pub fn generic(nominal_wheel_load: f64) -> Self {
+        let table4 = TireParams::default();
+        TireParams {
+            lambda_fz0: nominal_wheel_load / table4.fz0,
+            p_dy1: -0.97,
+            ..table4
+        }
+    }
+
     /// The load-dependent terms of the model for one tire at load `fz` (N, clamped to be
     /// non-negative).
     pub fn load_terms(&self, fz: f64) -> LoadTerms {
@@ -387,6 +403,14 @@ impl AxleTerms {
             dfy_dalpha: g_inner * a.dfy_dalpha + g_outer * b.dfy_dalpha,
             dfy_dmu: g_inner * a.dfy_dmu + g_outer * b.dfy_dmu,
         }
+    }
+
+    /// The same axle with its cornering stiffness scaled by `scale` (MF 5.2's `λ_Kyα` per
+    /// axle): how a calibrated stiffness enters the model while the shape stays the tire's.
+    pub fn with_stiffness_scale(mut self, scale: f64) -> Self {
+        self.inner.ky *= scale;
+        self.outer.ky *= scale;
+        self
     }
 
     /// Cornering stiffness of the axle, N/rad (negative with the paper's signs).

@@ -52,6 +52,12 @@ pub struct VehicleParams {
     /// Share of the lateral load transfer the front axle takes: its share of the roll
     /// stiffness (anti-roll bars), typically 0.5–0.65. Default: its share of the static load.
     pub front_roll_share: Option<f64>,
+    /// Cornering stiffness of the front and the rear axle at its static load, N/rad (both
+    /// tires; openpilot's `tireStiffnessFront/Rear`). Given, it scales the tire's `K_y` on
+    /// that axle (its shape stays the tire's); `frictiond calibrate` learns it. Default: what
+    /// the `[tire]` gives.
+    pub tire_stiffness_front: Option<f64>,
+    pub tire_stiffness_rear: Option<f64>,
 }
 
 /// The inclination of an axle's two wheels, rad, positive with the top to the right (ISO
@@ -92,6 +98,8 @@ impl Default for VehicleParams {
             static_camber_front_deg: 0.0,
             static_camber_rear_deg: 0.0,
             front_roll_share: None,
+            tire_stiffness_front: None,
+            tire_stiffness_rear: None,
         }
     }
 }
@@ -99,6 +107,11 @@ impl Default for VehicleParams {
 impl VehicleParams {
     pub fn wheelbase(&self) -> f64 {
         self.lf + self.lr
+    }
+
+    /// The mean static load of one wheel, N.
+    pub fn nominal_wheel_load(&self) -> f64 {
+        0.25 * self.mass * GRAVITY
     }
 
     /// Axle loads (N) for a longitudinal acceleration `ax` (m/s²), Eq. 17.
@@ -258,6 +271,18 @@ impl VehicleParams {
             return Err(format!(
                 "vehicle.front_roll_share must be within [0, 1], got {share}"
             ));
+        }
+        for (key, value) in [
+            ("tire_stiffness_front", self.tire_stiffness_front),
+            ("tire_stiffness_rear", self.tire_stiffness_rear),
+        ] {
+            if let Some(k) = value
+                && !(k.is_finite() && k > 0.0)
+            {
+                return Err(format!(
+                    "vehicle.{key} must be a positive number (N/rad), got {k}"
+                ));
+            }
         }
         if !(self.cg_height.is_finite() && self.cg_height >= 0.0) {
             return Err(format!(

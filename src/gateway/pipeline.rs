@@ -19,7 +19,8 @@ use std::ops::{Index, IndexMut};
 
 use crate::can::dbc::{Database, IdText, MessageDef, SignalDef};
 use crate::config::{Combine, Config, InputSignal};
-use crate::estimator::{self, Estimate, FrictionEstimator, Measurement};
+use crate::estimator::calibration::{Calibration, CalibrationTuning, Calibrator};
+use crate::estimator::{self, Estimate, EstimatorParams, FrictionEstimator, Measurement};
 
 use super::e2e::frame_crc;
 use super::integrity::{CheckError, Integrity, IntegrityFault};
@@ -264,6 +265,9 @@ pub struct Pipeline {
     checks: Vec<Option<Integrity>>,
     held: PerQuantity<Held>,
     estimator: Box<dyn FrictionEstimator + Send>,
+    /// Learns the axles' stiffness and the steering ratio from the same measurements, when
+    /// enabled (`frictiond calibrate`, and the daemon with a state directory).
+    calibrator: Option<Calibrator>,
     step_period: f64,
     next_step: Option<f64>,
     last: Option<Estimate>,
@@ -369,6 +373,7 @@ impl Pipeline {
         };
         Ok(Pipeline {
             estimator: estimator::build(config.estimator.method, config.estimator_params()),
+            calibrator: None,
             step_period: 1.0 / config.estimator.rate_hz,
             db,
             inputs,
@@ -510,6 +515,9 @@ impl Pipeline {
                     ax: h[Quantity::LongitudinalAcceleration].value,
                 };
                 self.last = Some(self.estimator.step(&m));
+                if let Some(c) = &mut self.calibrator {
+                    c.observe(&m);
+                }
                 stepped = true;
             }
             // Catch up without a burst of steps after a gap: the next step is one period on.
@@ -529,6 +537,21 @@ impl Pipeline {
             self.next_output = Some(n);
         }
         stepped
+    }
+
+    /// Starts learning the calibration from every step's measurement (from now on).
+    pub fn enable_calibration(&mut self, params: EstimatorParams, tuning: CalibrationTuning) {
+        self.calibrator = Some(Calibrator::new(params, tuning));
+    }
+
+    /// What the calibration has learnt so far (None when it is off, or before it can say).
+    pub fn calibration(&self) -> Option<Calibration> {
+        self.calibrator.as_ref()?.calibration()
+    }
+
+    /// How many linear-range samples the calibration has used (0 when it is off).
+    pub fn calibration_samples(&self) -> u64 {
+        self.calibrator.as_ref().map_or(0, Calibrator::samples)
     }
 
     /// The last estimate (None before the first step).
