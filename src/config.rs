@@ -212,6 +212,12 @@ pub struct OutputConfig {
     pub period_ms: u64,
     /// The E2E data ID that enters the CRC; default: the CAN ID.
     pub data_id: Option<u16>,
+    /// The message that carries the bounds of μ, sent right after the estimate with the same
+    /// alive counter; `"none"` sends none. The default, `FRICTION_BOUNDS`, is sent when the
+    /// output DBC defines it.
+    pub bounds_message: Option<String>,
+    /// Override of its CAN ID; its E2E data ID is its CAN ID.
+    pub bounds_id: Option<u32>,
 }
 
 impl Default for OutputConfig {
@@ -222,9 +228,14 @@ impl Default for OutputConfig {
             id: None,
             period_ms: 100,
             data_id: None,
+            bounds_message: None,
+            bounds_id: None,
         }
     }
 }
+
+/// The bounds message when `[output] bounds_message` is not given.
+pub const DEFAULT_BOUNDS_MESSAGE: &str = "FRICTION_BOUNDS";
 
 /// A config file that cannot be used: the file, and why.
 #[derive(Debug, thiserror::Error)]

@@ -477,10 +477,10 @@ mod tests {
     #[test]
     fn an_output_frame_due_without_a_socket_is_counted_as_dropped() {
         let mut daemon = unopened_daemon();
-        // The first tick is the first output period: one frame is due.
+        // The first tick is the first output period: the estimate and its bounds are due.
         daemon.on_tick();
         let c = daemon.counters();
-        assert_eq!((c.sent, c.send_dropped, c.output_unbuildable), (0, 1, 0));
+        assert_eq!((c.sent, c.send_dropped, c.output_unbuildable), (0, 2, 0));
     }
 
     fn output(id: u32, len: usize) -> OutputFrame {

@@ -7,7 +7,9 @@
 //! - [`calibration_store`]: what calibration learnt, kept in the state directory.
 //! - [`trace`]: the CSV formats of sensor samples and estimates.
 //! - [`reproduce`]: the paper's tests, run with both methods.
+//! - [`availability`]: how often the estimate is valid, how often wrongly, and the bounds' coverage.
 
+pub mod availability;
 pub mod calibration_store;
 pub mod can;
 pub mod config;

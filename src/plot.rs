@@ -1,5 +1,5 @@
-//! A small SVG plot of μ over time: the estimate, the periods where it is valid shaded, and
-//! the truth where it is known. Plain SVG text, viewable in any browser.
+//! A small SVG plot of μ over time: the estimate with its 5 % bounds as a band, the periods
+//! where it is valid shaded, and the truth where it is known. Plain SVG text, viewable in any browser.
 
 use std::fmt::Write;
 
@@ -102,6 +102,18 @@ pub fn mu_over_time(estimates: &[Estimate], truth: Option<&[(f64, f64)]>) -> Str
             r#"<polyline fill="none" stroke="{colour}" stroke-width="1.5" points="{d}"><title>{name}</title></polyline>"#
         )
     };
+    // The band between the bounds: along the upper bound, back along the lower one.
+    let mut band = String::new();
+    for e in estimates {
+        let _ = write!(band, "{:.1},{:.1} ", x(e.t), y(e.mu_upper));
+    }
+    for e in estimates.iter().rev() {
+        let _ = write!(band, "{:.1},{:.1} ", x(e.t), y(e.mu_lower));
+    }
+    let _ = writeln!(
+        svg,
+        r##"<polygon fill="#1f5fbf" fill-opacity="0.15" stroke="none" points="{band}"><title>5 % bounds</title></polygon>"##
+    );
     if let Some(truth) = truth {
         let _ = writeln!(svg, "{}", line(&mut truth.iter().copied(), "#999", "truth"));
     }
@@ -112,13 +124,13 @@ pub fn mu_over_time(estimates: &[Estimate], truth: Option<&[(f64, f64)]>) -> Str
     );
     let _ = writeln!(
         svg,
-        r##"<text x="{:.1}" y="{:.1}" fill="#1f5fbf">estimated mu</text>{}</svg>"##,
+        r##"<text x="{:.1}" y="{:.1}" fill="#1f5fbf">estimated mu (band: 5 % bounds)</text>{}</svg>"##,
         LEFT + 10.0,
         TOP + 14.0,
         if truth.is_some() {
             format!(
                 r##"<text x="{:.1}" y="{:.1}" fill="#999">truth</text>"##,
-                LEFT + 120.0,
+                LEFT + 260.0,
                 TOP + 14.0
             )
         } else {

@@ -46,6 +46,9 @@ impl SensorSample {
 pub struct EstimateRow {
     pub t: f64,
     pub mu: f64,
+    /// 5 % lower and upper bounds of μ.
+    pub mu_lower: f64,
+    pub mu_upper: f64,
     pub mu_front: f64,
     pub mu_rear: f64,
     /// 1 or 0, so that spreadsheets and cantools-style tools read it as a number.
@@ -60,6 +63,8 @@ impl From<&Estimate> for EstimateRow {
         EstimateRow {
             t: e.t,
             mu: e.mu,
+            mu_lower: e.mu_lower,
+            mu_upper: e.mu_upper,
             mu_front: e.mu_front,
             mu_rear: e.mu_rear,
             valid: e.valid as u8,

@@ -38,7 +38,7 @@ fn simulate_then_estimate_writes_the_documented_columns() {
     let est = std::fs::read_to_string(&out).unwrap();
     assert_eq!(
         est.lines().next().unwrap(),
-        "t,mu,mu_front,mu_rear,valid,confidence,fy_front,fy_rear"
+        "t,mu,mu_lower,mu_upper,mu_front,mu_rear,valid,confidence,fy_front,fy_rear"
     );
     assert_eq!(est.lines().count(), 1 + 401);
 }
@@ -167,8 +167,9 @@ fn every_simulated_car_is_estimated_with_its_own_parameters_turning_either_way()
                 .iter()
                 .filter(|r| r[0].parse::<f64>().unwrap() >= 8.0)
                 .collect();
+            let valid = reader_column(&out, "valid");
             for r in &last_two_s {
-                assert_eq!(&r[4], "1", "{car} {steer}: not valid at t {}", &r[0]);
+                assert_eq!(&r[valid], "1", "{car} {steer}: not valid at t {}", &r[0]);
                 let mu: f64 = r[1].parse().unwrap();
                 assert!(
                     (mu - 0.4).abs() <= 0.01,
@@ -200,4 +201,14 @@ fn an_unknown_vehicle_is_refused_with_the_list() {
         err.contains("paper") && err.contains("hatchback") && err.contains("suv"),
         "{err}"
     );
+}
+
+/// The index of a column of a CSV, by its header.
+fn reader_column(path: &std::path::Path, name: &str) -> usize {
+    let mut reader = csv::Reader::from_path(path).unwrap();
+    let headers = reader.headers().unwrap().clone();
+    headers
+        .iter()
+        .position(|h| h == name)
+        .unwrap_or_else(|| panic!("no column {name}"))
 }

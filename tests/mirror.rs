@@ -65,7 +65,7 @@ fn mirrored_sample_streams_give_mirrored_forces_and_the_same_friction() {
     // its QPs with an interior-point method; on these random, physically inconsistent streams
     // it jumps apart by 1e-3 in μ at isolated steps. Its mirror is asserted on the truth
     // simulator's drives in tests/paper.rs.)
-    let mut valid = 0;
+    let mut excited = 0;
     for seed in 1..=8 {
         let drive = random_drive(seed, 1500);
         let mut left = estimator::build(Method::Hierarchical, symmetric_params());
@@ -81,12 +81,15 @@ fn mirrored_sample_streams_give_mirrored_forces_and_the_same_friction() {
             assert!(close(l.mu_front, r.mu_front), "{what}");
             assert!(close(l.mu_rear, r.mu_rear), "{what}");
             assert!(close(l.confidence, r.confidence), "{what}");
+            assert!(close(l.mu_lower, r.mu_lower), "{what}");
+            assert!(close(l.mu_upper, r.mu_upper), "{what}");
             assert_eq!(l.valid, r.valid, "{what}");
-            valid += l.valid as usize;
+            excited += usize::from(l.confidence >= 0.5);
         }
     }
-    // The drives must reach the estimates that count, or the equalities say little.
-    assert!(valid > 100, "{valid} valid steps");
+    // The drives must reach the estimates that count, or the equalities say little. (Random
+    // streams are not consistent enough to be valid: they reach confidence, not validity.)
+    assert!(excited > 100, "{excited} confident steps");
 }
 
 #[test]
@@ -106,7 +109,7 @@ fn the_asymmetric_tire_is_the_only_asymmetry_in_a_simulated_turn() {
         t.combined.r_hx1 = 0.0;
     }
     let sc = Scenario::new(
-        ScenarioKind::Sine,
+        ScenarioKind::Ramp,
         &Overrides {
             mu: Some(0.3),
             steer_deg: Some(3.0),
@@ -121,6 +124,7 @@ fn the_asymmetric_tire_is_the_only_asymmetry_in_a_simulated_turn() {
     assert!(left.valid_share() > 0.1, "{}", left.valid_share());
     for (l, r) in left.estimates.iter().zip(&right.estimates) {
         assert!((l.mu - r.mu).abs() < 1e-6, "{l:?} vs {r:?}");
+        assert!((l.mu_upper - r.mu_upper).abs() < 1e-6, "{l:?} vs {r:?}");
         assert_eq!(l.valid, r.valid, "{l:?} vs {r:?}");
     }
     // With the paper's own tire the right turn is not exact, but it is valid and accurate.

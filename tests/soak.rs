@@ -39,8 +39,8 @@ fn the_rav4_drive_looped_for_ten_minutes_runs_in_flat_memory() {
     assert_eq!(s["counts"]["rejected"], 0);
     assert_eq!(
         s["output_frames"],
-        600 * 10,
-        "one frame per 100 ms for 10 minutes"
+        2 * 600 * 10,
+        "FRICTION_ESTIMATE and FRICTION_BOUNDS every 100 ms for 10 minutes"
     );
     assert_eq!(s["valid_steps"], 0);
     assert_flat(s["rss_kib_after_each_loop"].as_array().unwrap());
@@ -50,7 +50,7 @@ fn the_rav4_drive_looped_for_ten_minutes_runs_in_flat_memory() {
 fn an_hour_of_synthetic_driving_runs_in_flat_memory() {
     let dir = temp_dir();
     let log = dir.path().join("sine.log");
-    simulate_candump("sine", 600, &["--steer-deg", "3"], &log);
+    simulate_candump("ramp", 600, &["--steer-deg", "3"], &log);
     let s = replay_json(&[
         log.to_str().unwrap(),
         "--config",
@@ -61,9 +61,10 @@ fn an_hour_of_synthetic_driving_runs_in_flat_memory() {
     assert_counts_add_up(&s);
     assert_eq!(s["counts"]["rejected"], 0);
     assert_eq!(s["steps"], 360_000, "100 Hz for an hour");
+    // FRICTION_ESTIMATE and FRICTION_BOUNDS, each at 10 Hz.
     let frames = s["output_frames"].as_u64().unwrap();
     assert!(
-        (36_000..=36_010).contains(&frames),
+        (72_000..=72_020).contains(&frames),
         "{frames} output frames"
     );
     assert!(s["valid_steps"].as_u64().unwrap() > 0);

@@ -1119,10 +1119,12 @@ fn a_full_transmit_queue_is_counted_logged_once_and_not_fatal() {
     let status = daemon.terminate(TIMEOUT);
     let log = daemon.stderr_text();
     assert!(status.success(), "{log}");
-    // 10 Hz for 1.5 s: about 15 frames dropped; fewer than 10 means it was not counted.
+    // FRICTION_ESTIMATE and FRICTION_BOUNDS at 10 Hz for 1.5 s: about 30 frames dropped
+    // (a loaded machine keeps the queue full up to 2.1 s: 42); fewer than 20 means it was not
+    // counted.
     let dropped = counter(&log, "send_dropped");
     assert!(
-        (10..=20).contains(&dropped),
+        (20..=44).contains(&dropped),
         "send_dropped {dropped}: {log}"
     );
     assert!(counter(&log, "sent") > 0, "{log}");

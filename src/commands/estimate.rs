@@ -23,7 +23,7 @@ pub struct Args {
     /// TOML with [vehicle] and [tire] tables; replaces the car's parameters.
     #[arg(long)]
     config: Option<PathBuf>,
-    /// Where to write t,mu,mu_front,mu_rear,valid,confidence,fy_front,fy_rear.
+    /// Where to write t,mu,mu_lower,mu_upper,mu_front,mu_rear,valid,confidence,fy_front,fy_rear.
     #[arg(long)]
     csv: PathBuf,
     /// Print one JSON object with the step count and per-step compute time.

@@ -22,7 +22,7 @@ pub struct Args {
     /// `any` for all).
     #[arg(long)]
     interface: Option<String>,
-    /// Write one row per estimator step: t,mu,mu_front,mu_rear,valid,confidence,fy_front,fy_rear.
+    /// Write one row per estimator step: t,mu,mu_lower,mu_upper,mu_front,mu_rear,valid,confidence,fy_front,fy_rear.
     #[arg(long)]
     csv: Option<PathBuf>,
     /// Write the FRICTION_ESTIMATE frames as a candump log.

@@ -12,7 +12,22 @@
 //! The filter is a recursive weighted mean with exponential forgetting. A CUSUM test on the
 //! normalised innovations detects a change of road friction; it then restarts the mean from the
 //! new samples, and the estimate is not valid until enough information has built up again.
-//! While the tires are not excited nothing updates: the last good value is held, not valid.
+//! While the tires are not excited nothing updates: the last good value is held.
+//!
+//! **Bounds and validity.** Each axle also keeps how uncertain its μ is, as a standard
+//! deviation made of three parts:
+//! - the statistics of the samples, `1/√I` from the filter's information `I`;
+//! - the errors the samples share, which averaging does not remove: a relative error `ε` of
+//!   the tire model's force, a residual slip-angle bias, and the S-MHE's lag behind a
+//!   changing force (`τ Ḟ`), each turned into μ through `∂F/∂μ`, so that samples near the
+//!   linear range or in a transient are uncertain however many there are;
+//! - the road since the last sample: μ drifts by `μ √(q t)` over a time `t` without one.
+//!
+//! The fused μ gets the load-weighted deviation of the axles (their errors share the tire
+//! model, so they are not averaged down), and [`bounds`] turns it into a 5 % lower and a 5 %
+//! upper bound. The lower bound never falls below the friction the car is using right now,
+//! `√(a_x² + a_y²)/g` less its noise: the road is carrying it. The estimate is valid when μ is
+//! within [`FrictionTuning::valid_error`] of the truth with 95 % probability.
 
 use super::axles::Axles;
 use super::tire::AxleTerms;
@@ -41,6 +56,10 @@ pub struct FrictionTuning {
     /// against its weight. Without it, tiny forces at slip angles that are mostly error pass
     /// for saturation (seen on the real RAV4 drive: μ 0.1 "valid" on a dry road).
     pub slip_uncertainty: f64,
+    /// The part of the slip angle's error that stays after averaging, rad: what the
+    /// offset learning leaves of a steering-angle zero error (the rest of
+    /// `slip_uncertainty` and the observer's deviation scatter from sample to sample).
+    pub slip_bias: f64,
     /// Share of its grip `μ F_z` that a tire carries at the μ a sample gives, below which the
     /// sample is not used. The inverse has a root far past the peak for any small force (the
     /// curve falls towards zero there), but a real tire past its peak still carries most of
@@ -58,6 +77,25 @@ pub struct FrictionTuning {
     /// CUSUM drift and threshold, in standard deviations.
     pub change_drift: f64,
     pub change_threshold: f64,
+    /// Relative error `ε` of the tire model's force at a given slip angle, for the model part
+    /// of the uncertainty (`ε μ / ρ`).
+    pub mu_model_error: f64,
+    /// How far the S-MHE's force trails a changing one, s: a force changing at `Ḟ` is off by
+    /// about `τ Ḟ`, an error shared by the samples of a transient.
+    pub force_lag: f64,
+    /// A sample whose force is off by more than this share of itself from the lag (`τ |Ḟ| >
+    /// share |F|`) is not used: in a quick transient the S-MHE force and the slip angle
+    /// disagree, and the inverse finds a low μ that explains the disagreement (seen on a
+    /// 0.5 Hz sine steer at μ 0.4 as μ 0.15, confidently).
+    pub transient_share_max: f64,
+
+    /// How fast the road's μ may drift while nothing is observed: variance per second,
+    /// relative to μ².
+    pub mu_drift: f64,
+    /// Valid: within this share of the truth with 95 % probability.
+    pub valid_error: f64,
+    /// Noise of the friction in use, `√(a_x² + a_y²)/g`, in m/s² of acceleration.
+    pub used_friction_noise: f64,
 }
 
 impl Default for FrictionTuning {
@@ -71,6 +109,7 @@ impl Default for FrictionTuning {
             excitation_min: 0.2,
             nonlinearity_min: 0.05,
             slip_uncertainty: 0.15_f64.to_radians(),
+            slip_bias: 0.05_f64.to_radians(),
             grip_share_min: 0.5,
             memory: 0.5,
             information_half: 5.0,
@@ -78,6 +117,13 @@ impl Default for FrictionTuning {
             valid_confidence: 0.5,
             change_drift: 1.0,
             change_threshold: 12.0,
+            mu_model_error: 0.02,
+            force_lag: 0.1,
+            transient_share_max: 0.15,
+
+            mu_drift: 0.02,
+            valid_error: 0.10,
+            used_friction_noise: 0.15,
         }
     }
 }
@@ -89,6 +135,13 @@ pub struct AxleSample {
     /// Standard deviation of the slip angle from the `V_y` observer, rad.
     pub slip_sigma: f64,
     pub force: f64,
+    /// How fast the force changes, N/s: the S-MHE's forces trail a changing force, so a
+    /// transient carries an error the statistics do not show.
+    pub force_rate: f64,
+    /// The slip-angle error of a transient, rad: while the lateral velocity changes
+    /// (`a_y ≠ ω V_x`) the `V_y` observer trails it, and the slip angles with it. Near the
+    /// peak of the curve it hardly matters (∂F/∂α ≈ 0); below it, it does.
+    pub slip_transient: f64,
     pub load: f64,
     /// The axle's tire model at this step's loads.
     pub terms: AxleTerms,
@@ -150,6 +203,13 @@ pub struct AxleFriction {
     observability: Observability,
     cusum_up: f64,
     cusum_down: f64,
+    /// Standard deviation of μ at the last sample used (infinite before one), and the time
+    /// since, s.
+    evidence_sigma: f64,
+    evidence_age: f64,
+    /// The recent samples' error that averaging does not remove (model, slip angle, lag),
+    /// as a variance of μ, smoothed over the excitation's time constant.
+    correlated_variance: f64,
 }
 
 impl AxleFriction {
@@ -159,6 +219,9 @@ impl AxleFriction {
             observability: Observability::default(),
             cusum_up: 0.0,
             cusum_down: 0.0,
+            evidence_sigma: f64::INFINITY,
+            evidence_age: 0.0,
+            correlated_variance: f64::INFINITY,
         }
     }
 
@@ -166,14 +229,10 @@ impl AxleFriction {
         self.mu
     }
 
-    /// Standard deviation of the estimate, from its information (infinite before any).
-    pub fn sigma(&self) -> f64 {
-        let i = self.observability.information;
-        if i > 0.0 {
-            1.0 / i.sqrt()
-        } else {
-            f64::INFINITY
-        }
+    /// Standard deviation of the estimate (see the module doc): infinite before any sample.
+    pub fn sigma(&self, t: &FrictionTuning) -> f64 {
+        let drift = t.mu_drift * self.evidence_age * self.mu * self.mu;
+        (self.evidence_sigma.powi(2) + drift).sqrt()
     }
 
     /// Confidence in [0, 1]: the observability, lowered while the change detector is
@@ -185,8 +244,12 @@ impl AxleFriction {
 
     pub fn step(&mut self, t: &FrictionTuning, s: &AxleSample, dt: f64) {
         let mut excitation = 0.0;
-        let slip_sigma = (s.slip_sigma.powi(2) + t.slip_uncertainty.powi(2)).sqrt();
+        let slip_sigma =
+            (s.slip_sigma.powi(2) + t.slip_uncertainty.powi(2) + s.slip_transient.powi(2)).sqrt();
+        let quasi_steady =
+            t.force_lag * s.force_rate.abs() <= t.transient_share_max * s.force.abs();
         let usable = s.load > 0.0
+            && quasi_steady
             && s.force.is_finite()
             && s.slip_angle.is_finite()
             && s.terms
@@ -209,10 +272,51 @@ impl AxleFriction {
                 let alpha_noise = sol.point.dfy_dalpha * slip_sigma;
                 let weight = sample_weight(t, sensitivity, s.force, alpha_noise);
                 self.absorb(t, sol.mu, weight);
+                let lag = t.force_lag * s.force_rate;
+                // A slip angle too large by the bias (or by a transient's error, which lasts as
+                // long as the transient) puts the sample past the peak, where μ reads F/D: so
+                // the μ at the smaller slip angle, not a derivative, says what it costs.
+                let slip_error = t.slip_bias.hypot(s.slip_transient);
+                let smaller = s.terms.solve_mu(
+                    shrunk(s.slip_angle, slip_error),
+                    s.force,
+                    sol.mu,
+                    t.mu_min,
+                    t.mu_max,
+                );
+                let slip_part = if smaller.bracketed {
+                    smaller.mu - sol.mu
+                } else {
+                    t.mu_max - sol.mu
+                };
+                let correlated = ((t.mu_model_error * s.force).powi(2) + lag * lag)
+                    / sensitivity.powi(2)
+                    + slip_part.powi(2);
+                self.settle_evidence(t, correlated, dt);
+                return;
             }
         } else {
             self.observability.advance(t, dt, 0.0);
         }
+        self.evidence_age += dt;
+    }
+
+    /// The deviation just after a sample: the statistics of the mean, and the error its
+    /// samples share (`correlated`, this sample's, as a variance of μ), smoothed so that one
+    /// lucky sample does not make it small.
+    fn settle_evidence(&mut self, t: &FrictionTuning, correlated: f64, dt: f64) {
+        let statistics = 1.0 / self.observability.information.max(f64::MIN_POSITIVE);
+        let k = 1.0 - (-dt / t.excitation_smoothing).exp();
+        self.correlated_variance = if self.correlated_variance.is_finite() {
+            self.correlated_variance + k * (correlated - self.correlated_variance)
+        } else {
+            correlated
+        };
+        self.evidence_sigma = (statistics + self.correlated_variance).sqrt();
+        if !self.evidence_sigma.is_finite() {
+            self.evidence_sigma = f64::INFINITY;
+        }
+        self.evidence_age = 0.0;
     }
 
     fn absorb(&mut self, t: &FrictionTuning, sample: f64, weight: f64) {
@@ -245,6 +349,67 @@ pub fn sample_weight(t: &FrictionTuning, sensitivity: f64, force: f64, alpha_noi
 /// A slip angle made smaller in magnitude by `sigma` (towards zero, not past it).
 pub fn shrunk(alpha: f64, sigma: f64) -> f64 {
     alpha.signum() * (alpha.abs() - sigma).max(0.0)
+}
+
+/// A 5 % lower and a 5 % upper bound of μ, in the sense of COVESA VSS
+/// `Vehicle.ADAS.ESC.RoadFriction.{LowerBound, UpperBound}`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Bounds {
+    pub lower: f64,
+    pub upper: f64,
+}
+
+/// One-sided 95 % quantile of a normal distribution: 5 % below `μ − zσ`, 5 % above `μ + zσ`.
+const Z_ONE_SIDED_5: f64 = 1.645;
+/// Two-sided 95 %: what "valid" asks for.
+const Z_TWO_SIDED_5: f64 = 1.96;
+
+/// The friction the tires carry now: `√(a_x² + a_y²)/g` less `z` times its noise.
+pub fn used_friction(t: &FrictionTuning, ax: f64, ay: f64) -> f64 {
+    let used = ax.hypot(ay) - Z_ONE_SIDED_5 * t.used_friction_noise;
+    (used / super::vehicle::GRAVITY).max(0.0)
+}
+
+/// The bounds of a most probable `mu` with deviation `sigma`, when the car uses `used` of its
+/// friction: never below `used`, never above the search range; an infinite deviation gives
+/// `[used, μ_max]`, all that is known without excitation.
+pub fn bounds(t: &FrictionTuning, mu: f64, sigma: f64, used: f64) -> Bounds {
+    let lower = (mu - Z_ONE_SIDED_5 * sigma).max(used).min(t.mu_max);
+    let upper = (mu + Z_ONE_SIDED_5 * sigma).min(t.mu_max).max(lower);
+    if lower.is_finite() && upper.is_finite() {
+        Bounds { lower, upper }
+    } else {
+        Bounds {
+            lower: used.min(t.mu_max),
+            upper: t.mu_max,
+        }
+    }
+}
+
+/// Valid: `mu` within `valid_error` of the truth with 95 % probability.
+pub fn is_valid(t: &FrictionTuning, mu: f64, sigma: f64) -> bool {
+    Z_TWO_SIDED_5 * sigma <= t.valid_error * mu
+}
+
+/// The fused deviation: load- and confidence-weighted like [`fuse`], not averaged down (the
+/// axles share the tire model's error); an axle without evidence does not count.
+pub fn fuse_sigma(sigma: Axles<f64>, load: Axles<f64>, confidence: Axles<f64>) -> f64 {
+    let w = load
+        .zip(confidence)
+        .zip(sigma)
+        .map(|((load, confidence), sigma)| {
+            if sigma.is_finite() {
+                load * confidence
+            } else {
+                0.0
+            }
+        });
+    let total = w.front + w.rear;
+    if total > 1e-9 && total.is_finite() {
+        (w.front * sigma.front + w.rear * sigma.rear) / total
+    } else {
+        sigma.front.min(sigma.rear)
+    }
 }
 
 /// Load fusion (Eq. 32), with each axle's load weighted by its confidence so that an axle that
@@ -282,6 +447,8 @@ mod tests {
                     slip_angle: alpha_deg * DEG,
                     slip_sigma: 0.0,
                     force,
+                    force_rate: 0.0,
+                    slip_transient: 0.0,
                     load,
                     terms,
                 },
@@ -315,6 +482,8 @@ mod tests {
                 slip_angle: alpha_deg * DEG,
                 slip_sigma: 0.0,
                 force: -alpha_deg.signum() * 0.01 * load,
+                force_rate: 0.0,
+                slip_transient: 0.0,
                 load,
                 terms: AxleTerms::new(&tire, load, 0.0),
             };
@@ -350,6 +519,8 @@ mod tests {
                 slip_angle: a,
                 slip_sigma: f64::NAN,
                 force: fy,
+                force_rate: fy,
+                slip_transient: a,
                 load: fz,
                 terms,
             };

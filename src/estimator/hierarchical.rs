@@ -4,10 +4,13 @@
 //! 1. the shared [`FrontEnd`]: sensor offsets, axle loads (Eq. 17), the S-MHE QP for
 //!    `[F_yf, F_yr]` (Eq. 25–27), and `V_y` with the slip angles (Eq. 18);
 //! 2. μ per axle from the inverse tire model (Eq. 28–31), filtered by information;
-//! 3. the load fusion (Eq. 32).
+//! 3. the load fusion (Eq. 32), with the deviation, the bounds and the validity of
+//!    [`super::friction`].
 
 use super::axles::{Axle, Axles};
-use super::friction::{AxleFriction, AxleSample, fuse};
+use super::friction::{
+    AxleFriction, AxleSample, bounds, fuse, fuse_sigma, is_valid, used_friction,
+};
 use super::front_end::FrontEnd;
 use super::{Estimate, EstimatorParams, FrictionEstimator, Measurement};
 
@@ -16,7 +19,23 @@ pub struct Hierarchical {
     front_end: FrontEnd,
     friction: Axles<AxleFriction>,
     mu: f64,
+    /// The last step's S-MHE forces, and their rate of change smoothed over
+    /// [`FORCE_RATE_SMOOTHING`]: the step-to-step difference is mostly the QP's noise.
+    previous_forces: Option<Axles<f64>>,
+    force_rate: Axles<f64>,
+    /// `|a_y − ω V_x|` less its noise floor, smoothed over the observer's lag, m/s².
+    lateral_velocity_change: f64,
 }
+
+/// Time constant of the smoothed force rate, s: long against the S-MHE's step-to-step noise,
+/// short against a steering transient (at 0.5 Hz it keeps 85 % of the rate).
+const FORCE_RATE_SMOOTHING: f64 = 0.2;
+
+/// What sensor noise and offsets leave of `a_y − ω V_x` in a steady turn, m/s².
+const UNSTEADY_NOISE: f64 = 0.2;
+
+/// How far the `V_y` observer trails a changing lateral velocity, s.
+const OBSERVER_LAG: f64 = 0.2;
 
 impl Hierarchical {
     pub fn new(p: EstimatorParams) -> Self {
@@ -24,15 +43,27 @@ impl Hierarchical {
             front_end: FrontEnd::new(&p),
             friction: Axles::both(AxleFriction::new(&p.friction)),
             mu: p.friction.mu_initial,
+            previous_forces: None,
+            force_rate: Axles::default(),
+            lateral_velocity_change: 0.0,
             p,
         }
     }
 
-    fn held(&self, t: f64) -> Estimate {
+    fn held(&self, m: &Measurement) -> Estimate {
         let forces = self.front_end.forces();
+        let t = &self.p.friction;
+        let used = if m.is_plausible() {
+            used_friction(t, m.ax, m.ay)
+        } else {
+            0.0
+        };
+        let b = bounds(t, self.mu, f64::INFINITY, used);
         Estimate {
-            t,
+            t: m.t,
             mu: self.mu,
+            mu_lower: b.lower,
+            mu_upper: b.upper,
             mu_front: self.friction.front.mu(),
             mu_rear: self.friction.rear.mu(),
             valid: false,
@@ -47,12 +78,29 @@ impl Hierarchical {
 impl FrictionEstimator for Hierarchical {
     fn step(&mut self, raw: &Measurement) -> Estimate {
         let Some(s) = self.front_end.begin(&self.p, raw) else {
-            return self.held(raw.t);
+            self.previous_forces = None;
+            self.force_rate = Axles::default();
+            self.lateral_velocity_change = 0.0;
+            return self.held(raw);
         };
+        let previous = self.previous_forces.replace(s.forces).unwrap_or(s.forces);
+        let k = s.dt / (FORCE_RATE_SMOOTHING + s.dt);
+        for axle in Axle::BOTH {
+            let rate = (s.forces[axle] - previous[axle]) / s.dt;
+            self.force_rate[axle] += k * (rate - self.force_rate[axle]);
+        }
         let p = &self.p;
         let alpha = self.front_end.slip_angles(p, &s);
         let loads = s.models.loads;
         let slip_sigma = self.front_end.slip_sigma(s.m.speed);
+        // The lateral velocity changes by a_y − ω V_x (its noise floor is the sensors'); the
+        // observer trails it by about its time constant.
+        // Its memory is the observer's: the error lasts a while after the change stops.
+        let m = &s.m;
+        let change = ((m.ay - m.yaw_rate * m.speed).abs() - UNSTEADY_NOISE).max(0.0);
+        let k = s.dt / (OBSERVER_LAG + s.dt);
+        self.lateral_velocity_change += k * (change - self.lateral_velocity_change);
+        let slip_transient = self.lateral_velocity_change.max(change) * OBSERVER_LAG / m.speed;
         for axle in Axle::BOTH {
             self.friction[axle].step(
                 &p.friction,
@@ -60,6 +108,8 @@ impl FrictionEstimator for Hierarchical {
                     slip_angle: alpha[axle],
                     slip_sigma,
                     force: s.forces[axle],
+                    force_rate: self.force_rate[axle],
+                    slip_transient,
                     load: loads[axle],
                     terms: s.models.terms[axle],
                 },
@@ -70,14 +120,21 @@ impl FrictionEstimator for Hierarchical {
             .zip(loads)
             .map(|(axle, load)| axle.confidence(&p.friction, load));
         let mu = self.friction.as_ref().map(AxleFriction::mu);
-        self.mu = fuse(mu, loads, confidence, self.mu);
+        let sigma = self.friction.as_ref().map(|a| a.sigma(&p.friction));
+        let used = used_friction(&p.friction, s.m.ax, s.m.ay);
+        // The road carries what the car uses: the most probable value is not below it.
+        self.mu = fuse(mu, loads, confidence, self.mu).max(used);
+        let sigma = fuse_sigma(sigma, loads, confidence);
+        let b = bounds(&p.friction, self.mu, sigma, used);
         let c = confidence.front.max(confidence.rear);
         Estimate {
             t: raw.t,
             mu: self.mu,
+            mu_lower: b.lower,
+            mu_upper: b.upper,
             mu_front: mu.front,
             mu_rear: mu.rear,
-            valid: c >= p.friction.valid_confidence,
+            valid: is_valid(&p.friction, self.mu, sigma),
             confidence: c,
             fy_front: s.forces.front,
             fy_rear: s.forces.rear,

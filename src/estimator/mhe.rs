@@ -29,7 +29,7 @@ use std::collections::VecDeque;
 use nalgebra::{DMatrix, DVector, DVectorView};
 
 use super::axles::Axles;
-use super::friction::{Observability, sample_weight, shrunk};
+use super::friction::{Observability, sample_weight, shrunk, used_friction};
 use super::front_end::FrontEnd;
 use super::mhe_qp::QpWorkspace;
 use super::tire::{AxleAtSlip, AxleTerms};
@@ -326,6 +326,8 @@ impl TraditionalMhe {
         Estimate {
             t,
             mu,
+            mu_lower: 0.0,
+            mu_upper: self.p.friction.mu_max,
             mu_front: mu,
             mu_rear: mu,
             valid: false,
@@ -487,9 +489,14 @@ impl FrictionEstimator for TraditionalMhe {
         let confidence = self
             .observability
             .confidence(&p.friction, s.models.loads.front.max(s.models.loads.rear));
+        // The baseline carries no deviation of its μ: its bounds are only what the car uses
+        // and the search range.
+        let used = used_friction(&p.friction, s.m.ax, s.m.ay);
         Estimate {
             t: raw.t,
             mu,
+            mu_lower: used.min(p.friction.mu_max),
+            mu_upper: p.friction.mu_max,
             mu_front: mu,
             mu_rear: mu,
             valid: confidence >= p.friction.valid_confidence,

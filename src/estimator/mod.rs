@@ -91,11 +91,14 @@ pub const PLAUSIBLE: [(&str, f64, f64); 5] = [
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Estimate {
     pub t: f64,
-    /// Fused friction coefficient (held while not valid).
+    /// Fused friction coefficient, the most probable value (held while not excited).
     pub mu: f64,
+    /// 5 % lower and 5 % upper bounds of μ (VSS `RoadFriction.LowerBound`/`UpperBound`).
+    pub mu_lower: f64,
+    pub mu_upper: f64,
     pub mu_front: f64,
     pub mu_rear: f64,
-    /// True when μ is observable and the estimate has converged.
+    /// True when μ is within `valid_error` (10 %) of the truth with 95 % probability.
     pub valid: bool,
     /// In [0, 1]; driven by how much of its friction the tires use.
     pub confidence: f64,

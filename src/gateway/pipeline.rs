@@ -171,6 +171,15 @@ pub enum PipelineError {
     OutputIdNotStandard(u32),
     #[error("output id {} collides with input message {input}", IdText(*.id, false))]
     OutputIdCollides { id: u32, input: String },
+    #[error("output.bounds_message {0} is not in the DBC (\"none\" sends no bounds)")]
+    NoBoundsMessage(String),
+    #[error("bounds message {message} has no signal {signal}")]
+    NoBoundsSignal {
+        message: String,
+        signal: &'static str,
+    },
+    #[error("output bounds id {} must be a standard ID", IdText(*.0, false))]
+    BoundsIdNotStandard(u32),
 }
 
 impl PipelineError {
@@ -197,6 +206,10 @@ impl PipelineError {
             PipelineError::OutputIdNotStandard(_) | PipelineError::OutputIdCollides { .. } => {
                 "output.id".into()
             }
+            PipelineError::NoBoundsMessage(_) | PipelineError::NoBoundsSignal { .. } => {
+                "output.bounds_message".into()
+            }
+            PipelineError::BoundsIdNotStandard(_) => "output.bounds_id".into(),
         }
     }
 }
@@ -254,6 +267,63 @@ struct Output {
     data_id: u16,
     period: f64,
     signals: OutputSignals,
+    bounds: Option<BoundsOutput>,
+}
+
+/// The bounds message's layout: its ID (also its E2E data ID), length and signals.
+struct BoundsOutput {
+    id: u32,
+    len: usize,
+    crc: SignalDef,
+    counter: SignalDef,
+    status: SignalDef,
+    mu_lower: SignalDef,
+    mu_upper: SignalDef,
+}
+
+impl BoundsOutput {
+    /// The bounds message `[output] bounds_message` names, in `db`: None when it is "none", or
+    /// when it was left at the default and `db` does not define it.
+    fn find(
+        out: &crate::config::OutputConfig,
+        db: &Database,
+    ) -> Result<Option<Self>, PipelineError> {
+        let name = match out.bounds_message.as_deref() {
+            Some("none") => return Ok(None),
+            Some(name) => name,
+            None => crate::config::DEFAULT_BOUNDS_MESSAGE,
+        };
+        let Some((_, m)) = db.message_by_name(name) else {
+            return match out.bounds_message {
+                None => Ok(None),
+                Some(_) => Err(PipelineError::NoBoundsMessage(name.to_string())),
+            };
+        };
+        let find = |signal: &'static str| {
+            m.signal_index(signal)
+                .map(|i| m.signals[i].clone())
+                .ok_or_else(|| PipelineError::NoBoundsSignal {
+                    message: m.name.clone(),
+                    signal,
+                })
+        };
+        let id = out.bounds_id.unwrap_or(m.id);
+        if m.extended || id > 0x7FF {
+            return Err(PipelineError::BoundsIdNotStandard(id));
+        }
+        if m.size > 8 {
+            return Err(PipelineError::OutputTooLong(m.name.clone()));
+        }
+        Ok(Some(BoundsOutput {
+            id,
+            len: m.size,
+            crc: find("CRC")?,
+            counter: find("COUNTER")?,
+            status: find("STATUS")?,
+            mu_lower: find("MU_LOWER")?,
+            mu_upper: find("MU_UPPER")?,
+        }))
+    }
 }
 
 pub struct Pipeline {
@@ -364,12 +434,26 @@ impl Pipeline {
                 });
             }
         }
+        let bounds = BoundsOutput::find(out, output_db.unwrap_or(&db))?;
+        for r in &inputs {
+            let m = db.message(r.message);
+            if let Some(b) = &bounds
+                && !m.extended
+                && (m.id == b.id || b.id == id)
+            {
+                return Err(PipelineError::OutputIdCollides {
+                    id: b.id,
+                    input: m.to_string(),
+                });
+            }
+        }
         let output = Output {
             len: message.size,
             id,
             data_id: out.data_id.unwrap_or(id as u16),
             period: out.period_ms as f64 / 1000.0,
             signals,
+            bounds,
         };
         Ok(Pipeline {
             estimator: estimator::build(config.estimator.method, config.estimator_params()),
@@ -529,7 +613,7 @@ impl Pipeline {
         }
         let due = *self.next_output.get_or_insert(time);
         if time >= due {
-            out.push(self.output_frame(time));
+            self.output_frames(time, out);
             let mut n = due + self.output.period;
             if n <= time {
                 n = time + self.output.period;
@@ -559,6 +643,34 @@ impl Pipeline {
         self.last.as_ref()
     }
 
+    /// The frames of one output period: the estimate, then its bounds (same counter).
+    fn output_frames(&mut self, time: f64, out: &mut Vec<OutputFrame>) {
+        let counter = self.counter;
+        let estimate = self.output_frame(time);
+        out.push(estimate);
+        if let Some(b) = &self.output.bounds {
+            let (lower, upper) = self
+                .last
+                .map(|e| (e.mu_lower, e.mu_upper))
+                .unwrap_or((0.0, b.mu_upper.max));
+            let mut data = [0u8; 8];
+            let payload = &mut data[..b.len];
+            put(&b.counter, f64::from(counter), payload);
+            put(&b.status, f64::from(estimate.status as u8), payload);
+            put(&b.mu_lower, lower, payload);
+            put(&b.mu_upper, upper, payload);
+            let crc = frame_crc(b.id as u16, payload);
+            put(&b.crc, f64::from(crc), payload);
+            out.push(OutputFrame {
+                time,
+                id: b.id,
+                data,
+                len: b.len,
+                status: estimate.status,
+            });
+        }
+    }
+
     fn output_frame(&mut self, time: f64) -> OutputFrame {
         let o = &self.output;
         let faulted = self.checks.iter().flatten().any(Integrity::faulted);
@@ -575,11 +687,6 @@ impl Pipeline {
         let mut data = [0u8; 8];
         let payload = &mut data[..o.len];
         let s = &o.signals;
-        let put = |signal: &SignalDef, value: f64, payload: &mut [u8]| {
-            // Clamped to the signal's range, and the message fits 8 bytes, so this cannot fail.
-            let range = (signal.min.min(signal.max), signal.max.max(signal.min));
-            let _ = signal.encode(value.clamp(range.0, range.1), payload);
-        };
         put(&s.counter, f64::from(self.counter), payload);
         put(&s.status, f64::from(status as u8), payload);
         put(&s.valid, if valid { 1.0 } else { 0.0 }, payload);
@@ -602,6 +709,13 @@ impl Pipeline {
             status,
         }
     }
+}
+
+/// Encodes `value` into `payload`, clamped to the signal's range; the output messages fit 8
+/// bytes, so this cannot fail.
+fn put(signal: &SignalDef, value: f64, payload: &mut [u8]) {
+    let range = (signal.min.min(signal.max), signal.max.max(signal.min));
+    let _ = signal.encode(value.clamp(range.0, range.1), payload);
 }
 
 fn resolve(
@@ -715,8 +829,16 @@ mod tests {
         let mut p = pipeline();
         let mut out = Vec::new();
         assert!(!p.advance(0.0, &mut out), "no inputs yet: stale, no step");
-        assert_eq!(out.len(), 1, "the output is due at once, saying stale");
-        assert_eq!(out[0].status, Status::InputStale);
+        let ids: Vec<u32> = out.iter().map(|o| o.id).collect();
+        assert_eq!(
+            ids,
+            [0x3A0, 0x3A1],
+            "the estimate and its bounds are due at once"
+        );
+        assert!(
+            out.iter().all(|o| o.status == Status::InputStale),
+            "saying stale"
+        );
         for id in [0x101, 0x102, 0x104] {
             assert_eq!(p.on_frame(0.005, id, false, &[0; 8]), FrameOutcome::Decoded);
         }

@@ -1,0 +1,294 @@
+//! How often frictiond has something to say, and how often it is wrong when it does: over
+//! many seeded drives of every scenario on every car, turning both ways,
+//!
+//! - **availability**: the share of steps marked valid;
+//! - **false-valid rate**: the share of valid steps whose μ is more than 10 % off the truth;
+//! - **time to valid**: from the start of the steering to the first valid step, per drive
+//!   that becomes valid;
+//! - **coverage** of the bounds: the share of steps with the truth below the lower bound, and
+//!   above the upper one (5 % each is what they claim), and their mean width.
+//!
+//! The truth is the load-weighted friction under the four wheels, as in [`crate::reproduce`].
+
+use std::fmt;
+
+use crate::estimator::Method;
+use crate::reproduce::{drive, run_car};
+use crate::sim::cars::Car;
+use crate::sim::scenario::{Overrides, Turn};
+use crate::sim::{Scenario, ScenarioKind, SensorModel};
+
+/// The drives: each scenario kind on a few roads and steers.
+pub fn scenarios() -> Vec<(String, Scenario)> {
+    let mut out = Vec::new();
+    let ramp = |steer_deg: f64, mu: f64, speed_kph: f64| {
+        Scenario::new(
+            ScenarioKind::Ramp,
+            &Overrides {
+                steer_deg: Some(steer_deg),
+                mu: Some(mu),
+                speed_kph: Some(speed_kph),
+                ..Default::default()
+            },
+        )
+    };
+    for (steer, mu, speed) in [
+        (2.0, 0.4, 60.0),
+        (3.0, 0.4, 60.0),
+        (4.0, 0.6, 60.0),
+        (6.0, 0.8, 60.0),
+        (1.2, 0.4, 100.0),
+    ] {
+        out.push((
+            format!("ramp {steer}° μ {mu} {speed} km/h"),
+            ramp(steer, mu, speed),
+        ));
+    }
+    out.push((
+        "mu-steps".into(),
+        Scenario::new(ScenarioKind::MuSteps, &Overrides::default()),
+    ));
+    for (steer, mu) in [(2.0, 0.3), (2.0, 0.4), (4.0, 0.8)] {
+        let sine = Scenario::new(
+            ScenarioKind::Sine,
+            &Overrides {
+                steer_deg: Some(steer),
+                mu: Some(mu),
+                ..Default::default()
+            },
+        );
+        out.push((format!("sine {steer}° μ {mu}"), sine));
+    }
+    for mu in [0.4, 1.0] {
+        let straight = Scenario::new(
+            ScenarioKind::Straight,
+            &Overrides {
+                mu: Some(mu),
+                duration: Some(10.0),
+                ..Default::default()
+            },
+        );
+        out.push((format!("straight μ {mu}"), straight));
+    }
+    out
+}
+
+/// Counts over a set of drives.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Tally {
+    pub drives: u64,
+    pub steps: u64,
+    pub valid: u64,
+    /// Valid and more than 10 % off.
+    pub false_valid: u64,
+    pub below_lower: u64,
+    pub above_upper: u64,
+    pub width_sum: f64,
+    /// Seconds from the start of the steering to the first valid step, per drive that
+    /// became valid.
+    pub time_to_valid: Durations,
+}
+
+/// Durations, summed for their mean.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Durations {
+    sum: f64,
+    count: u64,
+    max: f64,
+}
+
+impl Durations {
+    fn push(&mut self, x: f64) {
+        self.sum += x;
+        self.count += 1;
+        self.max = self.max.max(x);
+    }
+
+    pub fn mean(&self) -> f64 {
+        self.sum / self.count.max(1) as f64
+    }
+
+    pub fn max(&self) -> f64 {
+        self.max
+    }
+
+    pub fn count(&self) -> u64 {
+        self.count
+    }
+}
+
+impl Tally {
+    fn add(&mut self, o: &Tally) {
+        self.drives += o.drives;
+        self.steps += o.steps;
+        self.valid += o.valid;
+        self.false_valid += o.false_valid;
+        self.below_lower += o.below_lower;
+        self.above_upper += o.above_upper;
+        self.width_sum += o.width_sum;
+        self.time_to_valid.sum += o.time_to_valid.sum;
+        self.time_to_valid.count += o.time_to_valid.count;
+        self.time_to_valid.max = self.time_to_valid.max.max(o.time_to_valid.max);
+    }
+
+    pub fn availability(&self) -> f64 {
+        self.valid as f64 / self.steps.max(1) as f64
+    }
+
+    /// Among the valid steps.
+    pub fn false_valid_rate(&self) -> f64 {
+        self.false_valid as f64 / self.valid.max(1) as f64
+    }
+
+    pub fn below_lower_rate(&self) -> f64 {
+        self.below_lower as f64 / self.steps.max(1) as f64
+    }
+
+    pub fn above_upper_rate(&self) -> f64 {
+        self.above_upper as f64 / self.steps.max(1) as f64
+    }
+
+    pub fn mean_width(&self) -> f64 {
+        self.width_sum / self.steps.max(1) as f64
+    }
+}
+
+/// What [`measure`] found, per car and per scenario, and over all.
+pub struct AvailabilityReport {
+    pub seeds: u64,
+    pub by_car: Vec<(Car, Tally)>,
+    pub by_scenario: Vec<(String, Tally)>,
+    pub total: Tally,
+}
+
+/// One drive's tally.
+fn tally(car: Car, scenario: &Scenario, sensors: &SensorModel, turn: Turn) -> Tally {
+    let (scenario, sensors) = drive(scenario, sensors, turn);
+    let run = run_car(car, Method::Hierarchical, &scenario, &sensors);
+    let mut t = Tally {
+        drives: 1,
+        ..Tally::default()
+    };
+    let steering_start = 1.0;
+    let mut first_valid = None;
+    for (e, s) in run.estimates.iter().zip(&run.samples) {
+        let Some(truth) = s.mu_true else { continue };
+        t.steps += 1;
+        if e.valid {
+            t.valid += 1;
+            if (e.mu - truth).abs() > 0.1 * truth {
+                t.false_valid += 1;
+            }
+            first_valid.get_or_insert(e.t);
+        }
+        t.below_lower += u64::from(truth < e.mu_lower);
+        t.above_upper += u64::from(truth > e.mu_upper);
+        t.width_sum += e.mu_upper - e.mu_lower;
+    }
+    if let Some(first) = first_valid {
+        t.time_to_valid.push((first - steering_start).max(0.0));
+    }
+    t
+}
+
+/// Runs every scenario on every car of `cars`, both turns, for `seeds` sensor seeds (one
+/// thread per car).
+pub fn measure(cars: &[Car], seeds: u64) -> AvailabilityReport {
+    let scenarios = scenarios();
+    let per_car: Vec<(Car, Vec<Tally>)> = std::thread::scope(|scope| {
+        let threads: Vec<_> = cars
+            .iter()
+            .map(|&car| {
+                let scenarios = &scenarios;
+                scope.spawn(move || {
+                    let tallies = scenarios
+                        .iter()
+                        .map(|(_, sc)| {
+                            let mut t = Tally::default();
+                            for seed in 1..=seeds {
+                                let sensors = SensorModel {
+                                    seed,
+                                    ..Default::default()
+                                };
+                                for turn in Turn::BOTH {
+                                    t.add(&tally(car, sc, &sensors, turn));
+                                }
+                            }
+                            t
+                        })
+                        .collect();
+                    (car, tallies)
+                })
+            })
+            .collect();
+        threads
+            .into_iter()
+            .map(|t| t.join().expect("a car's drives panicked"))
+            .collect()
+    });
+    let mut by_scenario: Vec<(String, Tally)> = scenarios
+        .iter()
+        .map(|(name, _)| (name.clone(), Tally::default()))
+        .collect();
+    let mut by_car = Vec::new();
+    let mut total = Tally::default();
+    for (car, tallies) in &per_car {
+        let mut car_total = Tally::default();
+        for (i, t) in tallies.iter().enumerate() {
+            by_scenario[i].1.add(t);
+            car_total.add(t);
+        }
+        total.add(&car_total);
+        by_car.push((*car, car_total));
+    }
+    AvailabilityReport {
+        seeds,
+        by_car,
+        by_scenario,
+        total,
+    }
+}
+
+impl fmt::Display for AvailabilityReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "Availability and bounds, S-MHE + ITM ({} drives: every scenario below on every \
+             car, left and right, {} sensor seeds)",
+            self.total.drives, self.seeds
+        )?;
+        writeln!(
+            f,
+            "  {:<28} {:>7} {:>9} {:>8} {:>8} {:>8} {:>7} {:>10}",
+            "", "valid", "false-val", "below", "above", "width", "to valid", "(drives)"
+        )?;
+        let row = |f: &mut fmt::Formatter<'_>, name: &str, t: &Tally| {
+            writeln!(
+                f,
+                "  {:<28} {:>6.1}% {:>8.2}% {:>7.1}% {:>7.1}% {:>8.3} {:>6.2}s {:>4}/{:<4}",
+                name,
+                100.0 * t.availability(),
+                100.0 * t.false_valid_rate(),
+                100.0 * t.below_lower_rate(),
+                100.0 * t.above_upper_rate(),
+                t.mean_width(),
+                t.time_to_valid.mean(),
+                t.time_to_valid.count(),
+                t.drives
+            )
+        };
+        for (name, t) in &self.by_scenario {
+            row(f, name, t)?;
+        }
+        for (car, t) in &self.by_car {
+            row(f, &format!("car: {car}"), t)?;
+        }
+        row(f, "all", &self.total)?;
+        writeln!(
+            f,
+            "  valid: share of steps; false-val: of the valid steps, more than 10 % off; below, \
+             above: truth outside the 5 % bounds (5 % each claimed); width: mean upper − lower; \
+             to valid: mean time from the steering's start to the first valid step"
+        )
+    }
+}
