@@ -28,11 +28,16 @@ pub fn dbc(data: &[u8]) {
     }
 }
 
-/// candump log lines: parsed or refused.
+/// candump log lines: parsed or refused, by the one-pass byte parser exactly as by the
+/// reference `str` parser it replaced.
 pub fn log_line(data: &[u8]) {
-    let text = String::from_utf8_lossy(data);
-    for line in text.lines() {
-        if let Ok(crate::can::log::LogLine::Frame(r)) = crate::can::log::parse_line(line) {
+    use crate::can::log::{LogLine, parse_line_bytes, reference};
+    for line in data.split(|&b| b == b'\n') {
+        let parsed = parse_line_bytes(line);
+        if let Ok(text) = std::str::from_utf8(line) {
+            assert_eq!(parsed, reference::parse_line(text), "{text:?}");
+        }
+        if let Ok(LogLine::Frame(r)) = parsed {
             assert!(r.frame.data().len() <= 64);
         }
     }

@@ -30,7 +30,7 @@ pub enum FrameKind {
 }
 
 /// A frame from a log line.
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, PartialEq)]
 pub struct LogFrame {
     /// The CAN ID without flags.
     pub id: u32,
@@ -62,7 +62,7 @@ impl fmt::Debug for LogFrame {
 }
 
 /// One parsed line.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LogRecord<'a> {
     /// Seconds, as written.
     pub time: f64,
@@ -71,7 +71,7 @@ pub struct LogRecord<'a> {
 }
 
 /// The outcome of one line.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum LogLine<'a> {
     Frame(LogRecord<'a>),
     /// Not a frame line (canplayer skips it too): blank, a comment, `DROPCOUNT: …`.
@@ -125,67 +125,224 @@ pub enum LogError {
     FdLength,
     #[error("a raw DLC above 8 needs 8 data bytes")]
     RawDlcWithoutEightBytes,
+    #[error("interface name is not UTF-8")]
+    InterfaceNotUtf8,
 }
 
 /// Parses one line of a candump log.
 pub fn parse_line(line: &str) -> Result<LogLine<'_>, LogError> {
-    let line = line.trim_end_matches(['\r', '\n']);
-    if !line.starts_with('(') {
+    parse_line_bytes(line.as_bytes())
+}
+
+/// Parses one line given as bytes, as [`parse_line`] does; for readers that split a buffer
+/// into lines without making a `String` of each. The interface name must be UTF-8; nothing
+/// else in a frame line may be anything but ASCII.
+pub fn parse_line_bytes(line: &[u8]) -> Result<LogLine<'_>, LogError> {
+    let line = line.trim_ascii_end_matches_newlines();
+    if line.first() != Some(&b'(') {
         return Ok(LogLine::NotAFrame);
     }
-    let close = line.find(')').ok_or(LogError::NoClosingParen)?;
-    let time = parse_time(&line[1..close])?;
-    let mut fields = line[close + 1..].split_ascii_whitespace();
+    let (time, after_time) = match quick_time(line) {
+        Some(quick) => quick,
+        None => {
+            let close = line
+                .iter()
+                .position(|&b| b == b')')
+                .ok_or(LogError::NoClosingParen)?;
+            (parse_time(&line[1..close])?, close + 1)
+        }
+    };
+    let mut fields = Fields(&line[after_time..]);
     let interface = fields.next().ok_or(LogError::NoInterface)?;
     let frame_text = fields.next().ok_or(LogError::NoFrame)?;
     match fields.next() {
-        None | Some("R") | Some("T") => {}
+        None | Some(b"R") | Some(b"T") => {}
         Some(_) => return Err(LogError::TrailingText),
     }
     if fields.next().is_some() {
         return Err(LogError::TrailingText);
     }
+    let frame = match quick_frame(frame_text) {
+        Some(frame) => frame,
+        None => parse_frame_bytes(frame_text)?,
+    };
+    let interface = std::str::from_utf8(interface).map_err(|_| LogError::InterfaceNotUtf8)?;
     Ok(LogLine::Frame(LogRecord {
         time,
         interface,
-        frame: parse_frame(frame_text)?,
+        frame,
     }))
 }
 
-fn parse_time(text: &str) -> Result<f64, LogError> {
-    let (secs, frac) = text.split_once('.').ok_or(LogError::TimestampWithoutDot)?;
-    let digits = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
+trait TrimNewlines {
+    fn trim_ascii_end_matches_newlines(&self) -> &Self;
+}
+
+impl TrimNewlines for [u8] {
+    /// Drops every trailing `\r` and `\n` (what `str::trim_end_matches(['\r', '\n'])` does).
+    fn trim_ascii_end_matches_newlines(&self) -> &[u8] {
+        let end = self
+            .iter()
+            .rposition(|&b| b != b'\r' && b != b'\n')
+            .map_or(0, |i| i + 1);
+        &self[..end]
+    }
+}
+
+/// The fields of a line split on ASCII whitespace, as `str::split_ascii_whitespace` splits.
+struct Fields<'a>(&'a [u8]);
+
+impl<'a> Iterator for Fields<'a> {
+    type Item = &'a [u8];
+
+    fn next(&mut self) -> Option<&'a [u8]> {
+        let start = self.0.iter().position(|b| !b.is_ascii_whitespace())?;
+        let rest = &self.0[start..];
+        let end = rest
+            .iter()
+            .position(|b| b.is_ascii_whitespace())
+            .unwrap_or(rest.len());
+        self.0 = &rest[end..];
+        Some(&rest[..end])
+    }
+}
+
+/// The common timestamp, `(DIGITS.DIGITS)` with few enough digits, read in one pass: the
+/// time and where the rest of the line starts. None for anything else, which [`parse_time`]
+/// then reads or explains.
+fn quick_time(line: &[u8]) -> Option<(f64, usize)> {
+    let mut mantissa = 0u64;
+    let mut i = 1;
+    let mut digits = |i: &mut usize| {
+        let start = *i;
+        while let Some(&b) = line.get(*i).filter(|b| b.is_ascii_digit()) {
+            mantissa = mantissa.wrapping_mul(10).wrapping_add(u64::from(b - b'0'));
+            *i += 1;
+        }
+        *i - start
+    };
+    let secs = digits(&mut i);
+    if secs == 0 || line.get(i) != Some(&b'.') {
+        return None;
+    }
+    i += 1;
+    let frac = digits(&mut i);
+    // 19 digits cannot wrap a u64; below 2^53 the division is exact as in `parse_time`.
+    let fits = (1..=9).contains(&frac) && secs + frac <= 19 && mantissa <= 1 << 53;
+    (fits && line.get(i) == Some(&b')'))
+        .then(|| (mantissa as f64 / EXACT_POWERS_OF_TEN[frac], i + 1))
+}
+
+/// The common frame, `ID#DATA` of a classic data frame with a 3- or 8-digit ID and up to 8
+/// bytes, read in one pass. None for anything else, which [`parse_frame_bytes`] then reads
+/// or explains.
+fn quick_frame(text: &[u8]) -> Option<LogFrame> {
+    let (extended, id_len) = match (text.get(3), text.get(8)) {
+        (Some(b'#'), _) => (false, 3),
+        (_, Some(b'#')) => (true, 8),
+        _ => return None,
+    };
+    let id = parse_hex_u32(&text[..id_len])?;
+    // The error flag, and anything too high, go the long way.
+    if id > if extended { 0x1FFF_FFFF } else { 0x7FF } {
+        return None;
+    }
+    let payload = &text[id_len + 1..];
+    if !payload.len().is_multiple_of(2) || payload.len() > 16 {
+        return None;
+    }
+    let mut frame = LogFrame {
+        id,
+        extended,
+        kind: FrameKind::Data,
+        fd_flags: 0,
+        dlc: (payload.len() / 2) as u8,
+        len: payload.len() / 2,
+        data: [0; 64],
+    };
+    for (byte, pair) in frame.data.iter_mut().zip(payload.chunks_exact(2)) {
+        let (hi, lo) = (HEX[usize::from(pair[0])], HEX[usize::from(pair[1])]);
+        if hi | lo > 0xF {
+            return None;
+        }
+        *byte = (hi << 4) | lo;
+    }
+    Some(frame)
+}
+
+/// Powers of ten that an `f64` holds exactly.
+const EXACT_POWERS_OF_TEN: [f64; 10] = [1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9];
+
+fn parse_time(text: &[u8]) -> Result<f64, LogError> {
+    let dot = text
+        .iter()
+        .position(|&b| b == b'.')
+        .ok_or(LogError::TimestampWithoutDot)?;
+    let (secs, frac) = (&text[..dot], &text[dot + 1..]);
+    let digits = |s: &[u8]| !s.is_empty() && s.iter().all(|b| b.is_ascii_digit());
     if !digits(secs) || !digits(frac) || frac.len() > 9 {
         return Err(LogError::TimestampNotDecimal);
     }
-    text.parse::<f64>()
-        .map_err(|_| LogError::TimestampNotNumber)
-}
-
-fn hex_nibble(b: u8) -> Option<u8> {
-    match b {
-        b'0'..=b'9' => Some(b - b'0'),
-        b'a'..=b'f' => Some(b - b'a' + 10),
-        b'A'..=b'F' => Some(b - b'A' + 10),
-        _ => None,
+    // All the digits as one integer over a power of ten: when the integer is below 2^53 both
+    // are exact and the one correctly rounded division gives what `str::parse` gives (the
+    // fast path of Clinger's algorithm), with no second pass over the text.
+    let mantissa = secs.iter().chain(frac).try_fold(0u64, |n, &d| {
+        n.checked_mul(10)?.checked_add(u64::from(d - b'0'))
+    });
+    match mantissa {
+        Some(n) if n <= 1 << 53 => Ok(n as f64 / EXACT_POWERS_OF_TEN[frac.len()]),
+        _ => std::str::from_utf8(text)
+            .ok()
+            .and_then(|t| t.parse::<f64>().ok())
+            .ok_or(LogError::TimestampNotNumber),
     }
 }
 
-fn parse_hex_u32(s: &str) -> Option<u32> {
+/// The value of each hex digit, `NOT_HEX` for every other byte.
+const HEX: [u8; 256] = {
+    let mut t = [NOT_HEX; 256];
+    let mut i = 0;
+    while i < 10 {
+        t[b'0' as usize + i] = i as u8;
+        i += 1;
+    }
+    let mut i = 0;
+    while i < 6 {
+        t[b'a' as usize + i] = 10 + i as u8;
+        t[b'A' as usize + i] = 10 + i as u8;
+        i += 1;
+    }
+    t
+};
+const NOT_HEX: u8 = 0xFF;
+
+fn hex_nibble(b: u8) -> Option<u8> {
+    let v = HEX[usize::from(b)];
+    (v != NOT_HEX).then_some(v)
+}
+
+fn parse_hex_u32(s: &[u8]) -> Option<u32> {
     if s.is_empty() || s.len() > 8 {
         return None;
     }
-    s.bytes()
-        .try_fold(0u32, |acc, b| Some((acc << 4) | u32::from(hex_nibble(b)?)))
+    s.iter()
+        .try_fold(0u32, |acc, &b| Some((acc << 4) | u32::from(hex_nibble(b)?)))
 }
 
 /// The frame part, as can-utils' `parse_canframe` reads it.
 pub fn parse_frame(text: &str) -> Result<LogFrame, LogError> {
-    let hash = text.find('#').ok_or(LogError::NoHash)?;
+    parse_frame_bytes(text.as_bytes())
+}
+
+fn parse_frame_bytes(text: &[u8]) -> Result<LogFrame, LogError> {
+    let hash = text
+        .iter()
+        .position(|&b| b == b'#')
+        .ok_or(LogError::NoHash)?;
     let id_text = &text[..hash];
     let rest = &text[hash + 1..];
     // CAN XL: PRIO#VCID:SDT:AF#DATA (the ID part is a 3-digit priority).
-    if rest.contains(':') {
+    if rest.contains(&b':') {
         return Ok(LogFrame {
             id: parse_hex_u32(id_text).ok_or(LogError::BadXlPriority)?,
             extended: false,
@@ -223,18 +380,18 @@ pub fn parse_frame(text: &str) -> Result<LogFrame, LogError> {
     } else if raw_id > 0x7FF {
         return Err(LogError::StandardIdTooHigh);
     }
-    let (payload, max_len) = if let Some(fd) = rest.strip_prefix('#') {
-        let flags = fd.as_bytes().first().and_then(|&b| hex_nibble(b));
+    let (payload, max_len) = if let Some(fd) = rest.strip_prefix(b"#") {
+        let flags = fd.first().and_then(|&b| hex_nibble(b));
         let flags = flags.ok_or(LogError::FdWithoutFlags)?;
         frame.kind = FrameKind::Fd;
         frame.fd_flags = flags;
         (&fd[1..], 64)
-    } else if let Some(remote) = rest.strip_prefix(['R', 'r']) {
+    } else if let Some(remote) = rest.strip_prefix(b"R").or_else(|| rest.strip_prefix(b"r")) {
         if frame.kind == FrameKind::Error {
             return Err(LogError::RemoteErrorFrame);
         }
         frame.kind = FrameKind::Remote;
-        frame.dlc = match remote.as_bytes() {
+        frame.dlc = match remote {
             [] => 0,
             [d] => hex_nibble(*d)
                 .filter(|&d| d <= 8)
@@ -246,30 +403,28 @@ pub fn parse_frame(text: &str) -> Result<LogFrame, LogError> {
         (rest, 8)
     };
     // Classic frames may end in _D, a raw DLC 9..F for an 8-byte payload.
-    let (payload, raw_dlc) = match payload.rsplit_once('_') {
-        Some((p, d)) if frame.kind != FrameKind::Fd => {
-            let dlc = match d.as_bytes() {
+    let underscore = payload.iter().rposition(|&b| b == b'_');
+    let (payload, raw_dlc) = match underscore {
+        Some(u) if frame.kind != FrameKind::Fd => {
+            let dlc = match &payload[u + 1..] {
                 [b] => hex_nibble(*b).filter(|&v| v > 8),
                 _ => None,
             };
-            (p, Some(dlc.ok_or(LogError::RawDlc)?))
+            (&payload[..u], Some(dlc.ok_or(LogError::RawDlc)?))
         }
         _ => (payload, None),
     };
-    let bytes = payload.as_bytes();
     let mut i = 0;
-    while i < bytes.len() {
-        if bytes[i] == b'.' {
+    while i < payload.len() {
+        if payload[i] == b'.' {
             i += 1;
             continue;
         }
-        let (hi, lo) = match (
-            hex_nibble(bytes[i]),
-            bytes.get(i + 1).copied().and_then(hex_nibble),
-        ) {
-            (Some(h), Some(l)) => (h, l),
-            _ => return Err(LogError::DataNotHexPairs),
-        };
+        let hi = HEX[usize::from(payload[i])];
+        let lo = payload.get(i + 1).map_or(NOT_HEX, |&b| HEX[usize::from(b)]);
+        if hi == NOT_HEX || lo == NOT_HEX {
+            return Err(LogError::DataNotHexPairs);
+        }
         if frame.len == max_len {
             return Err(LogError::TooManyBytes);
         }
@@ -348,6 +503,179 @@ pub fn write_frame(
         write!(out, "{b:02X}")?;
     }
     writeln!(out)
+}
+
+/// The first, `str`-based parser, kept as the reference the fast one is checked against (unit
+/// tests here, the `log_line` fuzz target and its regression corpus).
+#[cfg(any(test, feature = "fuzzing"))]
+pub mod reference {
+    use super::{CAN_ERR_FLAG, FrameKind, LogError, LogFrame, LogLine, LogRecord};
+
+    /// Parses one line of a candump log.
+    pub fn parse_line(line: &str) -> Result<LogLine<'_>, LogError> {
+        let line = line.trim_end_matches(['\r', '\n']);
+        if !line.starts_with('(') {
+            return Ok(LogLine::NotAFrame);
+        }
+        let close = line.find(')').ok_or(LogError::NoClosingParen)?;
+        let time = parse_time(&line[1..close])?;
+        let mut fields = line[close + 1..].split_ascii_whitespace();
+        let interface = fields.next().ok_or(LogError::NoInterface)?;
+        let frame_text = fields.next().ok_or(LogError::NoFrame)?;
+        match fields.next() {
+            None | Some("R") | Some("T") => {}
+            Some(_) => return Err(LogError::TrailingText),
+        }
+        if fields.next().is_some() {
+            return Err(LogError::TrailingText);
+        }
+        Ok(LogLine::Frame(LogRecord {
+            time,
+            interface,
+            frame: parse_frame(frame_text)?,
+        }))
+    }
+
+    fn parse_time(text: &str) -> Result<f64, LogError> {
+        let (secs, frac) = text.split_once('.').ok_or(LogError::TimestampWithoutDot)?;
+        let digits = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
+        if !digits(secs) || !digits(frac) || frac.len() > 9 {
+            return Err(LogError::TimestampNotDecimal);
+        }
+        text.parse::<f64>()
+            .map_err(|_| LogError::TimestampNotNumber)
+    }
+
+    fn hex_nibble(b: u8) -> Option<u8> {
+        match b {
+            b'0'..=b'9' => Some(b - b'0'),
+            b'a'..=b'f' => Some(b - b'a' + 10),
+            b'A'..=b'F' => Some(b - b'A' + 10),
+            _ => None,
+        }
+    }
+
+    fn parse_hex_u32(s: &str) -> Option<u32> {
+        if s.is_empty() || s.len() > 8 {
+            return None;
+        }
+        s.bytes()
+            .try_fold(0u32, |acc, b| Some((acc << 4) | u32::from(hex_nibble(b)?)))
+    }
+
+    /// The frame part, as can-utils' `parse_canframe` reads it.
+    pub fn parse_frame(text: &str) -> Result<LogFrame, LogError> {
+        let hash = text.find('#').ok_or(LogError::NoHash)?;
+        let id_text = &text[..hash];
+        let rest = &text[hash + 1..];
+        // CAN XL: PRIO#VCID:SDT:AF#DATA (the ID part is a 3-digit priority).
+        if rest.contains(':') {
+            return Ok(LogFrame {
+                id: parse_hex_u32(id_text).ok_or(LogError::BadXlPriority)?,
+                extended: false,
+                kind: FrameKind::Xl,
+                fd_flags: 0,
+                dlc: 0,
+                len: 0,
+                data: [0; 64],
+            });
+        }
+        let extended = match id_text.len() {
+            3 => false,
+            8 => true,
+            _ => {
+                return Err(LogError::IdLength);
+            }
+        };
+        let raw_id = parse_hex_u32(id_text).ok_or(LogError::IdNotHex)?;
+        let mut frame = LogFrame {
+            id: raw_id,
+            extended,
+            kind: FrameKind::Data,
+            fd_flags: 0,
+            dlc: 0,
+            len: 0,
+            data: [0; 64],
+        };
+        if extended {
+            if raw_id & CAN_ERR_FLAG != 0 {
+                frame.kind = FrameKind::Error;
+                frame.id = raw_id & 0x1FFF_FFFF;
+            } else if raw_id > 0x1FFF_FFFF {
+                return Err(LogError::ExtendedIdTooHigh);
+            }
+        } else if raw_id > 0x7FF {
+            return Err(LogError::StandardIdTooHigh);
+        }
+        let (payload, max_len) = if let Some(fd) = rest.strip_prefix('#') {
+            let flags = fd.as_bytes().first().and_then(|&b| hex_nibble(b));
+            let flags = flags.ok_or(LogError::FdWithoutFlags)?;
+            frame.kind = FrameKind::Fd;
+            frame.fd_flags = flags;
+            (&fd[1..], 64)
+        } else if let Some(remote) = rest.strip_prefix(['R', 'r']) {
+            if frame.kind == FrameKind::Error {
+                return Err(LogError::RemoteErrorFrame);
+            }
+            frame.kind = FrameKind::Remote;
+            frame.dlc = match remote.as_bytes() {
+                [] => 0,
+                [d] => hex_nibble(*d)
+                    .filter(|&d| d <= 8)
+                    .ok_or(LogError::RemoteDlcTooHigh)?,
+                _ => return Err(LogError::RemoteDlcDigits),
+            };
+            return Ok(frame);
+        } else {
+            (rest, 8)
+        };
+        // Classic frames may end in _D, a raw DLC 9..F for an 8-byte payload.
+        let (payload, raw_dlc) = match payload.rsplit_once('_') {
+            Some((p, d)) if frame.kind != FrameKind::Fd => {
+                let dlc = match d.as_bytes() {
+                    [b] => hex_nibble(*b).filter(|&v| v > 8),
+                    _ => None,
+                };
+                (p, Some(dlc.ok_or(LogError::RawDlc)?))
+            }
+            _ => (payload, None),
+        };
+        let bytes = payload.as_bytes();
+        let mut i = 0;
+        while i < bytes.len() {
+            if bytes[i] == b'.' {
+                i += 1;
+                continue;
+            }
+            let (hi, lo) = match (
+                hex_nibble(bytes[i]),
+                bytes.get(i + 1).copied().and_then(hex_nibble),
+            ) {
+                (Some(h), Some(l)) => (h, l),
+                _ => return Err(LogError::DataNotHexPairs),
+            };
+            if frame.len == max_len {
+                return Err(LogError::TooManyBytes);
+            }
+            frame.data[frame.len] = (hi << 4) | lo;
+            frame.len += 1;
+            i += 2;
+        }
+        if frame.kind == FrameKind::Fd
+            && !matches!(frame.len, 0..=8 | 12 | 16 | 20 | 24 | 32 | 48 | 64)
+        {
+            return Err(LogError::FdLength);
+        }
+        if let Some(dlc) = raw_dlc {
+            if frame.len != 8 {
+                return Err(LogError::RawDlcWithoutEightBytes);
+            }
+            frame.dlc = dlc;
+        } else {
+            frame.dlc = frame.len.min(8) as u8;
+        }
+        Ok(frame)
+    }
 }
 
 #[cfg(test)]
@@ -442,6 +770,99 @@ mod tests {
         let speed = frame(text.lines().nth(2).unwrap());
         assert_eq!((speed.frame.id, speed.frame.extended), (0xB4, false));
         assert_eq!(speed.frame.data(), &[0, 0, 0, 0, 0x1D, 0x0B, 0x7A, 0x5E]);
+    }
+
+    /// The one-pass parser against the reference on every combination of the pieces a line
+    /// is made of, valid or not, and on the real log.
+    #[test]
+    fn the_fast_parser_reads_what_the_reference_reads() {
+        let times = [
+            "(0000046408.584930)",
+            "(1.5)",
+            "(1436509052.249713123)",
+            "(99999999999.999999)",
+            "(9007199254740993.0)",
+            "(12345678901234567890.1)",
+            "(1.1234567890)",
+            "(1.)",
+            "(.5)",
+            "(1..2)",
+            "(1.2",
+            "(1.2)x",
+            "(1.0x)",
+            "()",
+            "(١.٢)",
+        ];
+        let gaps = ["", " ", "  ", "\t", " \x0C"];
+        let ifaces = ["can0", "vcan1", "é", ""];
+        let frames = [
+            "0B4#000000001D0B7A5E",
+            "0b4#00",
+            "7FF#",
+            "800#00",
+            "1FFFFFFF#01",
+            "20000080#00",
+            "3FFFFFFF#00",
+            "12345678#0102030405060708",
+            "123#010203040506070809",
+            "123#0",
+            "123#0G",
+            "123#11.22",
+            "123#.",
+            "123#1122334455667788_C",
+            "123#11_9",
+            "123#_",
+            "123##1",
+            "123##",
+            "123##0112233445566778899AABB",
+            "123##1_2",
+            "123#R",
+            "123#r8",
+            "123#R9",
+            "123#R12",
+            "20000080#R",
+            "45123#81:00:12345678#11",
+            "G5#:",
+            "12#00",
+            "1234#00",
+            "123",
+            "#",
+            "123#+1",
+            "0B4#000000001D0B7A5",
+            "00000123#00",
+        ];
+        let tails = ["", " R", " T", " X", " R T", "\r", "\r\n", " \r"];
+        let mut n = 0;
+        for t in times {
+            for g in gaps {
+                for i in ifaces {
+                    for f in frames {
+                        for tail in tails {
+                            let line = format!("{t}{g}{i} {f}{tail}");
+                            assert_eq!(parse_line(&line), reference::parse_line(&line), "{line:?}");
+                            n += 1;
+                        }
+                    }
+                }
+            }
+        }
+        assert!(n > 10_000);
+        let text = include_str!("../../tests/data/comma2k19_rav4_head.log");
+        for line in text.lines() {
+            assert_eq!(parse_line(line), reference::parse_line(line), "{line:?}");
+        }
+    }
+
+    #[test]
+    fn a_line_that_is_not_utf8_names_its_interface() {
+        assert_eq!(
+            parse_line_bytes(b"(1.0) can\xFF0 123#00"),
+            Err(LogError::InterfaceNotUtf8)
+        );
+        assert!(matches!(
+            parse_line_bytes(b"# \xFF"),
+            Ok(LogLine::NotAFrame)
+        ));
     }
 
     #[test]

@@ -131,7 +131,7 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         let log = File::open(&a.log).with_context(|| format!("cannot open {}", a.log.display()))?;
         replay(
             &mut pipeline,
-            BufReader::new(log),
+            BufReader::with_capacity(1 << 16, log),
             iface.as_deref(),
             offset,
             &mut files,

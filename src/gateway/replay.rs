@@ -7,7 +7,7 @@
 
 use std::io::{self, BufRead};
 
-use crate::can::log::{FrameKind, LogCounts, LogLine, parse_line};
+use crate::can::log::{FrameKind, LogCounts, LogLine, parse_line_bytes};
 use crate::estimator::Estimate;
 
 use super::pipeline::{FrameOutcome, OutputFrame, Pipeline};
@@ -58,67 +58,235 @@ pub struct ReplaySummary {
 /// Feeds every line of `log` to `pipeline`, with `time_offset` added to the log's timestamps
 /// (to play a log again after itself). Only frames from `interface` are used (None: any).
 /// Counts go into `summary`, which may carry on from an earlier replay.
+///
+/// Lines are cut out of the reader's buffer and parsed in place (no `String` per line; a
+/// line split across two fills is copied once); frames of IDs the pipeline does not map are
+/// counted and skipped before the pipeline sees them, though their times still advance it, as
+/// the live daemon's ticks would. A larger `BufReader` capacity means fewer reads.
 pub fn replay(
     pipeline: &mut Pipeline,
-    log: impl BufRead,
+    mut log: impl BufRead,
     interface: Option<&str>,
     time_offset: f64,
     sink: &mut dyn ReplaySink,
     summary: &mut ReplaySummary,
 ) -> io::Result<()> {
-    let counts = &mut summary.counts;
-    let mut last_time = summary.last_time.unwrap_or(f64::NEG_INFINITY);
-    let mut due = Vec::new();
-    for line in log.lines() {
-        let line = line?;
+    let mut replayer = Replayer {
+        inputs: InputIds::of(pipeline),
+        pipeline,
+        interface,
+        time_offset,
+        sink,
+        last_time: summary.last_time.unwrap_or(f64::NEG_INFINITY),
+        summary,
+        due: Vec::new(),
+    };
+    let mut split_line = Vec::new();
+    loop {
+        let buf = log.fill_buf()?;
+        if buf.is_empty() {
+            break;
+        }
+        let filled = buf.len();
+        let mut start = 0;
+        if !split_line.is_empty() {
+            let Some(end) = memchr::memchr(b'\n', buf) else {
+                split_line.extend_from_slice(buf);
+                log.consume(filled);
+                continue;
+            };
+            split_line.extend_from_slice(&buf[..end]);
+            replayer.line(&split_line)?;
+            split_line.clear();
+            start = end + 1;
+        }
+        let lines = &buf[start..];
+        start = 0;
+        for end in memchr::memchr_iter(b'\n', lines) {
+            replayer.line(&lines[start..end])?;
+            start = end + 1;
+        }
+        let buf = lines;
+        split_line.extend_from_slice(&buf[start..]);
+        log.consume(filled);
+    }
+    if !split_line.is_empty() {
+        replayer.line(&split_line)?;
+    }
+    let last_time = replayer.last_time;
+    replayer.summary.last_time = last_time.is_finite().then_some(last_time);
+    Ok(())
+}
+
+/// The input IDs of a pipeline, for a lookup cheaper than the DBC's map: a bit per standard
+/// ID, a short list of extended ones.
+struct InputIds {
+    standard: [u64; 32],
+    extended: Vec<u32>,
+}
+
+impl InputIds {
+    fn of(pipeline: &Pipeline) -> Self {
+        let mut ids = InputIds {
+            standard: [0; 32],
+            extended: Vec::new(),
+        };
+        for (id, extended) in pipeline.input_ids() {
+            if extended {
+                ids.extended.push(id);
+            } else {
+                ids.standard[id as usize / 64] |= 1 << (id % 64);
+            }
+        }
+        ids
+    }
+
+    fn contains(&self, id: u32, extended: bool) -> bool {
+        if extended {
+            self.extended.contains(&id)
+        } else {
+            // A standard ID is below 0x800 (the parser checks).
+            self.standard[(id as usize / 64) % 32] & (1 << (id % 64)) != 0
+        }
+    }
+}
+
+/// The state of one replay between lines.
+struct Replayer<'a, 'i> {
+    pipeline: &'a mut Pipeline,
+    inputs: InputIds,
+    interface: Option<&'i str>,
+    time_offset: f64,
+    sink: &'a mut dyn ReplaySink,
+    summary: &'a mut ReplaySummary,
+    last_time: f64,
+    due: Vec<OutputFrame>,
+}
+
+impl Replayer<'_, '_> {
+    /// One line, without its `\n`.
+    fn line(&mut self, line: &[u8]) -> io::Result<()> {
+        let summary = &mut *self.summary;
+        let counts = &mut summary.counts;
         counts.lines += 1;
         let n = counts.lines;
         if n.is_multiple_of(PROGRESS_EVERY) {
-            sink.progress(n);
+            self.sink.progress(n);
         }
-        let record = match parse_line(&line) {
+        let record = match parse_line_bytes(line) {
             Ok(LogLine::Frame(r)) => r,
             Ok(LogLine::NotAFrame) => {
                 counts.ignored += 1;
-                continue;
+                return Ok(());
             }
             Err(e) => {
                 counts.reject(n, e);
-                continue;
+                return Ok(());
             }
         };
-        if interface.is_some_and(|i| i != record.interface)
+        if self.interface.is_some_and(|i| i != record.interface)
             || !matches!(record.frame.kind, FrameKind::Data | FrameKind::Fd)
         {
             counts.ignored += 1;
-            continue;
+            return Ok(());
         }
-        let time = record.time + time_offset;
-        if time < last_time {
+        let time = record.time + self.time_offset;
+        if time < self.last_time {
             counts.reject(n, "timestamp goes backwards");
-            continue;
+            return Ok(());
         }
-        last_time = time;
+        self.last_time = time;
         summary.first_time.get_or_insert(time);
         let f = &record.frame;
-        match pipeline.on_frame(time, f.id, f.extended, f.data()) {
-            FrameOutcome::Decoded => counts.decoded += 1,
-            FrameOutcome::Unmapped => counts.ignored += 1,
-            FrameOutcome::Rejected(why) => counts.reject(n, why),
+        if self.inputs.contains(f.id, f.extended) {
+            match self.pipeline.on_frame(time, f.id, f.extended, f.data()) {
+                FrameOutcome::Decoded => counts.decoded += 1,
+                FrameOutcome::Unmapped => counts.ignored += 1,
+                FrameOutcome::Rejected(why) => counts.reject(n, why),
+            }
+        } else {
+            counts.ignored += 1;
         }
-        due.clear();
-        if pipeline.advance(time, &mut due)
-            && let Some(e) = pipeline.last_estimate()
+        self.due.clear();
+        if self.pipeline.advance(time, &mut self.due)
+            && let Some(e) = self.pipeline.last_estimate()
         {
             summary.steps += 1;
             summary.valid_steps += u64::from(e.valid);
-            sink.estimate(e)?;
+            self.sink.estimate(e)?;
         }
-        for o in &due {
+        for o in &self.due {
             summary.output_frames += 1;
-            sink.output(o)?;
+            self.sink.output(o)?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::io::BufReader;
+
+    use super::*;
+    use crate::config::Config;
+    use crate::gateway::project_database;
+    use crate::sim::can_frames::{LOG_EPOCH, LOG_INTERFACE, write_candump};
+    use crate::sim::scenario::Overrides;
+    use crate::sim::vehicle::TruthParams;
+    use crate::sim::{Scenario, ScenarioKind, SensorModel, simulate};
+
+    fn replay_text(text: &[u8], capacity: usize) -> (Collect, ReplaySummary) {
+        let config = Config::parse(include_str!("../../examples/frictiond.toml")).unwrap();
+        let mut pipeline = Pipeline::new(&config, project_database().clone(), None).unwrap();
+        let (mut sink, mut summary) = (Collect::default(), ReplaySummary::default());
+        let log = BufReader::with_capacity(capacity, text);
+        replay(&mut pipeline, log, None, 0.0, &mut sink, &mut summary).unwrap();
+        (sink, summary)
+    }
+
+    /// Lines cut across buffer fills, CRLF endings, a last line without its newline, a
+    /// malformed line: the same lines, the same results, whatever the buffer size.
+    #[test]
+    fn lines_split_across_reads_replay_as_whole_lines() {
+        let o = Overrides {
+            duration: Some(3.0),
+            ..Overrides::default()
+        };
+        let samples = simulate(
+            &Scenario::new(ScenarioKind::Ramp, &o),
+            &TruthParams::default(),
+            &SensorModel::default(),
+        );
+        let mut log = Vec::new();
+        let config = Config::parse(include_str!("../../examples/frictiond.toml")).unwrap();
+        let db = project_database();
+        write_candump(
+            db,
+            &samples,
+            &config.vehicle,
+            LOG_EPOCH,
+            LOG_INTERFACE,
+            &mut log,
+        )
+        .unwrap();
+        let text = String::from_utf8(log).unwrap();
+        let lines = text.lines().count() as u64;
+        let mut log = text.replacen('\n', "\r\n", 100).into_bytes();
+        log.extend_from_slice(b"(1.0) vcan0 12#00\n# a comment\n(1.0) vcan0 7FF#00");
+        let (whole, whole_summary) = replay_text(&log, 1 << 20);
+        assert_eq!(whole_summary.counts.lines, lines + 3);
+        assert_eq!(
+            whole_summary.counts.rejected, 2,
+            "{:?}",
+            whole_summary.counts
+        );
+        assert_eq!(whole_summary.counts.first_rejections[0].0, lines + 1);
+        assert!(whole_summary.steps > 100);
+        for capacity in [1, 7, 64, 4096] {
+            let (parts, summary) = replay_text(&log, capacity);
+            assert_eq!(summary.counts, whole_summary.counts, "capacity {capacity}");
+            assert_eq!(parts.estimates, whole.estimates, "capacity {capacity}");
+            assert_eq!(parts.outputs, whole.outputs, "capacity {capacity}");
         }
     }
-    summary.last_time = last_time.is_finite().then_some(last_time);
-    Ok(())
 }
