@@ -23,6 +23,7 @@ fn simulate_then_estimate_writes_the_documented_columns() {
     );
     assert_eq!(text.lines().count(), 1 + 401, "100 Hz for 4 s, both ends");
 
+    let started = std::time::Instant::now();
     let o = frictiond()
         .arg("estimate")
         .arg(&drive)
@@ -30,11 +31,18 @@ fn simulate_then_estimate_writes_the_documented_columns() {
         .arg(&out)
         .output()
         .unwrap();
+    let wall_ns = started.elapsed().as_nanos() as u64;
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let stats: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(stats["steps"], 401);
     assert!(stats["median_ns"].as_u64().unwrap() > 0);
     assert!(stats["p99_ns"].as_u64().unwrap() >= stats["median_ns"].as_u64().unwrap());
+    // Every step was timed inside the process: the mean's total fits in its wall time.
+    let mean = stats["mean_ns"].as_u64().unwrap();
+    assert!(
+        mean > 0 && mean * 401 < wall_ns,
+        "mean {mean} ns, wall {wall_ns} ns"
+    );
     let est = std::fs::read_to_string(&out).unwrap();
     assert_eq!(
         est.lines().next().unwrap(),

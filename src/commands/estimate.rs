@@ -57,9 +57,14 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
                 .get(((times.len() as f64 - 1.0) * q).round() as usize)
                 .copied()
         };
+        // The mean is what a whole drive costs a step; the median hides the excited steps.
+        let mean = (!times.is_empty())
+            .then(|| times.iter().sum::<u64>() as f64 / times.len() as f64)
+            .map(|m| m.round() as u64);
         let out = serde_json::json!({
             "method": format!("{method:?}").to_lowercase(),
             "steps": times.len(),
+            "mean_ns": mean,
             "median_ns": pick(0.5),
             "p99_ns": pick(0.99),
         });
