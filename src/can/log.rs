@@ -30,7 +30,7 @@ pub enum FrameKind {
 }
 
 /// A frame from a log line.
-#[derive(Clone, Copy, PartialEq)]
+#[derive(Clone, Copy)]
 pub struct LogFrame {
     /// The CAN ID without flags.
     pub id: u32,
@@ -45,8 +45,27 @@ pub struct LogFrame {
 }
 
 impl LogFrame {
+    /// An empty classic data frame with ID 0, for [`parse_line_into`] to fill.
+    pub const EMPTY: LogFrame = LogFrame {
+        id: 0,
+        extended: false,
+        kind: FrameKind::Data,
+        fd_flags: 0,
+        dlc: 0,
+        len: 0,
+        data: [0; 64],
+    };
+
     pub fn data(&self) -> &[u8] {
         &self.data[..self.len]
+    }
+}
+
+/// Frames are equal when all they hold is (the bytes past the length are not part of it).
+impl PartialEq for LogFrame {
+    fn eq(&self, other: &Self) -> bool {
+        let fields = |f: &Self| (f.id, f.extended, f.kind, f.fd_flags, f.dlc);
+        fields(self) == fields(other) && self.data() == other.data()
     }
 }
 
@@ -138,9 +157,29 @@ pub fn parse_line(line: &str) -> Result<LogLine<'_>, LogError> {
 /// into lines without making a `String` of each. The interface name must be UTF-8; nothing
 /// else in a frame line may be anything but ASCII.
 pub fn parse_line_bytes(line: &[u8]) -> Result<LogLine<'_>, LogError> {
+    let mut frame = LogFrame::EMPTY;
+    Ok(match parse_line_into(line, &mut frame)? {
+        Some((time, interface)) => LogLine::Frame(LogRecord {
+            time,
+            interface,
+            frame,
+        }),
+        None => LogLine::NotAFrame,
+    })
+}
+
+/// [`parse_line_bytes`] with the frame written into `frame`, which a reader of many lines
+/// keeps: a frame line gives its time and interface, any other line None. Moving a 64-byte
+/// payload out through `Result`s cost as much as parsing it (reloads of bytes just stored
+/// stall the CPU), hence the out-parameter. On an error `frame` holds anything.
+#[inline]
+pub fn parse_line_into<'a>(
+    line: &'a [u8],
+    frame: &mut LogFrame,
+) -> Result<Option<(f64, &'a str)>, LogError> {
     let line = line.trim_ascii_end_matches_newlines();
     if line.first() != Some(&b'(') {
-        return Ok(LogLine::NotAFrame);
+        return Ok(None);
     }
     let (time, after_time) = match quick_time(line) {
         Some(quick) => quick,
@@ -162,16 +201,11 @@ pub fn parse_line_bytes(line: &[u8]) -> Result<LogLine<'_>, LogError> {
     if fields.next().is_some() {
         return Err(LogError::TrailingText);
     }
-    let frame = match quick_frame(frame_text) {
-        Some(frame) => frame,
-        None => parse_frame_bytes(frame_text)?,
-    };
+    if !quick_frame(frame_text, frame) {
+        *frame = parse_frame_bytes(frame_text)?;
+    }
     let interface = std::str::from_utf8(interface).map_err(|_| LogError::InterfaceNotUtf8)?;
-    Ok(LogLine::Frame(LogRecord {
-        time,
-        interface,
-        frame,
-    }))
+    Ok(Some((time, interface)))
 }
 
 trait TrimNewlines {
@@ -210,6 +244,7 @@ impl<'a> Iterator for Fields<'a> {
 /// The common timestamp, `(DIGITS.DIGITS)` with few enough digits, read in one pass: the
 /// time and where the rest of the line starts. None for anything else, which [`parse_time`]
 /// then reads or explains.
+#[inline(always)]
 fn quick_time(line: &[u8]) -> Option<(f64, usize)> {
     let mut mantissa = 0u64;
     let mut i = 1;
@@ -234,40 +269,40 @@ fn quick_time(line: &[u8]) -> Option<(f64, usize)> {
 }
 
 /// The common frame, `ID#DATA` of a classic data frame with a 3- or 8-digit ID and up to 8
-/// bytes, read in one pass. None for anything else, which [`parse_frame_bytes`] then reads
-/// or explains.
-fn quick_frame(text: &[u8]) -> Option<LogFrame> {
+/// bytes, read in one pass into `frame`. False for anything else, which
+/// [`parse_frame_bytes`] then reads or explains.
+#[inline(always)]
+fn quick_frame(text: &[u8], frame: &mut LogFrame) -> bool {
     let (extended, id_len) = match (text.get(3), text.get(8)) {
         (Some(b'#'), _) => (false, 3),
         (_, Some(b'#')) => (true, 8),
-        _ => return None,
+        _ => return false,
     };
-    let id = parse_hex_u32(&text[..id_len])?;
+    let Some(id) = parse_hex_u32(&text[..id_len]) else {
+        return false;
+    };
     // The error flag, and anything too high, go the long way.
     if id > if extended { 0x1FFF_FFFF } else { 0x7FF } {
-        return None;
+        return false;
     }
     let payload = &text[id_len + 1..];
     if !payload.len().is_multiple_of(2) || payload.len() > 16 {
-        return None;
+        return false;
     }
-    let mut frame = LogFrame {
-        id,
-        extended,
-        kind: FrameKind::Data,
-        fd_flags: 0,
-        dlc: (payload.len() / 2) as u8,
-        len: payload.len() / 2,
-        data: [0; 64],
-    };
     for (byte, pair) in frame.data.iter_mut().zip(payload.chunks_exact(2)) {
         let (hi, lo) = (HEX[usize::from(pair[0])], HEX[usize::from(pair[1])]);
         if hi | lo > 0xF {
-            return None;
+            return false;
         }
         *byte = (hi << 4) | lo;
     }
-    Some(frame)
+    frame.id = id;
+    frame.extended = extended;
+    frame.kind = FrameKind::Data;
+    frame.fd_flags = 0;
+    frame.len = payload.len() / 2;
+    frame.dlc = frame.len as u8;
+    true
 }
 
 /// Powers of ten that an `f64` holds exactly.

@@ -7,7 +7,7 @@
 
 use std::io::{self, BufRead};
 
-use crate::can::log::{FrameKind, LogCounts, LogLine, parse_line_bytes};
+use crate::can::log::{FrameKind, LogCounts, LogFrame, parse_line_into};
 use crate::estimator::Estimate;
 
 use super::pipeline::{FrameOutcome, OutputFrame, Pipeline};
@@ -80,6 +80,7 @@ pub fn replay(
         last_time: summary.last_time.unwrap_or(f64::NEG_INFINITY),
         summary,
         due: Vec::new(),
+        frame: LogFrame::EMPTY,
     };
     let mut split_line = Vec::new();
     loop {
@@ -161,6 +162,8 @@ struct Replayer<'a, 'i> {
     summary: &'a mut ReplaySummary,
     last_time: f64,
     due: Vec<OutputFrame>,
+    /// The frame of the line at hand, parsed in place.
+    frame: LogFrame,
 }
 
 impl Replayer<'_, '_> {
@@ -173,9 +176,10 @@ impl Replayer<'_, '_> {
         if n.is_multiple_of(PROGRESS_EVERY) {
             self.sink.progress(n);
         }
-        let record = match parse_line_bytes(line) {
-            Ok(LogLine::Frame(r)) => r,
-            Ok(LogLine::NotAFrame) => {
+        let frame = &mut self.frame;
+        let (time, interface) = match parse_line_into(line, frame) {
+            Ok(Some(head)) => head,
+            Ok(None) => {
                 counts.ignored += 1;
                 return Ok(());
             }
@@ -184,20 +188,20 @@ impl Replayer<'_, '_> {
                 return Ok(());
             }
         };
-        if self.interface.is_some_and(|i| i != record.interface)
-            || !matches!(record.frame.kind, FrameKind::Data | FrameKind::Fd)
+        if self.interface.is_some_and(|i| i != interface)
+            || !matches!(frame.kind, FrameKind::Data | FrameKind::Fd)
         {
             counts.ignored += 1;
             return Ok(());
         }
-        let time = record.time + self.time_offset;
+        let time = time + self.time_offset;
         if time < self.last_time {
             counts.reject(n, "timestamp goes backwards");
             return Ok(());
         }
         self.last_time = time;
         summary.first_time.get_or_insert(time);
-        let f = &record.frame;
+        let f = &*frame;
         if self.inputs.contains(f.id, f.extended) {
             match self.pipeline.on_frame(time, f.id, f.extended, f.data()) {
                 FrameOutcome::Decoded => counts.decoded += 1,
