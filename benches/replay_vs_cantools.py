@@ -1,41 +1,67 @@
 #!/usr/bin/env python3
-"""Replay throughput: frictiond against a cantools script on the same log, side by side.
+"""Replay throughput: frictiond against a cantools script doing the same work, and wc -l.
 
-Runs, alternating, N times each:
-  - cantools: read the candump log with cantools' logreader and decode every frame whose ID
-    the DBC knows (what `cantools decode` does);
-  - frictiond decode: the same job with frictiond's codec (all signals of every known frame);
-  - frictiond replay: the whole gateway pipeline (decode the mapped inputs, run the estimator
-    at 100 Hz, encode the output frames).
-Prints the median wall time of each and the ratios.
+Plays a candump log LOOPS times over (the RAV4 drive, 20 times: 1,976,000 lines) and runs,
+alternating, N times each:
+  - wc -l: reads the same bytes and counts lines; the floor for anything that reads the log;
+  - cantools, same work: each line split into its fields; frames of the config's interface
+    whose ID is one of the config's input messages are decoded by cantools, every other ID
+    skipped by its text before the data is read (cantools' own logreader, a regex and a
+    datetime a line, is about 8x slower than this and would flatter frictiond);
+  - frictiond replay: `frictiond replay LOG --config CONFIG --loop LOOPS` (no CSV), which
+    parses every line, decodes the input signals, runs the estimator at 100 Hz and encodes
+    the output frames;
+  - frictiond replay with --csv (the same, writing a row per estimator step);
+  - optionally --baseline BINARY: another frictiond build, the same replay (before/after).
+The cantools work is timed inside this interpreter (the DBC load included, Python's start
+not); the others as processes, from start to exit. Prints medians, lines/s and ratios.
 
-Usage: python3 benches/replay_vs_cantools.py [LOG] [DBC] [CONFIG] [N]
-(defaults: the RAV4 log and DBC of ../shared/data, examples/toyota-rav4.toml, 5)
+Usage: python3 benches/replay_vs_cantools.py [--log LOG] [--config CONFIG] [--loops 20]
+           [--runs 5] [--binary target/release/frictiond] [--baseline OTHER_BINARY]
+(defaults: the RAV4 log of ../shared/data, examples/toyota-rav4.toml)
 """
+import argparse
+import os
 import statistics
 import subprocess
-import sys
+import tempfile
 import time
+import tomllib
 
 import cantools
-from cantools import logreader
 
-log = sys.argv[1] if len(sys.argv) > 1 else "../shared/data/logs/comma2k19_rav4_seg40.log"
-dbc = sys.argv[2] if len(sys.argv) > 2 else "../shared/data/dbc/toyota_new_mc_pt_generated.dbc"
-config = sys.argv[3] if len(sys.argv) > 3 else "examples/toyota-rav4.toml"
-n = int(sys.argv[4]) if len(sys.argv) > 4 else 5
-binary = "target/release/frictiond"
+ap = argparse.ArgumentParser()
+ap.add_argument("--log", default="../shared/data/logs/comma2k19_rav4_seg40.log")
+ap.add_argument("--config", default="examples/toyota-rav4.toml")
+ap.add_argument("--loops", type=int, default=20)
+ap.add_argument("--runs", type=int, default=5)
+ap.add_argument("--binary", default="target/release/frictiond")
+ap.add_argument("--baseline", help="another frictiond binary to time beside --binary")
+a = ap.parse_args()
+
+with open(a.config, "rb") as f:
+    config = tomllib.load(f)
+dbc = os.path.join(os.path.dirname(a.config), config["can"]["dbc"])
+interface = config["can"]["interface"]
+input_messages = sorted({i["message"] for i in config["inputs"].values()})
 
 
-def cantools_decode():
+def cantools_same_work():
     db = cantools.database.load_file(dbc, strict=False)
-    known = {m.frame_id: m for m in db.messages}
+    inputs = {f"{m.frame_id:03X}": m for m in map(db.get_message_by_name, input_messages)}
     decoded = 0
-    with open(log) as f:
-        for frame in logreader.Parser(f):
-            m = known.get(frame.frame_id)
-            if m is not None and len(frame.data) == m.length:
-                m.decode(frame.data, decode_choices=False)
+    for _ in range(a.loops):
+        with open(a.log) as f:
+            for line in f:
+                # (TIME) IFACE ID#DATA: the ID looked up before the data is touched.
+                fields = line.split()
+                if len(fields) < 3 or fields[1] != interface:
+                    continue
+                frame_id, _, data = fields[2].partition("#")
+                m = inputs.get(frame_id)
+                if m is None or len(data) != 2 * m.length:
+                    continue
+                m.decode(bytes.fromhex(data), decode_choices=False)
                 decoded += 1
     return decoded
 
@@ -50,16 +76,35 @@ def run(args):
     subprocess.run(args, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
-results = {"cantools decode": [], "frictiond decode": [], "frictiond replay": []}
-for _ in range(n):
-    results["cantools decode"].append(timed(cantools_decode))
-    results["frictiond decode"].append(timed(lambda: run([binary, "decode", "--dbc", dbc, log])))
-    results["frictiond replay"].append(
-        timed(lambda: run([binary, "replay", log, "--config", config])))
+def replay(binary, *extra):
+    return lambda: run([binary, "replay", a.log, "--config", a.config, "--loop", str(a.loops),
+                        *extra])
 
-frames = sum(1 for line in open(log) if line.startswith("("))
+
+csv = os.path.join(tempfile.mkdtemp(prefix="replay-bench-"), "estimates.csv")
+jobs = {
+    "wc -l": lambda: run(["wc", "-l"] + [a.log] * a.loops),
+    f"cantools ({len(input_messages)} messages)": cantools_same_work,
+    "frictiond replay": replay(a.binary),
+    "frictiond replay --csv": replay(a.binary, "--csv", csv),
+}
+if a.baseline:
+    jobs["baseline replay"] = replay(a.baseline)
+results = {k: [] for k in jobs}
+load_before = os.getloadavg()[0]
+for _ in range(a.runs):
+    for k, fn in jobs.items():
+        results[k].append(timed(fn))
+
+lines = a.loops * sum(1 for _ in open(a.log, "rb"))
+print(f"{a.log} x{a.loops}: {lines} lines; inputs {', '.join(input_messages)} on {interface}; "
+      f"load average before/after: {load_before:.2f}/{os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
 med = {k: statistics.median(v) for k, v in results.items()}
 for k, v in med.items():
-    print(f"{k:18} median {v * 1000:8.1f} ms  ({frames / v / 1e6:.2f} M lines/s) over {n} runs")
-print(f"frictiond decode is {med['cantools decode'] / med['frictiond decode']:.0f}x faster than cantools")
-print(f"frictiond replay is {med['cantools decode'] / med['frictiond replay']:.0f}x faster than cantools decode")
+    spread = f"{min(results[k]) * 1000:.0f}-{max(results[k]) * 1000:.0f}"
+    print(f"{k:26} median {v * 1000:8.1f} ms (range {spread}) {lines / v / 1e6:7.2f} M lines/s")
+peer = next(k for k in med if k.startswith("cantools"))
+for k in med:
+    if k.startswith(("frictiond", "baseline")):
+        print(f"{k:26} {med[peer] / med[k]:6.1f}x faster than cantools, "
+              f"{med[k] / med['wc -l']:5.1f}x the time of wc -l")
