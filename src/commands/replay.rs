@@ -1,8 +1,19 @@
-//! `frictiond replay`: a candump log through the daemon's pipeline, on the log's timestamps.
+//! `frictiond replay`: candump logs through the daemon's pipeline, on the logs' timestamps.
+//!
+//! Several logs are independent: each gets its own pipeline (built from the config again),
+//! its own output files and its own summary, on a pool of `--jobs` threads that take the next
+//! log when one is done. Memory is that of `--jobs` replays, each streaming its outputs (only
+//! a plot keeps its estimates). A log that cannot be read fails alone: the others finish, all
+//! results are reported in the order the logs were given, and the exit status is 1.
 
+use std::collections::HashMap;
 use std::fs::File;
 use std::io::{self, BufReader, BufWriter, IsTerminal, Write};
-use std::path::PathBuf;
+use std::num::NonZeroUsize;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+
+use indicatif::{ProgressBar, ProgressStyle};
 
 use anyhow::Context;
 use frictiond::can::log::{micros, write_frame};
@@ -13,8 +24,10 @@ use frictiond::trace::EstimateRow;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// A candump log (`candump -l` / `-L` format; anything canplayer plays).
-    log: PathBuf,
+    /// Candump logs (`candump -l` / `-L` format; anything canplayer plays). Several logs are
+    /// replayed on their own pipelines, --jobs at a time.
+    #[arg(required = true)]
+    logs: Vec<PathBuf>,
     /// The TOML config: [can] dbc, [inputs], [output], [vehicle], [tire].
     #[arg(long)]
     config: PathBuf,
@@ -23,37 +36,55 @@ pub struct Args {
     #[arg(long)]
     interface: Option<String>,
     /// Write one row per estimator step: t,mu,mu_front,mu_rear,valid,confidence,fy_front,fy_rear.
-    #[arg(long)]
-    csv: Option<PathBuf>,
-    /// Write the FRICTION_ESTIMATE frames as a candump log.
-    #[arg(long)]
-    candump_out: Option<PathBuf>,
-    /// Write an SVG plot of μ over time, valid periods shaded.
-    #[arg(long)]
-    plot: Option<PathBuf>,
-    /// A CSV with t and mu_true columns (from `simulate`) to draw in the plot.
+    /// Without a path (the only way with several logs): LOG_STEM.estimates.csv beside each
+    /// log, or under --out.
+    #[arg(long, value_name = "PATH")]
+    csv: Option<Option<PathBuf>>,
+    /// Write the FRICTION_ESTIMATE frames as a candump log. Without a path:
+    /// LOG_STEM.friction.log beside each log, or under --out.
+    #[arg(long, value_name = "PATH")]
+    candump_out: Option<Option<PathBuf>>,
+    /// Write an SVG plot of μ over time, valid periods shaded. Without a path: LOG_STEM.mu.svg
+    /// beside each log, or under --out.
+    #[arg(long, value_name = "PATH")]
+    plot: Option<Option<PathBuf>>,
+    /// A CSV with t and mu_true columns (from `simulate`) to draw in the plot (one log only).
     #[arg(long)]
     truth: Option<PathBuf>,
-    /// Play the log this many times in a row, each after the last (a soak).
+    /// Play each log this many times in a row, each after the last (a soak).
     #[arg(long = "loop", default_value_t = 1)]
     loops: u32,
     /// Print the summary as one JSON object on stdout, with the resident memory after each
-    /// loop.
+    /// loop (with several logs: {"logs": [one such object per log, with its "log"], "total"}).
     #[arg(long)]
     json: bool,
+    /// How many logs to replay at once (default: the number of cores).
+    #[arg(long)]
+    jobs: Option<NonZeroUsize>,
+    /// Put the outputs asked for without a path into this directory, not beside each log.
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+}
+
+/// Where one log's outputs go.
+#[derive(Default)]
+struct Outputs {
+    csv: Option<PathBuf>,
+    candump: Option<PathBuf>,
+    plot: Option<PathBuf>,
 }
 
 /// Streams what the replay makes to the files asked for.
-struct Files {
+struct Files<'p> {
     csv: Option<csv::Writer<BufWriter<File>>>,
     candump: Option<(BufWriter<File>, String)>,
     plot: Option<Vec<Estimate>>,
-    /// Show the lines read on stderr, when it is a terminal.
-    progress: bool,
-    progress_shown: bool,
+    progress: &'p Progress,
+    /// The lines of this log already added to the progress.
+    lines_shown: u64,
 }
 
-impl ReplaySink for Files {
+impl ReplaySink for Files<'_> {
     fn estimate(&mut self, e: &Estimate) -> io::Result<()> {
         if let Some(w) = self.csv.as_mut() {
             w.serialize(EstimateRow::from(e)).map_err(csv_io)?;
@@ -72,10 +103,41 @@ impl ReplaySink for Files {
     }
 
     fn progress(&mut self, lines: u64) {
-        if self.progress {
-            eprint!("\rfrictiond: replay: {lines} lines");
-            self.progress_shown = true;
+        self.progress.add_lines(lines - self.lines_shown);
+        self.lines_shown = lines;
+    }
+}
+
+/// A progress bar on stderr when it is a terminal (hidden otherwise): log passes done, and
+/// the lines read by all jobs.
+struct Progress {
+    bar: ProgressBar,
+    lines: AtomicU64,
+}
+
+impl Progress {
+    fn new(passes: u64) -> Self {
+        let bar = if io::stderr().is_terminal() {
+            ProgressBar::new(passes)
+        } else {
+            ProgressBar::hidden()
+        };
+        bar.set_style(
+            ProgressStyle::with_template(
+                "frictiond: replay {elapsed} [{bar:30}] {pos}/{len} log passes, {msg}",
+            )
+            .expect("a valid template")
+            .progress_chars("=> "),
+        );
+        Progress {
+            bar,
+            lines: AtomicU64::new(0),
         }
+    }
+
+    fn add_lines(&self, lines: u64) {
+        let total = self.lines.fetch_add(lines, Ordering::Relaxed) + lines;
+        self.bar.set_message(format!("{total} lines"));
     }
 }
 
@@ -95,99 +157,309 @@ fn rss_kib() -> Option<u64> {
     line.split_whitespace().nth(1)?.parse().ok()
 }
 
+/// What one log gave.
+struct LogResult {
+    summary: ReplaySummary,
+    rss: Vec<u64>,
+}
+
 pub fn run(a: &Args) -> anyhow::Result<()> {
     anyhow::ensure!(a.loops >= 1, "--loop must be at least 1");
-    let (config, mut pipeline) = super::load_gateway(&a.config)?;
-    let default_iface = config.can.as_ref().map(|c| c.interface.clone());
+    let several = a.logs.len() > 1;
+    anyhow::ensure!(
+        !(several && a.truth.is_some()),
+        "--truth goes with one log only"
+    );
+    // The config is checked once here, before any job starts; each job builds its own pipeline.
+    let (config, _) = super::load_gateway(&a.config)?;
+    let outputs = a
+        .logs
+        .iter()
+        .map(|log| outputs_for(a, log))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    check_distinct(a, &outputs)?;
+    if let Some(dir) = &a.out {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
     let iface = match a.interface.as_deref() {
         Some("any") => None,
         Some(i) => Some(i.to_string()),
-        None => default_iface,
+        None => config.can.as_ref().map(|c| c.interface.clone()),
     };
     let out_iface = config
         .can
         .as_ref()
         .map(|c| c.interface.clone())
         .unwrap_or_else(|| "can0".into());
+    let progress = Progress::new(a.logs.len() as u64 * u64::from(a.loops));
+    let jobs = a
+        .jobs
+        .or_else(|| std::thread::available_parallelism().ok())
+        .map_or(1, NonZeroUsize::get)
+        .min(a.logs.len());
+    let next = AtomicUsize::new(0);
+    let mut results: Vec<Option<anyhow::Result<LogResult>>> = Vec::new();
+    results.resize_with(a.logs.len(), || None);
+    std::thread::scope(|scope| {
+        let workers: Vec<_> = (0..jobs)
+            .map(|_| {
+                scope.spawn(|| {
+                    let mut done = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, Ordering::Relaxed);
+                        let Some(log) = a.logs.get(i) else { break };
+                        let r = replay_log(
+                            a,
+                            log,
+                            &outputs[i],
+                            iface.as_deref(),
+                            &out_iface,
+                            &progress,
+                        );
+                        done.push((i, r));
+                    }
+                    done
+                })
+            })
+            .collect();
+        for w in workers {
+            for (i, r) in w.join().expect("a replay job panicked") {
+                results[i] = Some(r);
+            }
+        }
+    });
+    progress.bar.finish_and_clear();
+    let results: Vec<_> = results
+        .into_iter()
+        .map(|r| r.expect("every log replayed"))
+        .collect();
+    if a.json {
+        let json = |log: &Path, r: &LogResult| {
+            let s = &r.summary;
+            let mut o = serde_json::json!({
+                "counts": s.counts,
+                "steps": s.steps,
+                "valid_steps": s.valid_steps,
+                "output_frames": s.output_frames,
+                "rss_kib_after_each_loop": r.rss,
+            });
+            if several {
+                o["log"] = log.display().to_string().into();
+            }
+            o
+        };
+        let out = if several {
+            let logs: Vec<_> = a
+                .logs
+                .iter()
+                .zip(&results)
+                .map(|(log, r)| match r {
+                    Ok(r) => json(log, r),
+                    Err(e) => serde_json::json!({"log": log.display().to_string(), "error": format!("{e:#}")}),
+                })
+                .collect();
+            let total = total(results.iter().flatten());
+            serde_json::json!({
+                "logs": logs,
+                "total": {
+                    "counts": total.counts,
+                    "steps": total.steps,
+                    "valid_steps": total.valid_steps,
+                    "output_frames": total.output_frames,
+                },
+            })
+        } else {
+            match &results[0] {
+                Ok(r) => json(&a.logs[0], r),
+                Err(_) => serde_json::Value::Null,
+            }
+        };
+        if !out.is_null() {
+            writeln!(io::stdout().lock(), "{out}")?;
+        }
+    }
+    let loops = if a.loops > 1 {
+        format!(" ×{}", a.loops)
+    } else {
+        String::new()
+    };
+    let mut failed = 0;
+    for (log, r) in a.logs.iter().zip(&results) {
+        match r {
+            Ok(r) => report(&format!("{}{loops}", log.display()), log, &r.summary),
+            Err(e) if !several => anyhow::bail!("{e:#}"),
+            Err(e) => {
+                failed += 1;
+                eprintln!("frictiond: replay of {}: {e:#}", log.display());
+            }
+        }
+    }
+    if several {
+        let ok: Vec<_> = results.iter().flatten().collect();
+        let n = ok.len();
+        report(
+            &format!("{n} logs{loops}, in all"),
+            Path::new(""),
+            &total(ok.into_iter()),
+        );
+        anyhow::ensure!(
+            failed == 0,
+            "{failed} of {} logs could not be replayed (the others' results are above)",
+            a.logs.len()
+        );
+    }
+    Ok(())
+}
+
+/// The outputs of `log`: a path given is used as it is (one log only); a flag without one
+/// names the file after the log, beside it or under --out.
+fn outputs_for(a: &Args, log: &Path) -> anyhow::Result<Outputs> {
+    let several = a.logs.len() > 1;
+    let place = |flag: &Option<Option<PathBuf>>, name: &str, suffix: &str| match flag {
+        None => Ok(None),
+        Some(Some(path)) => {
+            anyhow::ensure!(
+                !several,
+                "--{name} {}: with several logs --{name} takes no path (each log's goes \
+                 beside it, or under --out)",
+                path.display()
+            );
+            Ok(Some(path.clone()))
+        }
+        Some(None) => {
+            let stem = log
+                .file_stem()
+                .ok_or_else(|| anyhow::anyhow!("{}: not a file name", log.display()))?;
+            let dir = match &a.out {
+                Some(dir) => dir.as_path(),
+                None => log.parent().unwrap_or(Path::new("")),
+            };
+            let mut file = stem.to_os_string();
+            file.push(suffix);
+            Ok(Some(dir.join(file)))
+        }
+    };
+    Ok(Outputs {
+        csv: place(&a.csv, "csv", ".estimates.csv")?,
+        candump: place(&a.candump_out, "candump-out", ".friction.log")?,
+        plot: place(&a.plot, "plot", ".mu.svg")?,
+    })
+}
+
+/// No two logs write the same file, and none writes over a log.
+fn check_distinct(a: &Args, outputs: &[Outputs]) -> anyhow::Result<()> {
+    let mut seen: HashMap<&Path, &Path> =
+        a.logs.iter().map(|l| (l.as_path(), l.as_path())).collect();
+    for (log, o) in a.logs.iter().zip(outputs) {
+        for path in [&o.csv, &o.candump, &o.plot].into_iter().flatten() {
+            if let Some(other) = seen.insert(path, log) {
+                anyhow::bail!(
+                    "{}: the output of {} would overwrite {} (use --out DIR, or rename a log)",
+                    path.display(),
+                    log.display(),
+                    if other == path.as_path() {
+                        "that log".to_string()
+                    } else {
+                        format!("that of {}", other.display())
+                    }
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
+/// One log, on its own pipeline, into its own files.
+fn replay_log(
+    a: &Args,
+    log: &Path,
+    outputs: &Outputs,
+    iface: Option<&str>,
+    out_iface: &str,
+    progress: &Progress,
+) -> anyhow::Result<LogResult> {
+    let (_, mut pipeline) = super::load_gateway(&a.config)?;
     let mut files = Files {
-        csv: a
+        csv: outputs
             .csv
             .as_ref()
             .map(|p| super::create(p).map(csv::Writer::from_writer))
             .transpose()?,
-        candump: a
-            .candump_out
+        candump: outputs
+            .candump
             .as_ref()
-            .map(|p| super::create(p).map(|w| (w, out_iface.clone())))
+            .map(|p| super::create(p).map(|w| (w, out_iface.to_string())))
             .transpose()?,
-        plot: a.plot.as_ref().map(|_| Vec::new()),
-        progress: io::stderr().is_terminal(),
-        progress_shown: false,
+        plot: outputs.plot.as_ref().map(|_| Vec::new()),
+        progress,
+        lines_shown: 0,
     };
     let mut summary = ReplaySummary::default();
     let mut rss = Vec::new();
     let mut offset = 0.0;
     for _ in 0..a.loops {
-        let log = File::open(&a.log).with_context(|| format!("cannot open {}", a.log.display()))?;
+        let file = File::open(log).with_context(|| format!("cannot open {}", log.display()))?;
         replay(
             &mut pipeline,
-            BufReader::with_capacity(1 << 16, log),
-            iface.as_deref(),
+            BufReader::with_capacity(1 << 16, file),
+            iface,
             offset,
             &mut files,
             &mut summary,
         )
-        .with_context(|| format!("reading {}", a.log.display()))?;
+        .with_context(|| format!("reading {}", log.display()))?;
         // The next loop starts one second after this one ended: the log's first timestamp,
         // moved to there.
         if let (Some(first), Some(last)) = (summary.first_time, summary.last_time) {
             offset = last - first + 1.0;
         }
         rss.extend(rss_kib());
+        progress.bar.inc(1);
     }
-    if files.progress_shown {
-        eprintln!();
-    }
+    files.progress(summary.counts.lines);
     if let Some(w) = files.csv.as_mut() {
         w.flush()?;
     }
     if let Some((w, _)) = files.candump.as_mut() {
         w.flush()?;
     }
-    if let (Some(path), Some(estimates)) = (&a.plot, &files.plot) {
+    if let (Some(path), Some(estimates)) = (&outputs.plot, &files.plot) {
         let truth = a.truth.as_deref().map(super::read_truth).transpose()?;
         let svg = frictiond::plot::mu_over_time(estimates, truth.as_deref());
         std::fs::write(path, svg).with_context(|| format!("cannot write {}", path.display()))?;
     }
-    let c = &summary.counts;
-    if a.json {
-        let out = serde_json::json!({
-            "counts": c,
-            "steps": summary.steps,
-            "valid_steps": summary.valid_steps,
-            "output_frames": summary.output_frames,
-            "rss_kib_after_each_loop": rss,
-        });
-        writeln!(io::stdout().lock(), "{out}")?;
+    debug_assert!(summary.counts.add_up());
+    Ok(LogResult { summary, rss })
+}
+
+/// The sum of several logs' summaries (their first rejections dropped: each log lists its own).
+fn total<'r>(results: impl Iterator<Item = &'r LogResult>) -> ReplaySummary {
+    let mut t = ReplaySummary::default();
+    for r in results {
+        let (s, c) = (&r.summary, &r.summary.counts);
+        t.counts.lines += c.lines;
+        t.counts.decoded += c.decoded;
+        t.counts.ignored += c.ignored;
+        t.counts.rejected += c.rejected;
+        t.steps += s.steps;
+        t.valid_steps += s.valid_steps;
+        t.output_frames += s.output_frames;
     }
+    t
+}
+
+/// What a replay saw, on stderr; rejected lines as `LOG:LINE: why`.
+fn report(what: &str, log: &Path, summary: &ReplaySummary) {
+    let c = &summary.counts;
     eprintln!(
-        "frictiond: replay of {}{}: {} lines: {} decoded, {} ignored (unmapped IDs, other \
+        "frictiond: replay of {what}: {} lines: {} decoded, {} ignored (unmapped IDs, other \
          interfaces, remote/error frames, non-frame lines), {} rejected",
-        a.log.display(),
-        if a.loops > 1 {
-            format!(" ×{}", a.loops)
-        } else {
-            String::new()
-        },
-        c.lines,
-        c.decoded,
-        c.ignored,
-        c.rejected
+        c.lines, c.decoded, c.ignored, c.rejected
     );
     for (line, why) in &c.first_rejections {
-        eprintln!("frictiond:   {}:{line}: {why}", a.log.display());
+        eprintln!("frictiond:   {}:{line}: {why}", log.display());
     }
-    if c.rejected as usize > c.first_rejections.len() {
+    if c.rejected as usize > c.first_rejections.len() && !c.first_rejections.is_empty() {
         eprintln!(
             "frictiond:   … and {} more rejected lines",
             c.rejected as usize - c.first_rejections.len()
@@ -200,6 +472,4 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         100.0 * summary.valid_steps as f64 / summary.steps.max(1) as f64,
         summary.output_frames
     );
-    debug_assert!(c.add_up());
-    Ok(())
 }
