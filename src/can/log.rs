@@ -161,7 +161,7 @@ pub fn parse_line_bytes(line: &[u8]) -> Result<LogLine<'_>, LogError> {
     Ok(match parse_line_into(line, &mut frame)? {
         Some((time, interface)) => LogLine::Frame(LogRecord {
             time,
-            interface,
+            interface: std::str::from_utf8(interface).map_err(|_| LogError::InterfaceNotUtf8)?,
             frame,
         }),
         None => LogLine::NotAFrame,
@@ -169,14 +169,15 @@ pub fn parse_line_bytes(line: &[u8]) -> Result<LogLine<'_>, LogError> {
 }
 
 /// [`parse_line_bytes`] with the frame written into `frame`, which a reader of many lines
-/// keeps: a frame line gives its time and interface, any other line None. Moving a 64-byte
+/// keeps: a frame line gives its time and interface name (bytes that are UTF-8), any other
+/// line None. Moving a 64-byte
 /// payload out through `Result`s cost as much as parsing it (reloads of bytes just stored
 /// stall the CPU), hence the out-parameter. On an error `frame` holds anything.
 #[inline]
 pub fn parse_line_into<'a>(
     line: &'a [u8],
     frame: &mut LogFrame,
-) -> Result<Option<(f64, &'a str)>, LogError> {
+) -> Result<Option<(f64, &'a [u8])>, LogError> {
     let line = line.trim_ascii_end_matches_newlines();
     if line.first() != Some(&b'(') {
         return Ok(None);
@@ -204,7 +205,10 @@ pub fn parse_line_into<'a>(
     if !quick_frame(frame_text, frame) {
         *frame = parse_frame_bytes(frame_text)?;
     }
-    let interface = std::str::from_utf8(interface).map_err(|_| LogError::InterfaceNotUtf8)?;
+    // Checked here, handed on as bytes: comparing names needs no `str`.
+    if !interface.is_ascii() {
+        std::str::from_utf8(interface).map_err(|_| LogError::InterfaceNotUtf8)?;
+    }
     Ok(Some((time, interface)))
 }
 
@@ -248,24 +252,71 @@ impl<'a> Iterator for Fields<'a> {
 fn quick_time(line: &[u8]) -> Option<(f64, usize)> {
     let mut mantissa = 0u64;
     let mut i = 1;
-    let mut digits = |i: &mut usize| {
-        let start = *i;
-        while let Some(&b) = line.get(*i).filter(|b| b.is_ascii_digit()) {
-            mantissa = mantissa.wrapping_mul(10).wrapping_add(u64::from(b - b'0'));
-            *i += 1;
-        }
-        *i - start
-    };
-    let secs = digits(&mut i);
+    let secs = digits(line, &mut i, &mut mantissa);
     if secs == 0 || line.get(i) != Some(&b'.') {
         return None;
     }
     i += 1;
-    let frac = digits(&mut i);
+    let frac = digits(line, &mut i, &mut mantissa);
     // 19 digits cannot wrap a u64; below 2^53 the division is exact as in `parse_time`.
     let fits = (1..=9).contains(&frac) && secs + frac <= 19 && mantissa <= 1 << 53;
     (fits && line.get(i) == Some(&b')'))
         .then(|| (mantissa as f64 / EXACT_POWERS_OF_TEN[frac], i + 1))
+}
+
+/// Appends the run of ASCII digits at `line[*i..]` to `mantissa` (wrapping; the caller counts
+/// the digits) and moves `i` past it; the run's length. Eight bytes at a time where there
+/// are eight (SWAR: a timestamp's 16 digits take three steps, not 16).
+#[inline(always)]
+fn digits(line: &[u8], i: &mut usize, mantissa: &mut u64) -> usize {
+    const POWERS: [u64; 9] = [
+        1,
+        10,
+        100,
+        1_000,
+        10_000,
+        100_000,
+        1_000_000,
+        10_000_000,
+        100_000_000,
+    ];
+    let start = *i;
+    while let Some(chunk) = line.get(*i..*i + 8) {
+        let mut chunk_bytes = [0; 8];
+        chunk_bytes.copy_from_slice(chunk);
+        // Each byte minus '0' (by XOR: a digit is 0x30..0x39); a byte is not a digit when
+        // that is above 9 (+0x76 sets its top bit) or has its top bit already. A carry only
+        // goes into later bytes, so the first non-digit is found right.
+        let v = u64::from_le_bytes(chunk_bytes) ^ 0x3030_3030_3030_3030;
+        let not_digit = (v.wrapping_add(0x7676_7676_7676_7676) | v) & 0x8080_8080_8080_8080;
+        let n = (not_digit.trailing_zeros() / 8) as usize;
+        if n == 0 {
+            break;
+        }
+        // The n digits to the top bytes, zeros (leading zero digits) below them.
+        let v = if n == 8 { v } else { v << (64 - 8 * n) };
+        *mantissa = mantissa
+            .wrapping_mul(POWERS[n])
+            .wrapping_add(eight_digits(v));
+        *i += n;
+        if n < 8 {
+            return *i - start;
+        }
+    }
+    while let Some(&b) = line.get(*i).filter(|b| b.is_ascii_digit()) {
+        *mantissa = mantissa.wrapping_mul(10).wrapping_add(u64::from(b - b'0'));
+        *i += 1;
+    }
+    *i - start
+}
+
+/// The value of eight digits, one a byte (0..=9), the first in the lowest byte: pairs, then
+/// fours, then all eight, by multiply-and-shift (as simdjson reads eight digits).
+#[inline(always)]
+fn eight_digits(v: u64) -> u64 {
+    let v = (v.wrapping_mul(10) + (v >> 8)) & 0x00FF_00FF_00FF_00FF;
+    let v = (v.wrapping_mul(100) + (v >> 16)) & 0x0000_FFFF_0000_FFFF;
+    (v.wrapping_mul(10_000) + (v >> 32)) & 0xFFFF_FFFF
 }
 
 /// The common frame, `ID#DATA` of a classic data frame with a 3- or 8-digit ID and up to 8
@@ -821,6 +872,12 @@ mod tests {
             "(1.1234567890)",
             "(1.)",
             "(.5)",
+            "(12345678.12345678)",
+            "(123456789.987654321)",
+            "(0.000000001)",
+            "(98765432109876543.21)",
+            "(1:2.3)",
+            "(1.2\u{b9})",
             "(1..2)",
             "(1.2",
             "(1.2)x",

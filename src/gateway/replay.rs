@@ -188,7 +188,11 @@ impl Replayer<'_, '_> {
                 return Ok(());
             }
         };
-        if self.interface.is_some_and(|i| i != interface)
+        // A byte loop: the names are short, and memcmp's call costs more than comparing.
+        let other_interface = |wanted: &str| {
+            wanted.len() != interface.len() || wanted.bytes().zip(interface).any(|(w, i)| w != *i)
+        };
+        if self.interface.is_some_and(other_interface)
             || !matches!(frame.kind, FrameKind::Data | FrameKind::Fd)
         {
             counts.ignored += 1;
