@@ -14,7 +14,9 @@ alternating, N times each:
   - frictiond replay with --csv (the same, writing a row per estimator step);
   - optionally --baseline BINARY: another frictiond build, the same replay (before/after).
 The cantools work is timed inside this interpreter (the DBC load included, Python's start
-not); the others as processes, from start to exit. Prints medians, lines/s and ratios.
+not); the others as processes, from start to exit. Prints medians, lines/s and ratios, of
+the wall time and of the CPU time (user + system, from getrusage): on a shared machine the
+wall time includes waiting for a core, the CPU time does not.
 
 Usage: python3 benches/replay_vs_cantools.py [--log LOG] [--config CONFIG] [--loops 20]
            [--runs 5] [--binary target/release/frictiond] [--baseline OTHER_BINARY]
@@ -22,6 +24,7 @@ Usage: python3 benches/replay_vs_cantools.py [--log LOG] [--config CONFIG] [--lo
 """
 import argparse
 import os
+import resource
 import statistics
 import subprocess
 import tempfile
@@ -66,10 +69,18 @@ def cantools_same_work():
     return decoded
 
 
+def cpu_seconds():
+    """CPU time (user + system) of this interpreter and its finished children."""
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(
+        resource.RUSAGE_CHILDREN)
+    return sum(r.ru_utime + r.ru_stime for r in (own, children))
+
+
 def timed(fn):
-    t = time.perf_counter()
+    """Wall and CPU seconds of fn."""
+    t, c = time.perf_counter(), cpu_seconds()
     fn()
-    return time.perf_counter() - t
+    return time.perf_counter() - t, cpu_seconds() - c
 
 
 def run(args):
@@ -91,20 +102,26 @@ jobs = {
 if a.baseline:
     jobs["baseline replay"] = replay(a.baseline)
 results = {k: [] for k in jobs}
+cpu = {k: [] for k in jobs}
 load_before = os.getloadavg()[0]
 for _ in range(a.runs):
     for k, fn in jobs.items():
-        results[k].append(timed(fn))
+        wall, used = timed(fn)
+        results[k].append(wall)
+        cpu[k].append(used)
 
 lines = a.loops * sum(1 for _ in open(a.log, "rb"))
 print(f"{a.log} x{a.loops}: {lines} lines; inputs {', '.join(input_messages)} on {interface}; "
       f"load average before/after: {load_before:.2f}/{os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
 med = {k: statistics.median(v) for k, v in results.items()}
+med_cpu = {k: statistics.median(v) for k, v in cpu.items()}
 for k, v in med.items():
     spread = f"{min(results[k]) * 1000:.0f}-{max(results[k]) * 1000:.0f}"
-    print(f"{k:26} median {v * 1000:8.1f} ms (range {spread}) {lines / v / 1e6:7.2f} M lines/s")
+    print(f"{k:26} median {v * 1000:8.1f} ms (range {spread}) {lines / v / 1e6:7.2f} M lines/s; "
+          f"CPU {med_cpu[k] * 1000:8.1f} ms {lines / med_cpu[k] / 1e6:7.2f} M lines/s")
 peer = next(k for k in med if k.startswith("cantools"))
 for k in med:
     if k.startswith(("frictiond", "baseline")):
         print(f"{k:26} {med[peer] / med[k]:6.1f}x faster than cantools, "
-              f"{med[k] / med['wc -l']:5.1f}x the time of wc -l")
+              f"{med[k] / med['wc -l']:5.1f}x the time of wc -l "
+              f"(CPU: {med_cpu[peer] / med_cpu[k]:.1f}x, {med_cpu[k] / med_cpu['wc -l']:.1f}x)")
