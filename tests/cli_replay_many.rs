@@ -200,3 +200,25 @@ fn outputs_that_would_collide_are_refused_before_anything_runs() {
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("takes no path"), "{}", stderr(&o));
 }
+
+#[test]
+fn bytes_that_are_not_utf8_reject_their_line_not_the_log() {
+    let dir = temp_dir();
+    let log = dir.path().join("drive.log");
+    simulate_candump("ramp", 4, &[], &log);
+    let mut bytes = std::fs::read(&log).unwrap();
+    bytes.extend_from_slice(b"(1999999999.000000) vcan\xFF0 123#00\n# caf\xE9\n");
+    std::fs::write(&log, &bytes).unwrap();
+    let o = replay(&[&log], &["--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let lines = bytes.iter().filter(|&&b| b == b'\n').count();
+    let bad = format!(
+        "{}:{}: interface name is not UTF-8",
+        log.display(),
+        lines - 1
+    );
+    assert!(stderr(&o).contains(&bad), "{}", stderr(&o));
+    let json: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(json["counts"]["rejected"], 1);
+    assert_eq!(json["counts"]["lines"], lines);
+}
