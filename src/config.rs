@@ -43,12 +43,16 @@ pub struct Config {
 #[serde(deny_unknown_fields)]
 pub struct MessageCheck {
     pub message: String,
-    /// The checksum signal, and how it is computed.
-    pub checksum: Option<String>,
+    /// The checksum signal, and how it is computed. A list names the parts of a checksum split
+    /// over several signals, the most significant first (Hyundai's WHL_SPD11).
+    pub checksum: Option<SignalParts>,
     #[serde(default)]
     pub algorithm: ChecksumAlgorithm,
-    /// The alive-counter signal.
-    pub counter: Option<String>,
+    /// The alive-counter signal, or its parts (most significant first).
+    pub counter: Option<SignalParts>,
+    /// `volkswagen-mqb` only: the 16 data-ID bytes ("magic bytes"), one per counter value.
+    /// Left out, opendbc's table for the message's CAN ID is used.
+    pub data_ids: Option<Vec<u8>>,
     /// The counter may advance by 1 up to this many steps (frames lost on the way).
     #[serde(default = "one_u64")]
     pub counter_max_step: u64,
@@ -70,6 +74,31 @@ fn default_recover_good() -> u32 {
     5
 }
 
+/// One signal, or the parts of a value split over several signals, most significant first.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(untagged)]
+pub enum SignalParts {
+    One(String),
+    Parts(Vec<String>),
+}
+
+impl SignalParts {
+    /// The signal names, most significant part first.
+    pub fn names(&self) -> &[String] {
+        match self {
+            SignalParts::One(name) => std::slice::from_ref(name),
+            SignalParts::Parts(names) => names,
+        }
+    }
+}
+
+impl fmt::Display for SignalParts {
+    /// `NAME`, or `HIGH:LOW` for a value in parts.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.names().join(":"))
+    }
+}
+
 /// Checksum algorithms.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize)]
 pub enum ChecksumAlgorithm {
@@ -82,6 +111,37 @@ pub enum ChecksumAlgorithm {
     /// as frictiond's own output frame (AUTOSAR E2E profile 1 style).
     #[serde(rename = "crc8-j1850")]
     Crc8J1850,
+    /// Volkswagen MQB (AUTOSAR E2E profile 2 style): CRC-8/AUTOSAR (poly 0x2F, init and final
+    /// XOR 0xFF) over every byte but the checksum's, then one data-ID byte chosen by the alive
+    /// counter's value (`data_ids`), as opendbc computes it.
+    #[serde(rename = "volkswagen-mqb")]
+    VolkswagenMqb,
+    /// Hyundai/Kia's 4-bit nibble sum: every 4-bit nibble of the payload, the checksum's bits
+    /// taken as 0, summed; the checksum is (16 − sum mod 16) mod 16 (opendbc: EMS16, SCC12).
+    #[serde(rename = "hyundai-nibble-sum")]
+    HyundaiNibbleSum,
+    /// Hyundai/Kia's wheel-speed checksum (WHL_SPD11): the number of 1 bits outside the
+    /// checksum and the counter, XOR 9, low 4 bits.
+    #[serde(rename = "hyundai-bit-count")]
+    HyundaiBitCount,
+    /// Hyundai/Kia's CRC-8 (poly 0x1D, init 0xFD, final XOR 0xDF) over every byte but the
+    /// checksum's (opendbc: LKAS11 on newer cars, FCA11).
+    #[serde(rename = "hyundai-crc8")]
+    HyundaiCrc8,
+}
+
+impl ChecksumAlgorithm {
+    /// Its name in the config.
+    pub fn name(self) -> &'static str {
+        match self {
+            ChecksumAlgorithm::Toyota => "toyota",
+            ChecksumAlgorithm::Crc8J1850 => "crc8-j1850",
+            ChecksumAlgorithm::VolkswagenMqb => "volkswagen-mqb",
+            ChecksumAlgorithm::HyundaiNibbleSum => "hyundai-nibble-sum",
+            ChecksumAlgorithm::HyundaiBitCount => "hyundai-bit-count",
+            ChecksumAlgorithm::HyundaiCrc8 => "hyundai-crc8",
+        }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -133,13 +193,20 @@ pub struct InputSignal {
     pub signals: Vec<String>,
     #[serde(default)]
     pub combine: Combine,
-    /// The unit the DBC signal is in.
-    pub unit: Unit,
+    /// The unit the DBC signal is in. Left out, the DBC's unit is taken (it must be one
+    /// frictiond knows, see [`Unit::from_dbc`]).
+    pub unit: Option<Unit>,
     /// +1 or −1, to turn the car's convention into ISO 8855 (left turn positive).
     #[serde(default = "one")]
     pub sign: f64,
-    /// A signal of the same message whose value 1 means negative (VW's sign bits).
+    /// A signal of the same message whose value 1 means negative (VW's sign bits): it negates
+    /// the combined value, before `sign` applies.
     pub sign_signal: Option<String>,
+    /// A signal of the same message that says whether the value is valid (VW's QBit signals).
+    /// A frame whose qualifier is not `qualifier_valid` is rejected and counted.
+    pub qualifier: Option<String>,
+    /// The qualifier's raw value that means valid; needed with `qualifier`.
+    pub qualifier_valid: Option<u64>,
     /// Extra factor after the unit conversion.
     #[serde(default = "one")]
     pub scale: f64,
@@ -186,6 +253,53 @@ pub enum Unit {
 }
 
 impl Unit {
+    /// Every unit, for messages that list them.
+    pub const ALL: [Unit; 8] = [
+        Unit::MetresPerSecond,
+        Unit::KilometresPerHour,
+        Unit::Radians,
+        Unit::Degrees,
+        Unit::RadiansPerSecond,
+        Unit::DegreesPerSecond,
+        Unit::MetresPerSecondSquared,
+        Unit::StandardGravity,
+    ];
+
+    /// Its name in the config.
+    pub fn name(self) -> &'static str {
+        match self {
+            Unit::MetresPerSecond => "m/s",
+            Unit::KilometresPerHour => "km/h",
+            Unit::Radians => "rad",
+            Unit::Degrees => "deg",
+            Unit::RadiansPerSecond => "rad/s",
+            Unit::DegreesPerSecond => "deg/s",
+            Unit::MetresPerSecondSquared => "m/s^2",
+            Unit::StandardGravity => "g",
+        }
+    }
+
+    /// The unit a DBC writes, as real DBCs spell it: the config names (any case), `°`, `m/s²`,
+    /// `kph`, and Vector's `Unit_…` names from VW's DBCs. None for anything else, and for a
+    /// unit that is not written.
+    pub fn from_dbc(text: &str) -> Option<Unit> {
+        let t = text.trim();
+        let unit = match t.to_ascii_lowercase().as_str() {
+            "m/s" | "mps" | "unit_meterpersecon" | "unit_meterpersecond" => Unit::MetresPerSecond,
+            "km/h" | "kph" | "kmh" | "unit_kilometerperhour" => Unit::KilometresPerHour,
+            "rad" | "unit_radian" => Unit::Radians,
+            "deg" | "°" | "degree" | "degrees" | "unit_degreofarc" => Unit::Degrees,
+            "rad/s" | "unit_radianpersecon" => Unit::RadiansPerSecond,
+            "deg/s" | "°/s" | "degree/s" | "unit_degreofarcpersecon" => Unit::DegreesPerSecond,
+            "m/s^2" | "m/s²" | "m/s2" | "m/s/s" | "unit_meterperseconsquar" => {
+                Unit::MetresPerSecondSquared
+            }
+            "g" | "unit_forceofgravi" => Unit::StandardGravity,
+            _ => return None,
+        };
+        Some(unit)
+    }
+
     pub fn to_si(self) -> f64 {
         match self {
             Unit::MetresPerSecond | Unit::Radians | Unit::RadiansPerSecond => 1.0,
@@ -338,6 +452,14 @@ pub enum ValueProblem {
     Scale(f64),
     #[error("must name a checksum, a counter or both (message {0})")]
     NothingChecked(String),
+    #[error("must have 16 bytes, one per counter value, got {0}")]
+    DataIdCount(usize),
+    #[error("is only used by algorithm \"volkswagen-mqb\"")]
+    DataIdsUnused,
+    #[error("is needed with qualifier: the qualifier's raw value that means valid")]
+    QualifierValueMissing,
+    #[error("is given without a qualifier signal")]
+    QualifierMissing,
     /// The vehicle's own check, whose message names the key.
     #[error("{0}")]
     Vehicle(String),
@@ -442,6 +564,17 @@ impl Config {
                     ValueProblem::NothingChecked(c.message.clone()),
                 ));
             }
+            if let Some(ids) = &c.data_ids {
+                if c.algorithm != ChecksumAlgorithm::VolkswagenMqb {
+                    return Err((format!("checks[{i}].data_ids"), ValueProblem::DataIdsUnused));
+                }
+                if ids.len() != 16 {
+                    return Err((
+                        format!("checks[{i}].data_ids"),
+                        ValueProblem::DataIdCount(ids.len()),
+                    ));
+                }
+            }
             for (key, value) in [
                 ("max_bad", u64::from(c.max_bad)),
                 ("recover_good", u64::from(c.recover_good)),
@@ -465,6 +598,15 @@ impl Config {
             }
             if input.timeout_ms == 0 {
                 return Err((key("timeout_ms"), ValueProblem::NotPositive(0.0)));
+            }
+            match (&input.qualifier, input.qualifier_valid) {
+                (Some(_), None) => {
+                    return Err((key("qualifier"), ValueProblem::QualifierValueMissing));
+                }
+                (None, Some(_)) => {
+                    return Err((key("qualifier_valid"), ValueProblem::QualifierMissing));
+                }
+                _ => {}
             }
         }
         Ok(())

@@ -18,7 +18,7 @@ use std::fmt;
 use std::ops::{Index, IndexMut};
 
 use crate::can::dbc::{Database, IdText, MessageDef, SignalDef};
-use crate::config::{Combine, Config, InputSignal};
+use crate::config::{Combine, Config, InputSignal, Unit};
 use crate::estimator::{self, Estimate, FrictionEstimator, Measurement};
 
 use super::e2e::frame_crc;
@@ -87,6 +87,8 @@ struct Resolved {
     signals: Vec<usize>,
     mean: bool,
     sign_signal: Option<usize>,
+    /// The qualifier signal and its raw value that means valid.
+    qualifier: Option<(usize, u64)>,
     /// unit → SI, sign, scale, and for the steering the steering ratio, in one factor.
     factor: f64,
     timeout: f64,
@@ -133,6 +135,22 @@ pub enum RejectReason {
     Integrity(IntegrityFault),
     #[error("{} {value} is outside [{}, {}]", .quantity.plausible().0, .quantity.plausible().1, .quantity.plausible().2)]
     Implausible { quantity: Quantity, value: f64 },
+    /// The input's qualifier signal says its value is not valid (a substitute value).
+    #[error("{}: the qualifier is {raw}, {valid} means valid", .quantity.config_name())]
+    Disqualified {
+        quantity: Quantity,
+        raw: u64,
+        valid: u64,
+    },
+}
+
+/// Frames rejected for one input, by why.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct InputRejections {
+    /// A value outside what a road vehicle can reach.
+    pub implausible: u64,
+    /// The qualifier signal said "not valid".
+    pub disqualified: u64,
 }
 
 /// A config that does not fit its DBC. [`PipelineError::key`] says which config key it is
@@ -146,10 +164,34 @@ pub enum PipelineError {
     #[error("inputs.{}: message {message} has no signal {signal}", .input.config_name())]
     NoInputSignal {
         input: Quantity,
-        /// `signals` or `sign_signal`.
+        /// `signals`, `sign_signal` or `qualifier`.
         field: &'static str,
         message: String,
         signal: String,
+    },
+    #[error(
+        "inputs.{}: signal {signal} has no unit in the DBC; give `unit` ({})",
+        .input.config_name(), unit_names()
+    )]
+    NoDbcUnit { input: Quantity, signal: String },
+    #[error(
+        "inputs.{}: signal {signal} is in \"{unit}\" in the DBC, which frictiond does not \
+         know; give `unit` ({})",
+        .input.config_name(), unit_names()
+    )]
+    UnknownDbcUnit {
+        input: Quantity,
+        signal: String,
+        unit: String,
+    },
+    #[error(
+        "inputs.{}: signals {first} and {other} have different units in the DBC; give `unit`",
+        .input.config_name()
+    )]
+    MixedDbcUnits {
+        input: Quantity,
+        first: String,
+        other: String,
     },
     #[error("checks: message {message} is not in the DBC")]
     NoCheckedMessage { check: usize, message: String },
@@ -182,6 +224,11 @@ impl PipelineError {
             }
             PipelineError::NoInputSignal { input, field, .. } => {
                 format!("inputs.{}.{field}", input.config_name())
+            }
+            PipelineError::NoDbcUnit { input, .. }
+            | PipelineError::UnknownDbcUnit { input, .. }
+            | PipelineError::MixedDbcUnits { input, .. } => {
+                format!("inputs.{}.signals", input.config_name())
             }
             PipelineError::NoCheckedMessage { check, .. }
             | PipelineError::CheckedMessageUnused { check, .. } => {
@@ -263,6 +310,7 @@ pub struct Pipeline {
     /// For each message of the DBC, its counter and checksum check, if configured.
     checks: Vec<Option<Integrity>>,
     held: PerQuantity<Held>,
+    rejections: PerQuantity<InputRejections>,
     estimator: Box<dyn FrictionEstimator + Send>,
     step_period: f64,
     next_step: Option<f64>,
@@ -375,6 +423,7 @@ impl Pipeline {
             by_message,
             checks,
             held: PerQuantity::default(),
+            rejections: PerQuantity::default(),
             next_step: None,
             last: None,
             output,
@@ -417,6 +466,13 @@ impl Pipeline {
         self.checks.iter().flatten().map(|c| c.failures).sum()
     }
 
+    /// Frames rejected for each configured input so far, by why.
+    pub fn input_rejections(&self) -> impl Iterator<Item = (Quantity, InputRejections)> + '_ {
+        self.inputs
+            .iter()
+            .map(|r| (r.quantity, self.rejections[r.quantity]))
+    }
+
     /// A frame received at `time` (s).
     pub fn on_frame(
         &mut self,
@@ -450,6 +506,18 @@ impl Pipeline {
         let mut values = PerQuantity([f64::NAN; 5]);
         for &i in &self.by_message[index] {
             let r = &self.inputs[i];
+            if let Some((q, valid)) = r.qualifier {
+                // The length was checked, so the qualifier fits.
+                let raw = m.signals[q].raw(data).unwrap_or(u64::MAX);
+                if raw != valid {
+                    self.rejections[r.quantity].disqualified += 1;
+                    return reject(RejectReason::Disqualified {
+                        quantity: r.quantity,
+                        raw,
+                        valid,
+                    });
+                }
+            }
             let mut sum = 0.0;
             for &s in &r.signals {
                 // The length was checked, so every signal of the message fits.
@@ -466,6 +534,7 @@ impl Pipeline {
             let value = sum * r.factor;
             let (_, lo, hi) = r.quantity.plausible();
             if !(lo..=hi).contains(&value) {
+                self.rejections[r.quantity].implausible += 1;
                 return reject(RejectReason::Implausible {
                     quantity: r.quantity,
                     value,
@@ -612,7 +681,13 @@ fn resolve(
         .as_deref()
         .map(|s| find("sign_signal", s))
         .transpose()?;
-    let mut factor = input.unit.to_si() * input.sign * input.scale;
+    let qualifier = match (&input.qualifier, input.qualifier_valid) {
+        (Some(name), Some(valid)) => Some((find("qualifier", name)?, valid)),
+        // The config insists on both or neither.
+        _ => None,
+    };
+    let (unit, _) = input_unit(m, input, quantity)?;
+    let mut factor = unit.to_si() * input.sign * input.scale;
     if quantity == Quantity::Steer {
         factor /= config.vehicle.steering_ratio;
     }
@@ -622,9 +697,64 @@ fn resolve(
         signals,
         mean: input.combine == Combine::Mean,
         sign_signal,
+        qualifier,
         factor,
         timeout: input.timeout_ms as f64 / 1000.0,
     })
+}
+
+/// The unit of an input: the config's `unit`, or else the DBC's unit of its signals (which
+/// must all be the same, and one [`Unit::from_dbc`] knows). The flag says it came from the DBC.
+pub fn input_unit(
+    m: &MessageDef,
+    input: &InputSignal,
+    quantity: Quantity,
+) -> Result<(Unit, bool), PipelineError> {
+    if let Some(unit) = input.unit {
+        return Ok((unit, false));
+    }
+    let mut first: Option<&SignalDef> = None;
+    for name in &input.signals {
+        let Some(s) = m.signal_index(name).map(|i| &m.signals[i]) else {
+            return Err(PipelineError::NoInputSignal {
+                input: quantity,
+                field: "signals",
+                message: m.name.clone(),
+                signal: name.clone(),
+            });
+        };
+        match first {
+            None => first = Some(s),
+            Some(f) if f.unit.trim() != s.unit.trim() => {
+                return Err(PipelineError::MixedDbcUnits {
+                    input: quantity,
+                    first: f.name.clone(),
+                    other: s.name.clone(),
+                });
+            }
+            Some(_) => {}
+        }
+    }
+    // The config insists on at least one signal.
+    let s = first.ok_or(PipelineError::MissingInput(quantity))?;
+    if s.unit.trim().is_empty() {
+        return Err(PipelineError::NoDbcUnit {
+            input: quantity,
+            signal: s.name.clone(),
+        });
+    }
+    Unit::from_dbc(&s.unit)
+        .map(|u| (u, true))
+        .ok_or_else(|| PipelineError::UnknownDbcUnit {
+            input: quantity,
+            signal: s.name.clone(),
+            unit: s.unit.clone(),
+        })
+}
+
+/// The units the config takes, for error messages.
+fn unit_names() -> String {
+    Unit::ALL.map(Unit::name).join(", ")
 }
 
 #[cfg(test)]
