@@ -206,7 +206,7 @@ pub struct InputSignal {
     /// A frame whose qualifier is not `qualifier_valid` is rejected and counted.
     pub qualifier: Option<String>,
     /// The qualifier's raw value that means valid; needed with `qualifier`.
-    pub qualifier_valid: Option<u64>,
+    pub qualifier_valid: Option<u32>,
     /// Extra factor after the unit conversion.
     #[serde(default = "one")]
     pub scale: f64,

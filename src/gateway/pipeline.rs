@@ -88,7 +88,7 @@ struct Resolved {
     mean: bool,
     sign_signal: Option<usize>,
     /// The qualifier signal and its raw value that means valid.
-    qualifier: Option<(usize, u64)>,
+    qualifier: Option<(usize, u32)>,
     /// unit → SI, sign, scale, and for the steering the steering ratio, in one factor.
     factor: f64,
     timeout: f64,
@@ -139,8 +139,9 @@ pub enum RejectReason {
     #[error("{}: the qualifier is {raw}, {valid} means valid", .quantity.config_name())]
     Disqualified {
         quantity: Quantity,
-        raw: u64,
-        valid: u64,
+        /// Saturated at `u32::MAX`, to keep the reason small (a qualifier is a bit or two).
+        raw: u32,
+        valid: u32,
     },
 }
 
@@ -509,7 +510,8 @@ impl Pipeline {
             if let Some((q, valid)) = r.qualifier {
                 // The length was checked, so the qualifier fits.
                 let raw = m.signals[q].raw(data).unwrap_or(u64::MAX);
-                if raw != valid {
+                if raw != u64::from(valid) {
+                    let raw = u32::try_from(raw).unwrap_or(u32::MAX);
                     self.rejections[r.quantity].disqualified += 1;
                     return reject(RejectReason::Disqualified {
                         quantity: r.quantity,
