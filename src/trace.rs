@@ -85,6 +85,8 @@ pub enum TraceError {
         line: u64,
         message: String,
     },
+    #[error("{path}: no samples (the file is empty or has only a header)")]
+    NoSamples { path: String },
 }
 
 /// Reads sensor samples. Truth columns are optional; extra columns are ignored.
@@ -110,6 +112,9 @@ pub fn read_samples(path: &Path, input: impl Read) -> Result<Vec<SensorSample>, 
                 });
             }
         }
+    }
+    if out.is_empty() {
+        return Err(TraceError::NoSamples { path: name });
     }
     Ok(out)
 }

@@ -92,6 +92,10 @@ pub enum DbcParseError {
     /// A can-dbc error without a position.
     #[error("{0}")]
     Unparsed(String),
+    #[error("the file is empty")]
+    Empty,
+    #[error("no message is defined (no BO_ line): is this the right DBC?")]
+    NoMessages,
     #[error("line {line}: message ID {raw} is out of range")]
     IdOutOfRange { line: usize, raw: u64 },
     #[error(
@@ -183,8 +187,12 @@ impl Database {
         })
     }
 
-    /// Parses and validates DBC text. Errors name the line, message and signal.
+    /// Parses and validates DBC text. Errors name the line, message and signal. A DBC that
+    /// defines no message is an error: frictiond could decode nothing with it.
     pub fn parse(text: &str) -> Result<Self, DbcParseError> {
+        if text.trim().is_empty() {
+            return Err(DbcParseError::Empty);
+        }
         let ids = scan_message_ids(text)?;
         let dbc = can_dbc::Dbc::try_from(text).map_err(|e| describe_parse_error(text, &e))?;
         let mut db = Database::default();
@@ -269,6 +277,9 @@ impl Database {
                 comment: dbc.message_comment(m.id).map(str::to_string),
                 multiplexor,
             });
+        }
+        if db.messages.is_empty() {
+            return Err(DbcParseError::NoMessages);
         }
         Ok(db)
     }
@@ -634,6 +645,16 @@ mod tests {
             parse("BO_ 100 M: 8 ECU\n SG_ S : 0|8@1+ (1,0 [0|0] \"\" ECU\n"),
             DbcParseError::Syntax { line: 10, .. }
         ));
+    }
+
+    #[test]
+    fn a_dbc_without_messages_is_an_error() {
+        assert_eq!(Database::parse("").unwrap_err(), DbcParseError::Empty);
+        assert_eq!(Database::parse(" \n\n").unwrap_err(), DbcParseError::Empty);
+        assert_eq!(
+            Database::parse(HEAD).unwrap_err(),
+            DbcParseError::NoMessages
+        );
     }
 
     #[test]

@@ -254,7 +254,10 @@ impl Checksum {
                 d.finalize()
             }
             ChecksumAlgorithm::HyundaiNibbleSum => {
-                let sum: u32 = self.kept(data).map(|b| u32::from((b >> 4) + (b & 0x0F))).sum();
+                let sum: u32 = self
+                    .kept(data)
+                    .map(|b| u32::from((b >> 4) + (b & 0x0F)))
+                    .sum();
                 ((16 - sum % 16) % 16) as u8
             }
             ChecksumAlgorithm::HyundaiBitCount => {
@@ -374,8 +377,10 @@ impl Integrity {
         if let (Some((_, modulo)), Some(value)) = (&self.counter, counter)
             && let Some(last) = self.last_counter.replace(value)
         {
+            // Each frame rejected since the last good one may have carried a step of its own.
+            let allowed = self.max_step + u64::from(self.bad_streak);
             let step = value.wrapping_sub(last) % modulo;
-            if step == 0 || step > self.max_step {
+            if step == 0 || step > allowed {
                 return Err(IntegrityFault::Counter {
                     from: last,
                     to: value,
@@ -439,14 +444,15 @@ fn resolve_checksum(
                 });
             }
         }
-        let ids = match &c.data_ids {
-            Some(ids) => ids.as_slice(),
-            None => mqb_data_ids(m.id)
-                .filter(|_| !m.extended)
-                .ok_or_else(|| CheckError::NoDataIds {
-                    message: m.to_string(),
+        let ids =
+            match &c.data_ids {
+                Some(ids) => ids.as_slice(),
+                None => mqb_data_ids(m.id).filter(|_| !m.extended).ok_or_else(|| {
+                    CheckError::NoDataIds {
+                        message: m.to_string(),
+                    }
                 })?,
-        };
+            };
         if ids.len() != 16 {
             return Err(CheckError::DataIdCount {
                 message: m.to_string(),
@@ -521,6 +527,15 @@ mod tests {
             "alive counter went from 1 to 1"
         );
         assert!(i.check(0xB4, &frame(5, false)).is_err(), "a jump of 4");
+    }
+
+    #[test]
+    fn the_counter_may_move_on_by_the_frames_rejected_in_between() {
+        let mut i = integrity(true);
+        assert_eq!(i.check(0xB4, &frame(3, false)), Ok(true));
+        assert!(i.check(0xB4, &frame(4, true)).is_err(), "a bad checksum");
+        assert_eq!(i.check(0xB4, &frame(5, false)), Ok(true), "5 follows 4");
+        assert!(i.check(0xB4, &frame(7, false)).is_err(), "6 is missing");
     }
 
     #[test]
@@ -643,7 +658,10 @@ mod tests {
         let e = Integrity::new(&c, m).unwrap_err();
         assert_eq!(e.field(), "counter");
         c.counter = Some(SignalParts::One("COUNTER".into()));
-        assert!(Integrity::new(&c, m).is_ok(), "ESP_05's data IDs are built in");
+        assert!(
+            Integrity::new(&c, m).is_ok(),
+            "ESP_05's data IDs are built in"
+        );
         // HCA_01 is frictiond's to send, not to read: no data IDs are built in.
         let (_, hca) = db.message_by_name("HCA_01").unwrap();
         c.message = "HCA_01".into();
@@ -778,6 +796,9 @@ mod tests {
         )
         .unwrap();
         let e = Integrity::new(&c, m).unwrap_err().to_string();
-        assert!(e.contains("must be 4 bits for hyundai-nibble-sum, it is 32"), "{e}");
+        assert!(
+            e.contains("must be 4 bits for hyundai-nibble-sum, it is 32"),
+            "{e}"
+        );
     }
 }
