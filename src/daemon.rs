@@ -20,6 +20,11 @@
 //!
 //! The daemon runs on whatever runtime its caller gives it; `frictiond run` uses a
 //! current-thread one, so there is nothing to lock. systemd gets READY once the socket is open.
+//!
+//! Status at a glance: once a second a tick sends systemd a `STATUS=` line
+//! ([`Daemon::status_line`]: μ, valid or why not, frames in and out, rejections), which
+//! `systemctl status` shows, and once a minute the counters are logged at info level. Both
+//! allocate a little, once a second at most, never per frame.
 
 use std::future::Future;
 use std::time::{Duration, Instant};
@@ -28,7 +33,7 @@ use socketcan::tokio::CanSocket;
 use socketcan::{CanFilter, CanFrame, EmbeddedFrame, Frame, SocketOptions, StandardId};
 use tracing::{info, warn};
 
-use crate::gateway::pipeline::{FrameOutcome, OutputFrame, Pipeline};
+use crate::gateway::pipeline::{FrameOutcome, OutputFrame, Pipeline, Status};
 
 /// Everything the daemon counts.
 #[derive(Debug, Default, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -77,6 +82,10 @@ const REJECTED_LOGGED_IN_FULL: u64 = 5;
 /// The wait after a failed read before reopening, and the first backoff step.
 const REOPEN_FIRST_DELAY: Duration = Duration::from_millis(100);
 const REOPEN_MAX_DELAY: Duration = Duration::from_secs(2);
+/// How often systemd's status line is refreshed.
+const STATUS_EVERY: Duration = Duration::from_secs(1);
+/// How often the counters are logged.
+const COUNTERS_LOGGED_EVERY: Duration = Duration::from_secs(60);
 
 /// The gateway on one SocketCAN interface: the pipeline, the socket and what is counted.
 pub struct Daemon {
@@ -101,6 +110,11 @@ pub struct Daemon {
     last_ping: Instant,
     /// The output frames due at a tick; kept so a tick allocates nothing.
     due: Vec<OutputFrame>,
+    /// The status of the last output frame.
+    status: Option<Status>,
+    /// When the status line was last sent (None: not yet).
+    status_sent: Option<Instant>,
+    counters_logged: Instant,
 }
 
 /// What the loop waits for.
@@ -129,6 +143,9 @@ impl Daemon {
             watchdog: sd_notify::watchdog_enabled(),
             last_ping: now,
             due: Vec::new(),
+            status: None,
+            status_sent: None,
+            counters_logged: now,
         }
     }
 
@@ -253,12 +270,85 @@ impl Daemon {
         for o in &due {
             self.send(o);
         }
+        if let Some(o) = due.last() {
+            self.status = Some(o.status);
+        }
         self.due = due;
+        self.report();
         if let Some(interval) = self.watchdog
             && self.last_ping.elapsed() >= interval / 2
         {
             let _ = sd_notify::notify(&[sd_notify::NotifyState::Watchdog]);
             self.last_ping = Instant::now();
+        }
+    }
+
+    /// The status line systemd shows: `μ 0.52, valid | frames in 1234, out 56 | rejected 0`,
+    /// with the reason when μ is not valid and the rejections by input and by check.
+    pub fn status_line(&self) -> String {
+        let mu = match self.pipeline.last_estimate() {
+            Some(e) => format!("μ {:.2}", e.mu),
+            None => "μ none".to_string(),
+        };
+        let state = match self.status {
+            None => "starting",
+            Some(Status::Ok) => "valid",
+            Some(Status::NotExcited) => "not valid: not excited",
+            Some(Status::InputStale) => "not valid: input stale",
+            Some(Status::Fault) => "not valid: input fault",
+        };
+        let c = &self.counters;
+        let mut line = format!(
+            "{mu}, {state} | frames in {}, out {} | rejected {}",
+            c.received, c.sent, c.rejected
+        );
+        let mut reasons = Vec::new();
+        let checks = self.pipeline.integrity_failures();
+        if checks > 0 {
+            reasons.push(format!("checks {checks}"));
+        }
+        for (q, r) in self.pipeline.input_rejections() {
+            let name = q.config_name();
+            if r.disqualified > 0 {
+                reasons.push(format!("{name} disqualified {}", r.disqualified));
+            }
+            if r.implausible > 0 {
+                reasons.push(format!("{name} implausible {}", r.implausible));
+            }
+        }
+        if !reasons.is_empty() {
+            line.push_str(&format!(" ({})", reasons.join(", ")));
+        }
+        if c.send_dropped > 0 {
+            line.push_str(&format!(" | send dropped {}", c.send_dropped));
+        }
+        line
+    }
+
+    /// Sends the status line once a second and logs the counters once a minute.
+    fn report(&mut self) {
+        if self
+            .status_sent
+            .is_none_or(|sent| sent.elapsed() >= STATUS_EVERY)
+        {
+            let line = self.status_line();
+            let _ = sd_notify::notify(&[sd_notify::NotifyState::Status(&line)]);
+            self.status_sent = Some(Instant::now());
+        }
+        if self.counters_logged.elapsed() >= COUNTERS_LOGGED_EVERY {
+            let rejections: Vec<_> = self
+                .pipeline
+                .input_rejections()
+                .map(|(q, r)| (q.config_name(), r))
+                .collect();
+            info!(
+                counters = ?self.counters,
+                integrity_failures = self.pipeline.integrity_failures(),
+                input_rejections = ?rejections,
+                status = self.status_line(),
+                "counters"
+            );
+            self.counters_logged = Instant::now();
         }
     }
 
