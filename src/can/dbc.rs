@@ -8,6 +8,14 @@
 //! the "big-endian linear" numbering `8·(s/8) + 7 − s%8` its bits are consecutive, MSB first.
 //!
 //! Decoding allocates nothing: a signal reads straight from the payload slice.
+//!
+//! Two CANdb++ features that can-dbc parses but leaves to its user are resolved here as
+//! cantools does: names longer than 32 characters, which CANdb++ keeps in the
+//! `SystemMessageLongSymbol` and `SystemSignalLongSymbol` attributes (the long name becomes the
+//! name; the short one is kept, and lookups take either), and extended multiplexing
+//! (`SG_MUL_VAL_`), where a signal names its multiplexor and the ranges of its values, and a
+//! multiplexor may itself be multiplexed: a signal is present when every multiplexor up its
+//! chain has a value that selects it.
 
 use std::collections::HashMap;
 use std::fmt;
@@ -38,9 +46,21 @@ pub struct SignalDef {
     pub max: f64,
     pub unit: String,
     pub comment: Option<String>,
-    /// Present only when the message's multiplexor has this value.
+    /// Present only when the message's multiplexor has this value (the `mN` of its `SG_` line).
     pub multiplexed_by: Option<u64>,
     pub is_multiplexor: bool,
+    /// The multiplexor that selects this signal and the values that do, when multiplexed.
+    pub mux: Option<Mux>,
+    /// The DBC's own name, when `name` is the long one (`SystemSignalLongSymbol`).
+    pub short_name: Option<String>,
+}
+
+/// What selects a multiplexed signal: the multiplexor signal's index in its message and its
+/// raw values that do (inclusive ranges; one value without `SG_MUL_VAL_`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mux {
+    pub switch: usize,
+    pub ranges: Vec<(u64, u64)>,
 }
 
 /// One message.
@@ -54,8 +74,10 @@ pub struct MessageDef {
     pub size: usize,
     pub signals: Vec<SignalDef>,
     pub comment: Option<String>,
-    /// Index of the multiplexor signal, if the message is multiplexed.
+    /// Index of the (first) plain multiplexor signal (`M`), if the message has one.
     pub multiplexor: Option<usize>,
+    /// The DBC's own name, when `name` is the long one (`SystemMessageLongSymbol`).
+    pub short_name: Option<String>,
 }
 
 /// A loaded, validated DBC.
@@ -147,6 +169,8 @@ pub enum SignalProblem {
     Offset(f64),
     #[error("a {bits}-bit float of {size} bits")]
     FloatSize { bits: u32, size: u64 },
+    #[error("its multiplexor is not a signal of the message")]
+    NoMultiplexor,
     #[error("bits start {start}, size {size} reach past the end of the {len}-byte frame")]
     PastTheEnd { start: u64, size: u64, len: usize },
 }
@@ -254,6 +278,8 @@ impl Database {
                         s.multiplexer_indicator,
                         MultiplexIndicator::Multiplexor
                     ),
+                    mux: None,
+                    short_name: None,
                 };
                 validate_signal(&def, s.start_bit, s.size, m.size as usize).map_err(|problem| {
                     DbcParseError::Signal {
@@ -262,20 +288,37 @@ impl Database {
                         problem,
                     }
                 })?;
-                if def.is_multiplexor {
+                if def.is_multiplexor && multiplexor.is_none() {
                     multiplexor = Some(signals.len());
                 }
                 signals.push(def);
             }
+            resolve_multiplexing(&dbc, m.id, &mut signals, multiplexor).map_err(
+                |(signal, problem)| DbcParseError::Signal {
+                    at: at(),
+                    signal,
+                    problem,
+                },
+            )?;
+            for s in &mut signals {
+                if let Some(long) = long_signal_name(&dbc, m.id, &s.name) {
+                    s.short_name = Some(std::mem::replace(&mut s.name, long.to_string()));
+                }
+            }
+            let (name, short_name) = match long_message_name(&dbc, m.id) {
+                Some(long) => (long.to_string(), Some(m.name.clone())),
+                None => (m.name.clone(), None),
+            };
             db.by_id.insert((id, extended), db.messages.len());
             db.messages.push(MessageDef {
-                name: m.name.clone(),
+                name,
                 id,
                 extended,
                 size: m.size as usize,
                 signals,
                 comment: dbc.message_comment(m.id).map(str::to_string),
                 multiplexor,
+                short_name,
             });
         }
         if db.messages.is_empty() {
@@ -302,12 +345,80 @@ impl Database {
         self.by_id.get(&(id, extended)).copied()
     }
 
+    /// The message of this name, long or short.
     pub fn message_by_name(&self, name: &str) -> Option<(usize, &MessageDef)> {
         self.messages
             .iter()
             .enumerate()
-            .find(|(_, m)| m.name == name)
+            .find(|(_, m)| m.name == name || m.short_name.as_deref() == Some(name))
     }
+}
+
+/// Sets each multiplexed signal's [`Mux`]: from its `SG_MUL_VAL_` line if it has one, else
+/// the message's plain multiplexor with the value of its `mN`. The names are the short ones.
+fn resolve_multiplexing(
+    dbc: &can_dbc::Dbc,
+    id: MessageId,
+    signals: &mut [SignalDef],
+    multiplexor: Option<usize>,
+) -> Result<(), (String, SignalProblem)> {
+    for k in 0..signals.len() {
+        let Some(value) = signals[k].multiplexed_by else {
+            continue;
+        };
+        let extended = dbc
+            .extended_multiplex
+            .iter()
+            .find(|x| x.message_id == id && x.signal_name == signals[k].name);
+        let mux = match extended {
+            Some(x) => {
+                let switch = signals
+                    .iter()
+                    .position(|s| s.name == x.multiplexor_signal_name)
+                    .filter(|&i| i != k)
+                    .ok_or((signals[k].name.clone(), SignalProblem::NoMultiplexor))?;
+                let ranges = x
+                    .mappings
+                    .iter()
+                    .map(|r| (r.min_value, r.max_value))
+                    .collect();
+                Mux { switch, ranges }
+            }
+            None => {
+                let switch = multiplexor
+                    .filter(|&i| i != k)
+                    .ok_or((signals[k].name.clone(), SignalProblem::NoMultiplexor))?;
+                Mux {
+                    switch,
+                    ranges: vec![(value, value)],
+                }
+            }
+        };
+        signals[k].mux = Some(mux);
+    }
+    Ok(())
+}
+
+fn long_message_name(dbc: &can_dbc::Dbc, id: MessageId) -> Option<&str> {
+    dbc.attribute_values_message
+        .iter()
+        .find(|a| a.name == "SystemMessageLongSymbol" && a.message_id == id)
+        .and_then(|a| match &a.value {
+            can_dbc::AttributeValue::String(s) if !s.is_empty() => Some(s.as_str()),
+            _ => None,
+        })
+}
+
+fn long_signal_name<'a>(dbc: &'a can_dbc::Dbc, id: MessageId, signal: &str) -> Option<&'a str> {
+    dbc.attribute_values_signal
+        .iter()
+        .find(|a| {
+            a.name == "SystemSignalLongSymbol" && a.message_id == id && a.signal_name == signal
+        })
+        .and_then(|a| match &a.value {
+            can_dbc::AttributeValue::String(s) if !s.is_empty() => Some(s.as_str()),
+            _ => None,
+        })
 }
 
 fn numeric(v: &can_dbc::NumericValue) -> f64 {
@@ -551,16 +662,35 @@ impl SignalDef {
 }
 
 impl MessageDef {
-    /// True when signal `index` is present in this payload (always, unless multiplexed).
+    /// True when signal `index` is present in this payload: always, unless multiplexed; then
+    /// when its multiplexor selects it, and that multiplexor is present itself.
     pub fn signal_present(&self, index: usize, data: &[u8]) -> bool {
-        match (self.signals[index].multiplexed_by, self.multiplexor) {
-            (Some(value), Some(m)) => self.signals[m].raw(data) == Some(value),
-            _ => true,
+        let mut i = index;
+        // A chain longer than the message has signals is a cycle: such a signal is never sent.
+        for _ in 0..=self.signals.len() {
+            let Some(mux) = &self.signals[i].mux else {
+                return true;
+            };
+            let Some(value) = self.signals[mux.switch].raw(data) else {
+                return false;
+            };
+            if !mux
+                .ranges
+                .iter()
+                .any(|&(lo, hi)| (lo..=hi).contains(&value))
+            {
+                return false;
+            }
+            i = mux.switch;
         }
+        false
     }
 
+    /// The signal of this name, long or short.
     pub fn signal_index(&self, name: &str) -> Option<usize> {
-        self.signals.iter().position(|s| s.name == name)
+        self.signals
+            .iter()
+            .position(|s| s.name == name || s.short_name.as_deref() == Some(name))
     }
 }
 
