@@ -10,14 +10,14 @@
 //! μ = 0.4 and then falls steeply, changing sign near 8°. That is the paper's model and stays the
 //! default; the inverse below is written to stay defined past the peak.
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use super::vehicle::WheelCambers;
 
 /// Coefficients of the lateral MF 5.2 model. The defaults are Table 4 of the paper, with its
 /// `F_0` read as the nominal load `F_z0`, its `p_Dx3` as `p_Dy3` (it only multiplies `γ²`,
 /// zero here) and `ζ_1` = 1.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TireParams {
     pub fz0: f64,

@@ -1,7 +1,7 @@
 //! The single-track (bicycle) model of the paper: Eq. 1 (lateral and yaw motion), Eq. 17 (axle
 //! loads with longitudinal load transfer) and Eq. 18 (slip angles).
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 /// Also here, where the simulator has always found it.
 pub use super::axles::Axles;
@@ -12,7 +12,7 @@ pub const GRAVITY: f64 = 9.81;
 /// Vehicle parameters. Defaults are Table 5 of the paper; `cg_height` and `track_width` are not
 /// in the paper (values for a compact car), and `steering_ratio` only matters for CAN input,
 /// where the bus carries the steering-wheel angle.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct VehicleParams {
     /// kg
@@ -64,7 +64,7 @@ pub struct WheelCambers {
 }
 
 /// The driven axle(s).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Drive {
     #[default]
