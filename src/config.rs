@@ -819,6 +819,42 @@ mod tests {
     }
 
     #[test]
+    fn qualifiers_and_data_ids_are_checked() {
+        let input = "[inputs.speed]\nmessage = \"M\"\nsignals = [\"S\"]\n";
+        let e = error(&format!("{input}qualifier = \"Q\"\n"));
+        assert_eq!(
+            e,
+            "line 4: inputs.speed.qualifier is needed with qualifier: the qualifier's raw value \
+             that means valid"
+        );
+        let e = error(&format!("{input}qualifier_valid = 0\n"));
+        assert_eq!(
+            e,
+            "line 4: inputs.speed.qualifier_valid is given without a qualifier signal"
+        );
+        let check = "[[checks]]\nmessage = \"M\"\nchecksum = \"C\"\ncounter = \"N\"\n";
+        let e = error(&format!(
+            "{check}algorithm = \"volkswagen-mqb\"\ndata_ids = [1, 2]\n"
+        ));
+        assert_eq!(
+            e,
+            "line 6: checks[0].data_ids must have 16 bytes, one per counter value, got 2"
+        );
+        let e = error(&format!("{check}data_ids = [{}]\n", ["0"; 16].join(", ")));
+        assert_eq!(
+            e,
+            "line 5: checks[0].data_ids is only used by algorithm \"volkswagen-mqb\""
+        );
+        let c = Config::parse(&format!(
+            "{check}algorithm = \"hyundai-bit-count\"\nchecksum = [\"H\", \"L\"]\n"
+        ));
+        assert!(c.is_err(), "checksum given twice is a TOML error");
+        let parts = "[[checks]]\nmessage = \"M\"\nchecksum = [\"H\", \"L\"]\n";
+        let c = Config::parse(parts).unwrap();
+        assert_eq!(c.checks[0].checksum.as_ref().unwrap().to_string(), "H:L");
+    }
+
+    #[test]
     fn line_of_falls_back_to_the_table() {
         let text = "[output]\nmessage = \"X\"\n\n[inputs.yaw_rate]\nmessage = \"Y\"\n";
         assert_eq!(line_of(text, "output.message"), Some(2));

@@ -835,4 +835,44 @@ mod tests {
         assert!(p.advance(0.020, &mut out));
         assert_eq!(p.step_period(), 0.01);
     }
+
+    #[test]
+    fn a_unit_left_out_comes_from_the_dbc_or_is_an_error_naming_the_signal() {
+        let db = Database::parse(
+            "VERSION \"\"\n\nNS_ :\n\nBS_:\n\nBU_: ECU\n\nBO_ 100 M: 8 ECU\n \
+             SG_ V : 0|16@1+ (0.01,0) [0|0] \"Unit_KiloMeterPerHour\" ECU\n \
+             SG_ R : 16|16@1- (0.01,0) [0|0] \"\" ECU\n \
+             SG_ P : 32|16@1+ (1,0) [0|0] \"Bar\" ECU\n \
+             SG_ W : 48|16@1+ (1,0) [0|0] \"km/h\" ECU\n",
+        )
+        .unwrap();
+        let m = &db.messages()[0];
+        let input = |signals: &str| -> InputSignal {
+            toml::from_str(&format!("message = \"M\"\nsignals = [{signals}]\n")).unwrap()
+        };
+        assert_eq!(
+            input_unit(m, &input("\"V\""), Quantity::Speed),
+            Ok((Unit::KilometresPerHour, true))
+        );
+        let mut given = input("\"R\"");
+        given.unit = Some(Unit::DegreesPerSecond);
+        assert_eq!(
+            input_unit(m, &given, Quantity::YawRate),
+            Ok((Unit::DegreesPerSecond, false))
+        );
+        let error = |signals, q| input_unit(m, &input(signals), q).unwrap_err().to_string();
+        assert_eq!(
+            error("\"R\"", Quantity::YawRate),
+            "inputs.yaw_rate: signal R has no unit in the DBC; give `unit` (m/s, km/h, rad, deg, \
+             rad/s, deg/s, m/s^2, g)"
+        );
+        assert!(
+            error("\"P\"", Quantity::Speed)
+                .starts_with("inputs.speed: signal P is in \"Bar\" in the DBC, which frictiond"),
+        );
+        assert_eq!(
+            error("\"V\", \"W\"", Quantity::Speed),
+            "inputs.speed: signals V and W have different units in the DBC; give `unit`"
+        );
+    }
 }
