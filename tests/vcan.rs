@@ -248,11 +248,16 @@ fn daemon_config_text(dbc: &str) -> String {
 /// config read: the config's directory goes when this returns).
 fn start_daemon() -> Process {
     let dir = temp_dir();
+    start_daemon_with(&daemon_config(dir.path()))
+}
+
+/// `frictiond run --config CONFIG` on vcan0, once it says it is running.
+fn start_daemon_with(config: &std::path::Path) -> Process {
     let p = Process::spawn(
         frictiond()
             .arg("run")
             .arg("--config")
-            .arg(daemon_config(dir.path()))
+            .arg(config)
             .args(["--interface", VCAN])
             .stderr(Stdio::piped()),
     );
@@ -1186,4 +1191,76 @@ fn under_systemd_a_daemon_that_stops_ticking_is_restarted_by_the_watchdog() {
     assert!(silent >= 2.0, "{after:?}");
     eprintln!("watchdog: no output for {silent:.2} s after the daemon stopped ticking");
     assert_eq!(first.3, 0.0, "a fresh counter after the restart");
+}
+
+// ---- A real car's example on vcan0: VW MQB frames that cantools encoded. ----
+
+#[test]
+fn the_vw_example_on_vcan_rejects_and_counts_spoiled_checksums_and_qualifiers() {
+    let dir = temp_dir();
+    let drive = dir.path().join("drive.csv");
+    let s = frictiond()
+        .args(["simulate", "--scenario", "ramp", "--duration", "4", "--csv"])
+        .arg(&drive)
+        .status()
+        .unwrap();
+    assert!(s.success());
+    // Every 50th LWI_01 with a wrong checksum, every 40th ESP_02 with ESP_QBit_Querb set.
+    let log = dir.path().join("vw.log");
+    let o = python()
+        .arg("tests/tools/encode_car_drive.py")
+        .args(["--car", "vw-mqb", "--steering-ratio", "15.6"])
+        .arg(&drive)
+        .arg(&log)
+        .args(["--bad-checksum", "LWI_01:50"])
+        .args(["--disqualify", "ESP_02:ESP_QBit_Querb:40"])
+        .output()
+        .expect("python3 with cantools");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let encoded: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let spoiled = encoded["spoiled"].as_u64().unwrap();
+    assert_eq!(spoiled, 8 + 10, "{encoded}");
+
+    let example = std::fs::read_to_string("examples/vw-mqb.toml").unwrap();
+    let config = dir.path().join("vw.toml");
+    let dbc_dir = concat!(env!("CARGO_MANIFEST_DIR"), "/dbc/");
+    std::fs::write(
+        &config,
+        example
+            .replace("\"../dbc/", &format!("\"{dbc_dir}"))
+            .replace(
+                "timeout_ms = 100",
+                &format!("timeout_ms = {TEST_TIMEOUT_MS}"),
+            ),
+    )
+    .unwrap();
+    let mut daemon = start_daemon_with(&config);
+    require_tool("candump");
+    let mut dump = Process::spawn(
+        Command::new("candump")
+            .args(["-L", &format!("{VCAN},3A0:7FF")])
+            .stdout(Stdio::piped()),
+    );
+    std::thread::sleep(SPAWN_SETTLE);
+    assert!(canplayer(&["vcan0=can0"], &log).success());
+    std::thread::sleep(Duration::from_millis(500));
+    let status = daemon.terminate(TIMEOUT);
+    let text = daemon.stderr_text();
+    assert!(status.success(), "{text}");
+    assert!(text.contains(&format!("rejected: {spoiled},")), "{text}");
+    assert!(text.contains("LWI_01 (0x086): checksum 0x"), "{text}");
+    assert!(
+        text.contains("ESP_02 (0x101): lateral_acceleration: the qualifier is 1, 0 means valid"),
+        "{text}"
+    );
+    dump.terminate(TIMEOUT);
+    let capture = dir.path().join("capture.log");
+    std::fs::write(&capture, dump.stdout_text()).unwrap();
+    let checked = check_frames(&capture);
+    assert_eq!(checked["crc_bad"], 0, "CRC errors");
+    assert_eq!(checked["counter_bad"], 0, "counter jumps");
+    assert!(
+        checked["frames"].as_array().unwrap().len() >= 30,
+        "{checked}"
+    );
 }
