@@ -18,7 +18,7 @@ use std::fmt;
 use std::ops::{Index, IndexMut};
 
 use crate::can::dbc::{Database, IdText, MessageDef, SignalDef};
-use crate::config::{Combine, Config, InputSignal};
+use crate::config::{Combine, Config, InputSignal, Unit};
 use crate::estimator::calibration::{Calibration, CalibrationTuning, Calibrator};
 use crate::estimator::{self, Estimate, EstimatorParams, FrictionEstimator, Measurement};
 
@@ -88,6 +88,8 @@ struct Resolved {
     signals: Vec<usize>,
     mean: bool,
     sign_signal: Option<usize>,
+    /// The qualifier signal and its raw value that means valid.
+    qualifier: Option<(usize, u32)>,
     /// unit → SI, sign, scale, and for the steering the steering ratio, in one factor.
     factor: f64,
     timeout: f64,
@@ -134,6 +136,23 @@ pub enum RejectReason {
     Integrity(IntegrityFault),
     #[error("{} {value} is outside [{}, {}]", .quantity.plausible().0, .quantity.plausible().1, .quantity.plausible().2)]
     Implausible { quantity: Quantity, value: f64 },
+    /// The input's qualifier signal says its value is not valid (a substitute value).
+    #[error("{}: the qualifier is {raw}, {valid} means valid", .quantity.config_name())]
+    Disqualified {
+        quantity: Quantity,
+        /// Saturated at `u32::MAX`, to keep the reason small (a qualifier is a bit or two).
+        raw: u32,
+        valid: u32,
+    },
+}
+
+/// Frames rejected for one input, by why.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct InputRejections {
+    /// A value outside what a road vehicle can reach.
+    pub implausible: u64,
+    /// The qualifier signal said "not valid".
+    pub disqualified: u64,
 }
 
 /// A config that does not fit its DBC. [`PipelineError::key`] says which config key it is
@@ -147,10 +166,34 @@ pub enum PipelineError {
     #[error("inputs.{}: message {message} has no signal {signal}", .input.config_name())]
     NoInputSignal {
         input: Quantity,
-        /// `signals` or `sign_signal`.
+        /// `signals`, `sign_signal` or `qualifier`.
         field: &'static str,
         message: String,
         signal: String,
+    },
+    #[error(
+        "inputs.{}: signal {signal} has no unit in the DBC; give `unit` ({})",
+        .input.config_name(), unit_names()
+    )]
+    NoDbcUnit { input: Quantity, signal: String },
+    #[error(
+        "inputs.{}: signal {signal} is in \"{unit}\" in the DBC, which frictiond does not \
+         know; give `unit` ({})",
+        .input.config_name(), unit_names()
+    )]
+    UnknownDbcUnit {
+        input: Quantity,
+        signal: String,
+        unit: String,
+    },
+    #[error(
+        "inputs.{}: signals {first} and {other} have different units in the DBC; give `unit`",
+        .input.config_name()
+    )]
+    MixedDbcUnits {
+        input: Quantity,
+        first: String,
+        other: String,
     },
     #[error("checks: message {message} is not in the DBC")]
     NoCheckedMessage { check: usize, message: String },
@@ -192,6 +235,11 @@ impl PipelineError {
             }
             PipelineError::NoInputSignal { input, field, .. } => {
                 format!("inputs.{}.{field}", input.config_name())
+            }
+            PipelineError::NoDbcUnit { input, .. }
+            | PipelineError::UnknownDbcUnit { input, .. }
+            | PipelineError::MixedDbcUnits { input, .. } => {
+                format!("inputs.{}.signals", input.config_name())
             }
             PipelineError::NoCheckedMessage { check, .. }
             | PipelineError::CheckedMessageUnused { check, .. } => {
@@ -334,6 +382,7 @@ pub struct Pipeline {
     /// For each message of the DBC, its counter and checksum check, if configured.
     checks: Vec<Option<Integrity>>,
     held: PerQuantity<Held>,
+    rejections: PerQuantity<InputRejections>,
     estimator: Box<dyn FrictionEstimator + Send>,
     /// Learns the axles' stiffness and the steering ratio from the same measurements, when
     /// enabled (`frictiond calibrate`, and the daemon with a state directory).
@@ -464,6 +513,7 @@ impl Pipeline {
             by_message,
             checks,
             held: PerQuantity::default(),
+            rejections: PerQuantity::default(),
             next_step: None,
             last: None,
             output,
@@ -506,6 +556,13 @@ impl Pipeline {
         self.checks.iter().flatten().map(|c| c.failures).sum()
     }
 
+    /// Frames rejected for each configured input so far, by why.
+    pub fn input_rejections(&self) -> impl Iterator<Item = (Quantity, InputRejections)> + '_ {
+        self.inputs
+            .iter()
+            .map(|r| (r.quantity, self.rejections[r.quantity]))
+    }
+
     /// A frame received at `time` (s).
     pub fn on_frame(
         &mut self,
@@ -539,6 +596,19 @@ impl Pipeline {
         let mut values = PerQuantity([f64::NAN; 5]);
         for &i in &self.by_message[index] {
             let r = &self.inputs[i];
+            if let Some((q, valid)) = r.qualifier {
+                // The length was checked, so the qualifier fits.
+                let raw = m.signals[q].raw(data).unwrap_or(u64::MAX);
+                if raw != u64::from(valid) {
+                    let raw = u32::try_from(raw).unwrap_or(u32::MAX);
+                    self.rejections[r.quantity].disqualified += 1;
+                    return reject(RejectReason::Disqualified {
+                        quantity: r.quantity,
+                        raw,
+                        valid,
+                    });
+                }
+            }
             let mut sum = 0.0;
             for &s in &r.signals {
                 // The length was checked, so every signal of the message fits.
@@ -555,6 +625,7 @@ impl Pipeline {
             let value = sum * r.factor;
             let (_, lo, hi) = r.quantity.plausible();
             if !(lo..=hi).contains(&value) {
+                self.rejections[r.quantity].implausible += 1;
                 return reject(RejectReason::Implausible {
                     quantity: r.quantity,
                     value,
@@ -749,7 +820,13 @@ fn resolve(
         .as_deref()
         .map(|s| find("sign_signal", s))
         .transpose()?;
-    let mut factor = input.unit.to_si() * input.sign * input.scale;
+    let qualifier = match (&input.qualifier, input.qualifier_valid) {
+        (Some(name), Some(valid)) => Some((find("qualifier", name)?, valid)),
+        // The config insists on both or neither.
+        _ => None,
+    };
+    let (unit, _) = input_unit(m, input, quantity)?;
+    let mut factor = unit.to_si() * input.sign * input.scale;
     if quantity == Quantity::Steer {
         factor /= config.vehicle.steering_ratio;
     }
@@ -759,9 +836,64 @@ fn resolve(
         signals,
         mean: input.combine == Combine::Mean,
         sign_signal,
+        qualifier,
         factor,
         timeout: input.timeout_ms as f64 / 1000.0,
     })
+}
+
+/// The unit of an input: the config's `unit`, or else the DBC's unit of its signals (which
+/// must all be the same, and one [`Unit::from_dbc`] knows). The flag says it came from the DBC.
+pub fn input_unit(
+    m: &MessageDef,
+    input: &InputSignal,
+    quantity: Quantity,
+) -> Result<(Unit, bool), PipelineError> {
+    if let Some(unit) = input.unit {
+        return Ok((unit, false));
+    }
+    let mut first: Option<&SignalDef> = None;
+    for name in &input.signals {
+        let Some(s) = m.signal_index(name).map(|i| &m.signals[i]) else {
+            return Err(PipelineError::NoInputSignal {
+                input: quantity,
+                field: "signals",
+                message: m.name.clone(),
+                signal: name.clone(),
+            });
+        };
+        match first {
+            None => first = Some(s),
+            Some(f) if f.unit.trim() != s.unit.trim() => {
+                return Err(PipelineError::MixedDbcUnits {
+                    input: quantity,
+                    first: f.name.clone(),
+                    other: s.name.clone(),
+                });
+            }
+            Some(_) => {}
+        }
+    }
+    // The config insists on at least one signal.
+    let s = first.ok_or(PipelineError::MissingInput(quantity))?;
+    if s.unit.trim().is_empty() {
+        return Err(PipelineError::NoDbcUnit {
+            input: quantity,
+            signal: s.name.clone(),
+        });
+    }
+    Unit::from_dbc(&s.unit)
+        .map(|u| (u, true))
+        .ok_or_else(|| PipelineError::UnknownDbcUnit {
+            input: quantity,
+            signal: s.name.clone(),
+            unit: s.unit.clone(),
+        })
+}
+
+/// The units the config takes, for error messages.
+fn unit_names() -> String {
+    Unit::ALL.map(Unit::name).join(", ")
 }
 
 #[cfg(test)]
@@ -847,5 +979,45 @@ mod tests {
         assert!(!p.advance(0.015, &mut out), "the next step is 10 ms on");
         assert!(p.advance(0.020, &mut out));
         assert_eq!(p.step_period(), 0.01);
+    }
+
+    #[test]
+    fn a_unit_left_out_comes_from_the_dbc_or_is_an_error_naming_the_signal() {
+        let db = Database::parse(
+            "VERSION \"\"\n\nNS_ :\n\nBS_:\n\nBU_: ECU\n\nBO_ 100 M: 8 ECU\n \
+             SG_ V : 0|16@1+ (0.01,0) [0|0] \"Unit_KiloMeterPerHour\" ECU\n \
+             SG_ R : 16|16@1- (0.01,0) [0|0] \"\" ECU\n \
+             SG_ P : 32|16@1+ (1,0) [0|0] \"Bar\" ECU\n \
+             SG_ W : 48|16@1+ (1,0) [0|0] \"km/h\" ECU\n",
+        )
+        .unwrap();
+        let m = &db.messages()[0];
+        let input = |signals: &str| -> InputSignal {
+            toml::from_str(&format!("message = \"M\"\nsignals = [{signals}]\n")).unwrap()
+        };
+        assert_eq!(
+            input_unit(m, &input("\"V\""), Quantity::Speed),
+            Ok((Unit::KilometresPerHour, true))
+        );
+        let mut given = input("\"R\"");
+        given.unit = Some(Unit::DegreesPerSecond);
+        assert_eq!(
+            input_unit(m, &given, Quantity::YawRate),
+            Ok((Unit::DegreesPerSecond, false))
+        );
+        let error = |signals, q| input_unit(m, &input(signals), q).unwrap_err().to_string();
+        assert_eq!(
+            error("\"R\"", Quantity::YawRate),
+            "inputs.yaw_rate: signal R has no unit in the DBC; give `unit` (m/s, km/h, rad, deg, \
+             rad/s, deg/s, m/s^2, g)"
+        );
+        assert!(
+            error("\"P\"", Quantity::Speed)
+                .starts_with("inputs.speed: signal P is in \"Bar\" in the DBC, which frictiond"),
+        );
+        assert_eq!(
+            error("\"V\", \"W\"", Quantity::Speed),
+            "inputs.speed: signals V and W have different units in the DBC; give `unit`"
+        );
     }
 }
