@@ -33,6 +33,126 @@ pub struct Config {
     /// Alive counters and checksums of input messages, verified on every frame.
     #[serde(default)]
     pub checks: Vec<MessageCheck>,
+    /// Geotagged estimates to an MQTT broker (off without the table); see docs/uplink.md.
+    pub uplink: Option<UplinkConfig>,
+}
+
+/// `[uplink]`: what goes to the broker, how often, and where it waits while the broker is
+/// away. Relative file paths are taken from the config file's folder.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UplinkConfig {
+    pub broker_host: String,
+    #[serde(default = "default_broker_port")]
+    pub broker_port: u16,
+    /// Names the car in every record and topic.
+    pub vehicle_id: String,
+    /// The MQTT client id; default `frictiond-VEHICLE_ID`.
+    pub client_id: Option<String>,
+    /// Records go to `TOPIC_PREFIX/VEHICLE_ID/friction`.
+    #[serde(default = "default_topic_prefix")]
+    pub topic_prefix: String,
+    /// At most this many records a second while the estimate is valid.
+    #[serde(default = "one")]
+    pub max_rate_hz: f64,
+    /// A record at least this often while the estimate is not valid, s.
+    #[serde(default = "default_heartbeat_s")]
+    pub heartbeat_s: f64,
+    /// The on-disk queue; default `$STATE_DIRECTORY/uplink` (systemd's StateDirectory=), else
+    /// `/var/lib/frictiond/uplink`.
+    pub queue_dir: Option<PathBuf>,
+    /// Records kept while the broker is away; beyond it the oldest are dropped (counted).
+    #[serde(default = "default_queue_max_records")]
+    pub queue_max_records: usize,
+    /// The longest wait between two connection attempts, s (the backoff doubles up to it).
+    #[serde(default = "default_reconnect_max_s")]
+    pub reconnect_max_s: f64,
+    /// MQTT keep-alive, s.
+    #[serde(default = "default_keep_alive_s")]
+    pub keep_alive_s: u64,
+    /// gpsd to take the position from, `HOST:PORT`; without it records carry no position.
+    pub gpsd: Option<String>,
+    pub username: Option<String>,
+    pub password: Option<String>,
+    /// TLS: the CA that signed the broker's certificate. Without it the connection is plain
+    /// TCP.
+    pub ca_file: Option<PathBuf>,
+    /// TLS client authentication: a certificate chain and its key (PEM), both or neither.
+    pub client_cert_file: Option<PathBuf>,
+    pub client_key_file: Option<PathBuf>,
+}
+
+fn default_broker_port() -> u16 {
+    1883
+}
+
+fn default_topic_prefix() -> String {
+    "frictiond".into()
+}
+
+fn default_heartbeat_s() -> f64 {
+    30.0
+}
+
+fn default_queue_max_records() -> usize {
+    50_000
+}
+
+fn default_reconnect_max_s() -> f64 {
+    60.0
+}
+
+fn default_keep_alive_s() -> u64 {
+    30
+}
+
+impl UplinkConfig {
+    /// The queue directory: the configured one, else systemd's state directory, else
+    /// `/var/lib/frictiond`, each with `uplink/` inside (a configured one as it is).
+    pub fn queue_dir(&self, config_path: &Path) -> PathBuf {
+        if let Some(dir) = &self.queue_dir {
+            return relative_to(config_path, dir);
+        }
+        // STATE_DIRECTORY may list several, separated by colons: the first is ours.
+        let state = std::env::var_os("STATE_DIRECTORY")
+            .and_then(|s| {
+                s.to_str()
+                    .and_then(|s| s.split(':').next())
+                    .map(PathBuf::from)
+            })
+            .unwrap_or_else(|| PathBuf::from("/var/lib/frictiond"));
+        state.join("uplink")
+    }
+
+    /// A path of the config (the TLS files), taken from the config file's folder.
+    pub fn path(&self, config_path: &Path, path: &Path) -> PathBuf {
+        relative_to(config_path, path)
+    }
+
+    /// The first meaningless value: its key (under `uplink.`) and what is wrong with it.
+    fn validate(&self) -> Result<(), (String, ValueProblem)> {
+        let key = |k: &str| format!("uplink.{k}");
+        for (name, value) in [
+            ("max_rate_hz", self.max_rate_hz),
+            ("heartbeat_s", self.heartbeat_s),
+            ("reconnect_max_s", self.reconnect_max_s),
+        ] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err((key(name), ValueProblem::NotPositive(value)));
+            }
+        }
+        if self.queue_max_records == 0 {
+            return Err((key("queue_max_records"), ValueProblem::NotPositive(0.0)));
+        }
+        // The id goes into a topic level: no wildcards, no separators.
+        if self.vehicle_id.is_empty() || self.vehicle_id.contains(['/', '+', '#']) {
+            return Err((key("vehicle_id"), ValueProblem::TopicLevel));
+        }
+        if self.client_cert_file.is_some() != self.client_key_file.is_some() {
+            return Err((key("client_cert_file"), ValueProblem::CertWithoutKey));
+        }
+        Ok(())
+    }
 }
 
 /// Integrity of one input message, as openpilot's CAN parser checks it: a frame whose
@@ -338,6 +458,10 @@ pub enum ValueProblem {
     Scale(f64),
     #[error("must name a checksum, a counter or both (message {0})")]
     NothingChecked(String),
+    #[error("must be a non-empty MQTT topic level (no '/', '+' or '#')")]
+    TopicLevel,
+    #[error("and uplink.client_key_file go together: give both or neither")]
+    CertWithoutKey,
     /// The vehicle's own check, whose message names the key.
     #[error("{0}")]
     Vehicle(String),
@@ -451,6 +575,9 @@ impl Config {
                     return Err((format!("checks[{i}].{key}"), ValueProblem::NotPositive(0.0)));
                 }
             }
+        }
+        if let Some(u) = &self.uplink {
+            u.validate()?;
         }
         for (name, input) in self.inputs.iter() {
             let key = |field: &str| format!("inputs.{name}.{field}");

@@ -101,6 +101,8 @@ pub struct Daemon {
     last_ping: Instant,
     /// The output frames due at a tick; kept so a tick allocates nothing.
     due: Vec<OutputFrame>,
+    /// Estimates to the MQTT uplink (`[uplink]`), which runs apart and never makes this wait.
+    uplink: Option<crate::uplink::UplinkHandle>,
 }
 
 /// What the loop waits for.
@@ -129,7 +131,13 @@ impl Daemon {
             watchdog: sd_notify::watchdog_enabled(),
             last_ping: now,
             due: Vec::new(),
+            uplink: None,
         }
+    }
+
+    /// Hands each output period's state to the uplink as well.
+    pub fn set_uplink(&mut self, uplink: crate::uplink::UplinkHandle) {
+        self.uplink = Some(uplink);
     }
 
     pub fn counters(&self) -> Counters {
@@ -252,6 +260,13 @@ impl Daemon {
         self.pipeline.advance(self.now(), &mut due);
         for o in &due {
             self.send(o);
+        }
+        if let (Some(uplink), Some(last)) = (self.uplink.as_mut(), due.last()) {
+            let wall = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0.0, |d| d.as_secs_f64());
+            let estimate = self.pipeline.last_estimate();
+            uplink.offer(last.time, wall, last.status, estimate);
         }
         self.due = due;
         if let Some(interval) = self.watchdog

@@ -19,3 +19,4 @@ pub mod plot;
 pub mod reproduce;
 pub mod sim;
 pub mod trace;
+pub mod uplink;

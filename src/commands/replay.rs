@@ -41,6 +41,14 @@ pub struct Args {
     /// loop.
     #[arg(long)]
     json: bool,
+    /// Publish the drive through the config's [uplink], as the daemon would (records carry
+    /// the log's timestamps).
+    #[arg(long)]
+    uplink: bool,
+    /// With --uplink: how long to wait at the end for the broker to acknowledge what is
+    /// queued, s (what is left stays queued on disk for the next start).
+    #[arg(long, default_value_t = 30.0)]
+    uplink_drain_s: f64,
 }
 
 /// Streams what the replay makes to the files asked for.
@@ -124,6 +132,24 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         progress: io::stderr().is_terminal(),
         progress_shown: false,
     };
+    let mut uplink = if a.uplink {
+        let u = config.uplink.as_ref().ok_or_else(|| {
+            anyhow::anyhow!("{}: --uplink needs an [uplink] table", a.config.display())
+        })?;
+        Some(frictiond::uplink::Uplink::start(
+            frictiond::uplink::Settings::from_config(u, &a.config)?,
+        )?)
+    } else {
+        None
+    };
+    let mut tee;
+    let sink: &mut dyn ReplaySink = match uplink.as_mut() {
+        Some((handle, _)) => {
+            tee = frictiond::uplink::replay_sink::UplinkSink::new(&mut files, handle);
+            &mut tee
+        }
+        None => &mut files,
+    };
     let mut summary = ReplaySummary::default();
     let mut rss = Vec::new();
     let mut offset = 0.0;
@@ -134,7 +160,7 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
             BufReader::new(log),
             iface.as_deref(),
             offset,
-            &mut files,
+            sink,
             &mut summary,
         )
         .with_context(|| format!("reading {}", a.log.display()))?;
@@ -144,6 +170,17 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
             offset = last - first + 1.0;
         }
         rss.extend(rss_kib());
+    }
+    if let Some((_, uplink)) = uplink {
+        let drain = std::time::Duration::from_secs_f64(a.uplink_drain_s.max(0.0));
+        let c = uplink.stop(drain);
+        eprintln!(
+            "frictiond: uplink: {} records, {} acknowledged by the broker, {} still queued, {} dropped (queue full)",
+            c.records + c.recovered,
+            c.acked,
+            c.queued,
+            c.dropped_queue_full
+        );
     }
     if files.progress_shown {
         eprintln!();

@@ -38,12 +38,34 @@ pub fn run(config_path: &Path, interface: Option<&str>) -> anyhow::Result<()> {
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
+    // The uplink runs on its own thread, started before the loop so its errors (a TLS file,
+    // the queue directory) stop the start with a message.
+    let uplink = config
+        .uplink
+        .as_ref()
+        .map(|u| frictiond::uplink::Settings::from_config(u, config_path))
+        .transpose()?
+        .map(frictiond::uplink::Uplink::start)
+        .transpose()?;
+    let mut daemon = Daemon::new(&iface, pipeline);
+    let uplink = uplink.map(|(handle, uplink)| {
+        daemon.set_uplink(handle);
+        uplink
+    });
     runtime.block_on(async {
         let shutdown = shutdown_signal()?;
-        Daemon::new(&iface, pipeline).run(shutdown).await;
-        Ok(())
-    })
+        daemon.run(shutdown).await;
+        anyhow::Ok(())
+    })?;
+    if let Some(uplink) = uplink {
+        // A moment to deliver what is queued; the rest waits on disk for the next start.
+        uplink.stop(UPLINK_DRAIN_AT_STOP);
+    }
+    Ok(())
 }
+
+/// How long `run` goes on delivering queued records after SIGTERM.
+const UPLINK_DRAIN_AT_STOP: std::time::Duration = std::time::Duration::from_secs(2);
 
 /// Completes at the first SIGTERM (systemd's stop) or SIGINT (Ctrl-C). The handlers are
 /// installed here, before the daemon starts, so a signal that comes early is not lost.
