@@ -133,6 +133,15 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         progress_shown: false,
     };
     let mut uplink = if a.uplink {
+        // The uplink reports (broker refused, queue full) through tracing, as in `run`.
+        tracing_subscriber::fmt()
+            .with_env_filter(
+                tracing_subscriber::EnvFilter::try_from_default_env()
+                    .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+            )
+            .with_writer(io::stderr)
+            .with_ansi(false)
+            .init();
         let u = config.uplink.as_ref().ok_or_else(|| {
             anyhow::anyhow!("{}: --uplink needs an [uplink] table", a.config.display())
         })?;

@@ -113,7 +113,10 @@ fn describe(e: &ConnectionError) -> String {
         ConnectionError::ConnectionRefused(code) => {
             let why = match code {
                 ConnectReturnCode::BadUserNamePassword => "bad user name or password",
-                ConnectReturnCode::NotAuthorized => "not authorised",
+                // What Mosquitto answers a wrong password with, over MQTT 3.1.1.
+                ConnectReturnCode::NotAuthorized => {
+                    "not authorised (a wrong user name or password, or no access)"
+                }
                 ConnectReturnCode::BadClientId => "client id rejected",
                 ConnectReturnCode::ServiceUnavailable => "service unavailable",
                 ConnectReturnCode::RefusedProtocolVersion => "protocol version refused",

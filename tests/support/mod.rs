@@ -9,6 +9,7 @@
 // Each test binary compiles this module and uses a part of it.
 #![allow(dead_code)]
 
+pub mod mqtt;
 pub mod process;
 #[cfg(feature = "vcan-tests")]
 pub mod vcan;

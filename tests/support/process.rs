@@ -128,6 +128,22 @@ impl Process {
         self.stdout.as_mut().map(Captured::text).unwrap_or_default()
     }
 
+    /// The lines of stdout so far (the child may still run).
+    pub fn stdout_lines(&self) -> Vec<String> {
+        self.stdout
+            .as_ref()
+            .map(|c| c.lines.lock().unwrap().clone())
+            .unwrap_or_default()
+    }
+
+    /// The lines of stderr so far (the child may still run).
+    pub fn stderr_lines(&self) -> Vec<String> {
+        self.stderr
+            .as_ref()
+            .map(|c| c.lines.lock().unwrap().clone())
+            .unwrap_or_default()
+    }
+
     /// All of stderr (after the exit).
     pub fn stderr_text(&mut self) -> String {
         self.stderr.as_mut().map(Captured::text).unwrap_or_default()
