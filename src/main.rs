@@ -38,6 +38,9 @@ enum Command {
     Check(commands::check::Args),
     /// Run the paper's tests with both methods and print the results beside the paper's.
     Reproduce(commands::reproduce::Args),
+    /// Build the fleet's friction map from the cars' uplink records (an MQTT 5 shared
+    /// subscription), as GeoJSON and SVG.
+    Map(commands::map::Args),
 }
 
 fn main() -> ExitCode {
@@ -51,6 +54,7 @@ fn main() -> ExitCode {
         Command::Replay(a) => commands::replay::run(a),
         Command::Decode(a) => commands::decode::run(a),
         Command::Check(a) => commands::check::run(a),
+        Command::Map(a) => commands::map::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -5,6 +5,7 @@ pub mod check;
 pub mod decode;
 pub mod demo;
 pub mod estimate;
+pub mod map;
 pub mod replay;
 pub mod reproduce;
 pub mod run;

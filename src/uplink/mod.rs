@@ -21,6 +21,7 @@ pub mod queue;
 pub mod rate;
 pub mod record;
 pub mod replay_sink;
+pub mod tiles;
 pub mod tls;
 
 use std::path::{Path, PathBuf};
