@@ -7,7 +7,7 @@
 //! The cars are simulated at the record level (position on the road with GNSS noise, μ with
 //! the estimator's scatter, confidence, validity), not through the CAN estimator: the uplink
 //! path itself is tested in tests/uplink.rs. `FRICTIOND_MAP_CARS` sets the fleet's size
-//! (default 100; the 1000 takes a few minutes on 2 cores). Throughput is printed.
+//! (default the 1000: 600 000 records, about 20 s here). Throughput is printed.
 
 mod support;
 
@@ -213,7 +213,7 @@ fn two_map_instances_split_a_fleet_and_find_each_roads_friction() {
     let cars: usize = std::env::var("FRICTIOND_MAP_CARS")
         .ok()
         .and_then(|c| c.parse().ok())
-        .unwrap_or(100);
+        .unwrap_or(1000);
     let dir = temp_dir();
     // Unlimited queues: the maps may fall behind the fleet for a while, and must lose nothing.
     let broker = Broker::start(dir.path(), "max_queued_messages 0\nmax_inflight_messages 0");
