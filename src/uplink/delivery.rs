@@ -252,3 +252,90 @@ impl Delivery {
         *self.stats.lock().unwrap_or_else(|p| p.into_inner()) = self.counters;
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gateway::pipeline::Status;
+    use rumqttc::{EventLoop, MqttOptions, Request};
+
+    /// A delivery over a client whose event loop is never polled: what it asks to publish is
+    /// read back from the loop's request channel.
+    fn delivery(dir: &std::path::Path) -> (Delivery, EventLoop) {
+        let (queue, _) = DiskQueue::open(dir, 100).unwrap();
+        let (client, eventloop) = AsyncClient::new(MqttOptions::new("test", "127.0.0.1", 1), 100);
+        let d = Delivery::new(
+            queue,
+            client,
+            Arc::new(Notify::new()),
+            "t".into(),
+            "car".into(),
+            "broker".into(),
+            3,
+            Arc::new(Mutex::new(UplinkCounters::default())),
+            None,
+        );
+        (d, eventloop)
+    }
+
+    /// The `seq`s of the publishes asked for since the last call.
+    fn asked(eventloop: &mut EventLoop) -> Vec<u64> {
+        eventloop.clean();
+        eventloop
+            .pending
+            .drain(..)
+            .filter_map(|r| match r {
+                Request::Publish(p) => {
+                    let r: Record = serde_json::from_slice(&p.payload).unwrap();
+                    Some(r.seq)
+                }
+                _ => None,
+            })
+            .collect()
+    }
+
+    fn sample(d: &mut Delivery) {
+        d.on_sample(&Sample {
+            time: 0.0,
+            status: Status::Ok,
+            estimate: None,
+        });
+    }
+
+    #[test]
+    fn after_a_reconnect_publishing_starts_again_at_the_oldest_unacknowledged_record() {
+        let dir = tempfile::tempdir().unwrap();
+        let (mut d, mut eventloop) = delivery(dir.path());
+        for _ in 0..5 {
+            sample(&mut d);
+        }
+        assert_eq!(
+            asked(&mut eventloop),
+            Vec::<u64>::new(),
+            "not connected yet"
+        );
+        d.on_link(Link::Up);
+        // A window of three.
+        assert_eq!(asked(&mut eventloop), vec![0, 1, 2]);
+        d.on_link(Link::Sent(1));
+        d.on_link(Link::Sent(2));
+        d.on_link(Link::Acked(1));
+        // Record 0 acknowledged: one more goes out.
+        assert_eq!(asked(&mut eventloop), vec![3]);
+        d.on_link(Link::Down {
+            why: "gone".into(),
+            retry_in: Duration::from_millis(1),
+        });
+        sample(&mut d);
+        assert_eq!(
+            asked(&mut eventloop),
+            Vec::<u64>::new(),
+            "nothing while down"
+        );
+        d.on_link(Link::Up);
+        // Record 1 went out but its PUBACK never came: sent again, then the rest in order.
+        assert_eq!(asked(&mut eventloop), vec![1, 2, 3]);
+        assert_eq!(d.queue.head(), 1);
+        assert_eq!(d.queue.len(), 5);
+    }
+}
