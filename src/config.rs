@@ -770,6 +770,36 @@ mod tests {
     }
 
     #[test]
+    fn the_uplink_is_off_by_default_and_its_table_is_checked() {
+        assert_eq!(Config::parse("").unwrap().uplink, None);
+        let u = Config::parse("[uplink]\nbroker_host = \"b\"\nvehicle_id = \"car-1\"\n")
+            .unwrap()
+            .uplink
+            .unwrap();
+        assert_eq!(
+            (u.broker_port, u.max_rate_hz, u.heartbeat_s),
+            (1883, 1.0, 30.0)
+        );
+        assert_eq!(
+            u.queue_dir(Path::new("/etc/frictiond/frictiond.toml"))
+                .file_name(),
+            Some(std::ffi::OsStr::new("uplink"))
+        );
+        let e = error("[uplink]\nbroker_host = \"b\"\nvehicle_id = \"c\"\nbroker = 1\n");
+        assert!(e.contains("broker") && e.contains("line 4"), "{e}");
+        let e = error("[uplink]\nbroker_host = \"b\"\nvehicle_id = \"a/b\"\n");
+        assert_eq!(
+            e,
+            "line 3: uplink.vehicle_id must be a non-empty MQTT topic level (no '/', '+' or '#')"
+        );
+        let e = error("[uplink]\nbroker_host = \"b\"\nvehicle_id = \"c\"\nmax_rate_hz = 0\n");
+        assert!(e.contains("uplink.max_rate_hz must be positive"), "{e}");
+        let e =
+            error("[uplink]\nbroker_host = \"b\"\nvehicle_id = \"c\"\nclient_key_file = \"k\"\n");
+        assert!(e.contains("client_key_file go together"), "{e}");
+    }
+
+    #[test]
     fn meaningless_values_are_named() {
         let e = error("[vehicle]\nmass = 0\n");
         assert!(e.contains("vehicle.mass"), "{e}");
