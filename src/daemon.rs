@@ -444,6 +444,19 @@ mod tests {
     }
 
     #[test]
+    fn each_output_period_is_offered_to_the_uplink() {
+        let mut daemon = unopened_daemon();
+        let (handle, mut rx) = crate::uplink::UplinkHandle::channel(8, 100.0, 30.0);
+        daemon.set_uplink(handle);
+        // No input yet: the first period's output says "input stale", and so does the sample.
+        daemon.on_tick();
+        let sample = rx.try_recv().expect("one sample a period");
+        assert_eq!(sample.status, crate::gateway::pipeline::Status::InputStale);
+        assert!(sample.time > 1.7e9, "wall-clock time: {}", sample.time);
+        assert!(rx.try_recv().is_err());
+    }
+
+    #[test]
     fn an_episode_is_logged_at_its_start_and_reports_its_count_at_its_end() {
         let mut e = Episode::default();
         assert_eq!(e.clear(), None);

@@ -154,6 +154,23 @@ pub struct UplinkHandle {
 }
 
 impl UplinkHandle {
+    /// A handle and the receiving end of its channel (`capacity` samples), for a consumer of
+    /// one's own; [`Uplink::start`] makes one for its thread.
+    pub fn channel(
+        capacity: usize,
+        max_rate_hz: f64,
+        heartbeat_s: f64,
+    ) -> (UplinkHandle, mpsc::Receiver<Sample>) {
+        let (tx, rx) = mpsc::channel(capacity);
+        let handle = UplinkHandle {
+            tx,
+            limiter: rate::RateLimiter::new(max_rate_hz, heartbeat_s),
+            dropped: 0,
+            full: false,
+        };
+        (handle, rx)
+    }
+
     /// The state at pipeline time `t` (which paces the rate limiter) and wall time `time`
     /// (Unix seconds, written in the record). Never waits: a full channel drops the sample and
     /// counts it.
@@ -236,14 +253,9 @@ impl Uplink {
             queued: queue.len() as u64,
             ..UplinkCounters::default()
         }));
-        let (tx, rx) = mpsc::channel(CHANNEL);
+        let (handle, rx) =
+            UplinkHandle::channel(CHANNEL, settings.max_rate_hz, settings.heartbeat_s);
         let (stop_tx, stop_rx) = oneshot::channel();
-        let handle = UplinkHandle {
-            tx,
-            limiter: rate::RateLimiter::new(settings.max_rate_hz, settings.heartbeat_s),
-            dropped: 0,
-            full: false,
-        };
         let thread_stats = stats.clone();
         let thread = std::thread::Builder::new()
             .name("uplink".into())
@@ -318,5 +330,23 @@ impl Uplink {
 impl Drop for Uplink {
     fn drop(&mut self) {
         self.shut(Duration::ZERO);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_full_channel_drops_and_counts_without_waiting() {
+        let (mut handle, mut rx) = UplinkHandle::channel(2, 1000.0, 1.0);
+        let e = Estimate::default();
+        for i in 0..5 {
+            handle.offer(f64::from(i), 0.0, Status::Ok, Some(&e));
+        }
+        assert_eq!(handle.dropped(), 3);
+        assert_eq!(rx.try_recv().unwrap().status, Status::Ok);
+        assert!(rx.try_recv().is_ok());
+        assert!(rx.try_recv().is_err());
     }
 }
