@@ -9,6 +9,7 @@
 
 use std::net::{TcpListener, TcpStream};
 use std::os::unix::fs::PermissionsExt;
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::thread;
@@ -203,10 +204,25 @@ pub fn nmea(body: &str) -> String {
     format!("${body}*{cs:02X}\r\n")
 }
 
+/// gpsfake and the gpsd it starts, in a process group of their own: killed together on drop
+/// (killing gpsfake alone would leave its gpsd running).
+pub struct GpsFake {
+    process: Process,
+}
+
+impl Drop for GpsFake {
+    fn drop(&mut self) {
+        // SAFETY: kill(2) on the process group our child leads; no memory is involved.
+        unsafe {
+            libc::kill(-(self.process.child.id() as libc::pid_t), libc::SIGKILL);
+        }
+    }
+}
+
 /// gpsfake playing RMC and GGA sentences of a fix at `lat`, `lon` (degrees, north and east)
-/// moving at `knots` on `course` degrees, again and again, on a free port. Returns the process
-/// and its port.
-pub fn gpsfake(dir: &Path, lat: f64, lon: f64, knots: f64, course: f64) -> (Process, u16) {
+/// moving at `knots` on `course` degrees, again and again, on a free port. Returns it and its
+/// port.
+pub fn gpsfake(dir: &Path, lat: f64, lon: f64, knots: f64, course: f64) -> (GpsFake, u16) {
     let dm = |deg: f64, width: usize| {
         let d = deg.trunc();
         let m = (deg - d) * 60.0;
@@ -229,9 +245,11 @@ pub fn gpsfake(dir: &Path, lat: f64, lon: f64, knots: f64, course: f64) -> (Proc
         Command::new("gpsfake")
             .args(["-q", "-c", "0.05", "-P", &port.to_string()])
             .arg(&path)
+            .process_group(0)
             .stdout(Stdio::null())
             .stderr(Stdio::piped()),
     );
+    let fake = GpsFake { process: p };
     wait_for_port(port, Duration::from_secs(10));
-    (p, port)
+    (fake, port)
 }
