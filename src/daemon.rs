@@ -135,6 +135,8 @@ pub struct Daemon {
     /// When the status line was last sent (None: not yet).
     status_sent: Option<Instant>,
     counters_logged: Instant,
+    /// Estimates to the MQTT uplink (`[uplink]`), which runs apart and never makes this wait.
+    uplink: Option<crate::uplink::UplinkHandle>,
 }
 
 /// What the loop waits for.
@@ -167,6 +169,7 @@ impl Daemon {
             status: None,
             status_sent: None,
             counters_logged: now,
+            uplink: None,
         }
     }
 
@@ -214,6 +217,11 @@ impl Daemon {
             }
             Err(e) => warn!(dir = %keep.dir.display(), error = %e, "cannot save the calibration"),
         }
+    }
+
+    /// Hands each output period's state to the uplink as well.
+    pub fn set_uplink(&mut self, uplink: crate::uplink::UplinkHandle) {
+        self.uplink = Some(uplink);
     }
 
     pub fn counters(&self) -> Counters {
@@ -340,6 +348,13 @@ impl Daemon {
         }
         if let Some(o) = due.last() {
             self.status = Some(o.status);
+        }
+        if let (Some(uplink), Some(last)) = (self.uplink.as_mut(), due.last()) {
+            let wall = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0.0, |d| d.as_secs_f64());
+            let estimate = self.pipeline.last_estimate();
+            uplink.offer(last.time, wall, last.status, estimate);
         }
         self.due = due;
         if self
@@ -591,6 +606,19 @@ mod tests {
         // Not truncated to 16 bits (0x107FF would become 0x7FF).
         assert!(to_frame(&output(0x1_07FF, 8)).is_none());
         assert!(to_frame(&output(0x3A0, 9)).is_none());
+    }
+
+    #[test]
+    fn each_output_period_is_offered_to_the_uplink() {
+        let mut daemon = unopened_daemon();
+        let (handle, mut rx) = crate::uplink::UplinkHandle::channel(8, 100.0, 30.0);
+        daemon.set_uplink(handle);
+        // No input yet: the first period's output says "input stale", and so does the sample.
+        daemon.on_tick();
+        let sample = rx.try_recv().expect("one sample a period");
+        assert_eq!(sample.status, crate::gateway::pipeline::Status::InputStale);
+        assert!(sample.time > 1.7e9, "wall-clock time: {}", sample.time);
+        assert!(rx.try_recv().is_err());
     }
 
     #[test]

@@ -23,3 +23,4 @@ pub mod plot;
 pub mod reproduce;
 pub mod sim;
 pub mod trace;
+pub mod uplink;

@@ -58,6 +58,14 @@ pub struct Args {
     /// loop (with several logs: {"logs": [one such object per log, with its "log"], "total"}).
     #[arg(long)]
     json: bool,
+    /// Publish the drive through the config's [uplink], as the daemon would (records carry
+    /// the log's timestamps).
+    #[arg(long)]
+    uplink: bool,
+    /// With --uplink: how long to wait at the end for the broker to acknowledge what is
+    /// queued, s (what is left stays queued on disk for the next start).
+    #[arg(long, default_value_t = 30.0)]
+    uplink_drain_s: f64,
     /// How many logs to replay at once (default: the number of cores).
     #[arg(long)]
     jobs: Option<NonZeroUsize>,
@@ -169,6 +177,10 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
     anyhow::ensure!(
         !(several && a.truth.is_some()),
         "--truth goes with one log only"
+    );
+    anyhow::ensure!(
+        !(several && a.uplink),
+        "--uplink goes with one log only (one vehicle, one queue)"
     );
     // The config is checked once here, before any job starts; each job builds its own pipeline.
     let (config, _) = super::load_gateway(&a.config)?;
@@ -378,7 +390,7 @@ fn replay_log(
     out_iface: &str,
     progress: &Progress,
 ) -> anyhow::Result<LogResult> {
-    let (_, mut pipeline) = super::load_gateway(&a.config)?;
+    let (config, mut pipeline) = super::load_gateway(&a.config)?;
     let mut files = Files {
         csv: outputs
             .csv
@@ -394,6 +406,34 @@ fn replay_log(
         progress,
         lines_shown: 0,
     };
+    let mut uplink = if a.uplink {
+        // The uplink reports (broker refused, queue full) through tracing, as in `run`.
+        tracing_subscriber::fmt()
+            .with_env_filter(
+                tracing_subscriber::EnvFilter::try_from_default_env()
+                    .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+            )
+            .with_writer(io::stderr)
+            .with_ansi(false)
+            .try_init()
+            .map_err(|e| anyhow::anyhow!("--uplink: cannot set up logging: {e}"))?;
+        let u = config.uplink.as_ref().ok_or_else(|| {
+            anyhow::anyhow!("{}: --uplink needs an [uplink] table", a.config.display())
+        })?;
+        Some(frictiond::uplink::Uplink::start(
+            frictiond::uplink::Settings::from_config(u, &a.config)?,
+        )?)
+    } else {
+        None
+    };
+    let mut tee;
+    let sink: &mut dyn ReplaySink = match uplink.as_mut() {
+        Some((handle, _)) => {
+            tee = frictiond::uplink::replay_sink::UplinkSink::new(&mut files, handle);
+            &mut tee
+        }
+        None => &mut files,
+    };
     let mut summary = ReplaySummary::default();
     let mut rss = Vec::new();
     let mut offset = 0.0;
@@ -404,7 +444,7 @@ fn replay_log(
             BufReader::with_capacity(1 << 16, file),
             iface,
             offset,
-            &mut files,
+            sink,
             &mut summary,
         )
         .with_context(|| format!("reading {}", log.display()))?;
@@ -417,6 +457,17 @@ fn replay_log(
         progress.bar.inc(1);
     }
     files.progress(summary.counts.lines);
+    if let Some((_, uplink)) = uplink {
+        let drain = std::time::Duration::from_secs_f64(a.uplink_drain_s.max(0.0));
+        let c = uplink.stop(drain);
+        eprintln!(
+            "frictiond: uplink: {} records, {} acknowledged by the broker, {} still queued, {} dropped (queue full)",
+            c.records + c.recovered,
+            c.acked,
+            c.queued,
+            c.dropped_queue_full
+        );
+    }
     if let Some(w) = files.csv.as_mut() {
         w.flush()?;
     }
