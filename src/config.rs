@@ -121,6 +121,12 @@ pub struct Inputs {
     pub yaw_rate: Option<InputSignal>,
     pub lateral_acceleration: Option<InputSignal>,
     pub longitudinal_acceleration: Option<InputSignal>,
+    /// The mean wheel speed of the front and of the rear axle (both or neither): the
+    /// axle's two wheel-speed signals with `combine = "mean"`. Optional: with them the
+    /// estimator also reads μ from braking and traction (the longitudinal path); a stale
+    /// wheel speed leaves that path out for the step and does not stop the estimator.
+    pub wheel_speed_front: Option<InputSignal>,
+    pub wheel_speed_rear: Option<InputSignal>,
 }
 
 /// One quantity: a message, one or more of its signals, and how to turn them into SI with
@@ -339,6 +345,8 @@ pub enum ValueProblem {
     Scale(f64),
     #[error("must name a checksum, a counter or both (message {0})")]
     NothingChecked(String),
+    #[error("needs [inputs.{0}] too: wheel speeds come per axle, front and rear")]
+    WheelSpeedUnpaired(&'static str),
     /// The vehicle's own check, whose message names the key.
     #[error("{0}")]
     Vehicle(String),
@@ -454,6 +462,24 @@ impl Config {
                 }
             }
         }
+        match (
+            &self.inputs.wheel_speed_front,
+            &self.inputs.wheel_speed_rear,
+        ) {
+            (Some(_), None) => {
+                return Err((
+                    "inputs.wheel_speed_front".into(),
+                    ValueProblem::WheelSpeedUnpaired("wheel_speed_rear"),
+                ));
+            }
+            (None, Some(_)) => {
+                return Err((
+                    "inputs.wheel_speed_rear".into(),
+                    ValueProblem::WheelSpeedUnpaired("wheel_speed_front"),
+                ));
+            }
+            _ => {}
+        }
         for (name, input) in self.inputs.iter() {
             let key = |field: &str| format!("inputs.{name}.{field}");
             if input.signals.is_empty() {
@@ -512,6 +538,8 @@ impl Inputs {
             ("yaw_rate", &self.yaw_rate),
             ("lateral_acceleration", &self.lateral_acceleration),
             ("longitudinal_acceleration", &self.longitudinal_acceleration),
+            ("wheel_speed_front", &self.wheel_speed_front),
+            ("wheel_speed_rear", &self.wheel_speed_rear),
         ]
         .into_iter()
         .filter_map(|(n, s)| s.as_ref().map(|s| (n, s)))

@@ -112,6 +112,7 @@ pub fn estimator_step(data: &[u8]) {
             yaw_rate: f(3),
             ay: f(4),
             ax: f(5),
+            wheel_speeds: None,
         };
         let e = est.step(&m);
         assert!(

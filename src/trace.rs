@@ -7,7 +7,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::estimator::{Estimate, Measurement};
+use crate::estimator::{Axles, Estimate, Measurement};
 
 /// One sensor sample, with the simulator's truth where it is known.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -26,6 +26,17 @@ pub struct SensorSample {
     pub fy_rear_true: Option<f64>,
     #[serde(default)]
     pub vy_true: Option<f64>,
+    /// Wheel circumferential speeds `ω R` (m/s at the rolling radius), front left, front
+    /// right, rear left, rear right: optional, so that CSVs without them still read. The
+    /// estimator takes them only when all four are there.
+    #[serde(default)]
+    pub wheel_fl: Option<f64>,
+    #[serde(default)]
+    pub wheel_fr: Option<f64>,
+    #[serde(default)]
+    pub wheel_rl: Option<f64>,
+    #[serde(default)]
+    pub wheel_rr: Option<f64>,
 }
 
 impl SensorSample {
@@ -37,6 +48,32 @@ impl SensorSample {
             yaw_rate: self.yaw_rate,
             ay: self.ay,
             ax: self.ax,
+            wheel_speeds: self.axle_wheel_speeds(),
+        }
+    }
+
+    /// The mean wheel speed of each axle, when the sample has all four.
+    pub fn axle_wheel_speeds(&self) -> Option<Axles<f64>> {
+        let (fl, fr, rl, rr) = (
+            self.wheel_fl?,
+            self.wheel_fr?,
+            self.wheel_rl?,
+            self.wheel_rr?,
+        );
+        Some(Axles {
+            front: 0.5 * (fl + fr),
+            rear: 0.5 * (rl + rr),
+        })
+    }
+
+    /// The same sample without its wheel speeds: the estimator's lateral path alone.
+    pub fn without_wheel_speeds(&self) -> SensorSample {
+        SensorSample {
+            wheel_fl: None,
+            wheel_fr: None,
+            wheel_rl: None,
+            wheel_rr: None,
+            ..*self
         }
     }
 }
@@ -152,6 +189,22 @@ mod tests {
         assert_eq!(s.len(), 1);
         assert_eq!(s[0].mu_true, None);
         assert_eq!(s[0].ay, 1.0);
+        assert_eq!(s[0].measurement().wheel_speeds, None);
+    }
+
+    #[test]
+    fn wheel_speeds_are_read_and_averaged_per_axle() {
+        let text = "t,speed,steer,yaw_rate,ay,ax,wheel_fl,wheel_fr,wheel_rl,wheel_rr\n\
+                    0.0,10,0,0,0,0,9.8,10.0,10.2,10.4\n\
+                    0.01,10,0,0,0,0,,,,\n";
+        let s = read_samples(Path::new("w.csv"), text.as_bytes()).unwrap();
+        let w = s[0].measurement().wheel_speeds.unwrap();
+        assert!(
+            (w.front - 9.9).abs() < 1e-12 && (w.rear - 10.3).abs() < 1e-12,
+            "{w:?}"
+        );
+        assert_eq!(s[1].measurement().wheel_speeds, None);
+        assert_eq!(s[0].without_wheel_speeds().measurement().wheel_speeds, None);
     }
 
     #[test]

@@ -118,6 +118,7 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
     let sensors = SensorModel {
         enabled: !a.no_noise,
         seed: a.seed,
+        wheel_speeds: true,
         ..Default::default()
     };
     anyhow::ensure!(

@@ -339,6 +339,7 @@ mod tests {
                     yaw_rate: r,
                     ay,
                     ax: 0.0,
+                    wheel_speeds: None,
                 });
             }
             vy += (ay - r * speed) * dt;

@@ -52,6 +52,10 @@ pub struct Measurement {
     pub ay: f64,
     /// Longitudinal acceleration, m/s².
     pub ax: f64,
+    /// Mean circumferential wheel speed `ω R` of each axle's two wheels, m/s, when the car
+    /// sends wheel speeds: what the longitudinal path takes the slip ratio
+    /// from. None leaves that path out.
+    pub wheel_speeds: Option<Axles<f64>>,
 }
 
 impl Measurement {
@@ -296,6 +300,7 @@ mod tests {
                 yaw_rate: 0.15,
                 ay: 3.0,
                 ax: 0.0,
+                wheel_speeds: None,
             });
         }
         assert!(

@@ -34,6 +34,9 @@ pub enum Quantity {
     YawRate,
     LateralAcceleration,
     LongitudinalAcceleration,
+    /// The mean wheel speed of an axle (optional, for the longitudinal path).
+    WheelSpeedFront,
+    WheelSpeedRear,
 }
 
 impl Quantity {
@@ -54,18 +57,30 @@ impl Quantity {
             Quantity::YawRate => "yaw_rate",
             Quantity::LateralAcceleration => "lateral_acceleration",
             Quantity::LongitudinalAcceleration => "longitudinal_acceleration",
+            Quantity::WheelSpeedFront => "wheel_speed_front",
+            Quantity::WheelSpeedRear => "wheel_speed_rear",
         }
     }
 
     /// Its short name and the range a road vehicle can reach, SI.
     pub fn plausible(self) -> (&'static str, f64, f64) {
-        estimator::PLAUSIBLE[self as usize]
+        match self {
+            Quantity::WheelSpeedFront => ("wheel_speed_front", 0.0, estimator::PLAUSIBLE[0].2),
+            Quantity::WheelSpeedRear => ("wheel_speed_rear", 0.0, estimator::PLAUSIBLE[0].2),
+            _ => estimator::PLAUSIBLE[self as usize],
+        }
+    }
+
+    /// Whether the estimator steps without it: a stale wheel speed only leaves out the
+    /// longitudinal path.
+    fn optional(self) -> bool {
+        matches!(self, Quantity::WheelSpeedFront | Quantity::WheelSpeedRear)
     }
 }
 
 /// One value per quantity, indexed by [`Quantity`].
 #[derive(Debug, Clone, Copy, Default)]
-struct PerQuantity<T>([T; 5]);
+struct PerQuantity<T>([T; 7]);
 
 impl<T> Index<Quantity> for PerQuantity<T> {
     type Output = T;
@@ -320,6 +335,13 @@ impl Pipeline {
                 Quantity::LongitudinalAcceleration,
             )?);
         }
+        // Config::check made sure they come as a pair.
+        if let (Some(front), Some(rear)) =
+            (&inputs_cfg.wheel_speed_front, &inputs_cfg.wheel_speed_rear)
+        {
+            inputs.push(resolve(&db, config, front, Quantity::WheelSpeedFront)?);
+            inputs.push(resolve(&db, config, rear, Quantity::WheelSpeedRear)?);
+        }
         let messages = db.messages().len();
         let mut by_message = vec![Vec::new(); messages];
         for (i, r) in inputs.iter().enumerate() {
@@ -452,7 +474,7 @@ impl Pipeline {
             }
         }
         // Decode everything first, so that one implausible signal rejects the whole frame.
-        let mut values = PerQuantity([f64::NAN; 5]);
+        let mut values = PerQuantity([f64::NAN; 7]);
         for &i in &self.by_message[index] {
             let r = &self.inputs[i];
             let mut sum = 0.0;
@@ -489,10 +511,24 @@ impl Pipeline {
     }
 
     fn fresh(&self, time: f64) -> bool {
-        self.inputs.iter().all(|r| {
-            self.held[r.quantity]
-                .time
-                .is_some_and(|t| time - t <= r.timeout && time >= t)
+        (self.inputs.iter())
+            .filter(|r| !r.quantity.optional())
+            .all(|r| self.is_fresh(r, time))
+    }
+
+    fn is_fresh(&self, r: &Resolved, time: f64) -> bool {
+        self.held[r.quantity]
+            .time
+            .is_some_and(|t| time - t <= r.timeout && time >= t)
+    }
+
+    /// Both axles' wheel speeds, when they are configured and fresh.
+    fn wheel_speeds(&self, time: f64) -> Option<estimator::Axles<f64>> {
+        let mut wheels = (self.inputs.iter()).filter(|r| r.quantity.optional());
+        let (front, rear) = (wheels.next()?, wheels.next()?);
+        (self.is_fresh(front, time) && self.is_fresh(rear, time)).then(|| estimator::Axles {
+            front: self.held[front.quantity].value,
+            rear: self.held[rear.quantity].value,
         })
     }
 
@@ -513,6 +549,7 @@ impl Pipeline {
                     yaw_rate: h[Quantity::YawRate].value,
                     ay: h[Quantity::LateralAcceleration].value,
                     ax: h[Quantity::LongitudinalAcceleration].value,
+                    wheel_speeds: self.wheel_speeds(time),
                 };
                 self.last = Some(self.estimator.step(&m));
                 if let Some(c) = &mut self.calibrator {

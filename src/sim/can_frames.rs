@@ -63,8 +63,23 @@ impl Message {
         mut put: impl FnMut(&'static str, f64) -> Result<(), SimLogError>,
     ) -> Result<(), SimLogError> {
         let kph = s.speed * 3.6;
-        // Wheels on the outside of a turn run faster by half the track times the yaw rate.
+        // The sample's own wheel speeds when it has them (their slip is what the longitudinal
+        // path reads); otherwise free-rolling wheels, the outer ones faster by half the track
+        // times the yaw rate.
         let half_track = 0.5 * vehicle.track_width * s.yaw_rate * 3.6;
+        let free = [
+            kph - half_track,
+            kph + half_track,
+            kph - half_track,
+            kph + half_track,
+        ];
+        let wheel = |i: usize, measured: Option<f64>| measured.map_or(free[i], |v| v * 3.6);
+        let wheels = [
+            wheel(0, s.wheel_fl),
+            wheel(1, s.wheel_fr),
+            wheel(2, s.wheel_rl),
+            wheel(3, s.wheel_rr),
+        ];
         let values: &[(&'static str, f64)] = match self {
             Message::VehicleDynamics => &[
                 ("YAW_RATE", s.yaw_rate.to_degrees()),
@@ -76,10 +91,10 @@ impl Message {
                 (s.steer * vehicle.steering_ratio).to_degrees(),
             )],
             Message::WheelSpeeds => &[
-                ("WHEEL_SPEED_FL", kph - half_track),
-                ("WHEEL_SPEED_FR", kph + half_track),
-                ("WHEEL_SPEED_RL", kph - half_track),
-                ("WHEEL_SPEED_RR", kph + half_track),
+                ("WHEEL_SPEED_FL", wheels[0]),
+                ("WHEEL_SPEED_FR", wheels[1]),
+                ("WHEEL_SPEED_RL", wheels[2]),
+                ("WHEEL_SPEED_RR", wheels[3]),
             ],
             Message::VehicleSpeed => &[("VEHICLE_SPEED", kph)],
         };

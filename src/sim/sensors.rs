@@ -38,6 +38,14 @@ pub struct SensorModel {
     pub yaw_rate: Channel,
     pub ay: Channel,
     pub ax: Channel,
+    /// Each wheel-speed sensor (m/s at the rolling radius): the jitter of a toothed wheel
+    /// over 10 ms, and the 0.01 km/h of the project DBC's WHEEL_SPEEDS signals.
+    pub wheel: Channel,
+    /// Whether the samples carry the wheel speeds (`wheel_fl` … `wheel_rr`). Off by default,
+    /// so the paper's tests (`reproduce`) run on the lateral path alone, as in the paper;
+    /// `frictiond simulate` turns it on. Their noise has its own random stream, so turning
+    /// them on leaves every other channel's noise as it was.
+    pub wheel_speeds: bool,
     /// False turns off noise, bias and quantization: ideal sensors.
     pub enabled: bool,
     /// Negates the noise of the lateral channels (steering wheel, yaw rate, a_y): with a
@@ -58,6 +66,8 @@ impl Default for SensorModel {
             yaw_rate: Channel::new(0.1 * DEG, 0.05 * DEG, 0.01 * DEG),
             ay: Channel::new(0.05, 0.02, 0.01),
             ax: Channel::new(0.05, 0.02, 0.01),
+            wheel: Channel::new(0.02, 0.0, 0.01 / 3.6),
+            wheel_speeds: false,
             enabled: true,
             mirror_lateral_noise: false,
             seed: 1,
@@ -95,10 +105,21 @@ impl SensorModel {
         }
     }
 
+    /// The same sensors with the wheel speeds in the samples.
+    pub fn with_wheel_speeds(&self) -> Self {
+        SensorModel {
+            wheel_speeds: true,
+            ..self.clone()
+        }
+    }
+
     pub fn reader(&self) -> SensorReader {
+        let mut wheel_rng = ChaCha8Rng::seed_from_u64(self.seed);
+        wheel_rng.set_stream(1);
         SensorReader {
             model: self.clone(),
             rng: ChaCha8Rng::seed_from_u64(self.seed),
+            wheel_rng,
             unit: Normal::new(0.0, 1.0).expect("unit normal is valid"),
         }
     }
@@ -108,6 +129,8 @@ impl SensorModel {
 pub struct SensorReader {
     model: SensorModel,
     rng: ChaCha8Rng,
+    /// The wheel speeds' own stream (see [`SensorModel::wheel_speeds`]).
+    wheel_rng: ChaCha8Rng,
     unit: Normal<f64>,
 }
 
@@ -122,12 +145,17 @@ impl SensorReader {
         } else {
             draw
         };
-        let noisy = truth + c.bias + c.noise * draw;
-        if c.resolution > 0.0 {
-            (noisy / c.resolution).round() * c.resolution
-        } else {
-            noisy
+        quantize(c, truth + c.bias + c.noise * draw)
+    }
+
+    fn measure_wheel(&mut self, truth: f64) -> f64 {
+        let c = self.model.wheel;
+        if !self.model.enabled {
+            return truth;
         }
+        let draw = self.unit.sample(&mut self.wheel_rng);
+        // A wheel-speed sensor reads a magnitude: no negative speeds on the bus.
+        quantize(c, (truth + c.bias + c.noise * draw).max(0.0))
     }
 
     /// One sample at time `t`. `steer` is the true road-wheel angle.
@@ -141,6 +169,10 @@ impl SensorReader {
     ) -> SensorSample {
         let m = self.model.clone();
         let steering_wheel = self.measure(m.steering_wheel, steer * steering_ratio, true);
+        let wheels = m
+            .wheel_speeds
+            .then(|| o.wheel_speeds.map(|w| self.measure_wheel(w)));
+        let wheel = |i: usize| wheels.map(|w| w[i]);
         SensorSample {
             t,
             speed: self.measure(m.speed, s.vx, false),
@@ -152,6 +184,18 @@ impl SensorReader {
             fy_front_true: Some(o.fy_front),
             fy_rear_true: Some(o.fy_rear),
             vy_true: Some(s.vy),
+            wheel_fl: wheel(0),
+            wheel_fr: wheel(1),
+            wheel_rl: wheel(2),
+            wheel_rr: wheel(3),
         }
+    }
+}
+
+fn quantize(c: Channel, value: f64) -> f64 {
+    if c.resolution > 0.0 {
+        (value / c.resolution).round() * c.resolution
+    } else {
+        value
     }
 }
