@@ -25,6 +25,9 @@ pub struct Args {
     /// Seconds.
     #[arg(long, allow_negative_numbers = true)]
     duration: Option<f64>,
+    /// The braking (`brake`, `abs`) or the acceleration (`accelerate`) asked for, in g.
+    #[arg(long, allow_negative_numbers = true)]
+    accel_g: Option<f64>,
     /// Seed of the sensor noise.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -88,7 +91,14 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         mu: a.mu,
         duration: a.duration,
         steering: a.steer_profile.as_deref().map(read_profile).transpose()?,
+        accel_g: a.accel_g,
     };
+    if let Some(g) = a.accel_g {
+        anyhow::ensure!(
+            g.is_finite() && g > 0.0 && g <= 1.5,
+            "--accel-g must be in (0, 1.5]"
+        );
+    }
     if let Some(d) = a.duration {
         anyhow::ensure!(
             d.is_finite() && d > 0.0 && d <= 36_000.0,

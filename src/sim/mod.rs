@@ -15,7 +15,8 @@ pub use scenario::{Scenario, ScenarioKind};
 pub use sensors::SensorModel;
 
 use crate::trace::SensorSample;
-use vehicle::{Inputs, State, TruthParams};
+use scenario::PedalPhase;
+use vehicle::{Inputs, SlipControl, State, TruthParams};
 
 /// Integration step of the truth model, s.
 pub const TRUTH_STEP: f64 = 1e-3;
@@ -32,17 +33,34 @@ pub fn simulate(
     let every = ((1.0 / sensors.rate) / TRUTH_STEP).round().max(1.0) as usize;
     let mut reader = sensors.reader();
     let mut out = Vec::with_capacity(steps / every + 1);
+    let mut speed_target = scenario.speed;
+    let mut slip_control = SlipControl::default();
+    let mut torque_scale = [1.0; 4];
     for k in 0..=steps {
         let t = k as f64 * TRUTH_STEP;
+        let pedal = PedalPhase::at(&scenario.pedal, t, state.vx);
+        if pedal.is_some() {
+            // After the pedal, the controller holds the speed the driver left the car at.
+            speed_target = state.vx;
+        }
         let input = Inputs {
-            steer: scenario.steering.angle(t),
-            speed_target: scenario.speed,
+            pedal,
+            torque_scale,
+            ..Inputs::cruise(scenario.steering.angle(t), speed_target)
         };
-        if k % every == 0 {
-            let o = truth.outputs(&state, &input, &road);
-            out.push(reader.read(t, &state, &o, input.steer, truth.vehicle.steering_ratio));
+        let o =
+            (scenario.slip_control || k % every == 0).then(|| truth.outputs(&state, &input, &road));
+        if let Some(o) = &o
+            && k % every == 0
+        {
+            out.push(reader.read(t, &state, o, input.steer, truth.vehicle.steering_ratio));
         }
         state = truth.step(&state, &input, &road, TRUTH_STEP);
+        if scenario.slip_control
+            && let Some(o) = &o
+        {
+            torque_scale = slip_control.update(&o.slip_ratio, TRUTH_STEP);
+        }
     }
     out
 }

@@ -6,6 +6,10 @@
 //! | `mu-steps` | 5.2: 1 s straight, then a step steer, on a road whose μ steps 0.8 → 0.5 → 0.3 → 0.6 at 80, 135 and 190 m | 2.5°, 80 km/h, 12 s |
 //! | `straight` | no steering at all | 60 km/h, μ 0.4, 20 s |
 //! | `sine` | sine steer of amplitude `steer` at 0.5 Hz after 1 s | 2°, 60 km/h, μ 0.4, 10 s |
+//! | `brake` | straight; 2 s cruise, then braking at `accel_g` for 3 s (or down to 6 m/s), with ABS | 0.4 g, 80 km/h, μ 0.5, 8 s |
+//! | `accelerate` | straight; 1 s cruise, then full throttle asking `accel_g` for 4 s: the driven wheels spin, traction control caps them | 0.5 g, 30 km/h, μ 0.2, 7 s |
+//! | `abs` | straight; 2 s cruise, then a panic stop asking `accel_g` on ice for 4 s: ABS cycles | 0.8 g, 80 km/h, μ 0.15, 8 s |
+//! | `normal-drive` | ten minutes of curves both ways, S-bends, brakings (0.1–0.5 g), accelerations and straights, on a road whose μ changes every 600–1500 m (0.3 to 0.9) | 70 km/h, 600 s |
 //!
 //! The paper does not give the μ values of its step road; ours include a high-to-low step
 //! (0.5 → 0.3) and a low-to-high one (0.3 → 0.6). The step steer of `mu-steps` is applied over
@@ -135,6 +139,10 @@ pub enum ScenarioKind {
     MuSteps,
     Straight,
     Sine,
+    Brake,
+    Accelerate,
+    Abs,
+    NormalDrive,
 }
 
 impl fmt::Display for ScenarioKind {
@@ -144,6 +152,10 @@ impl fmt::Display for ScenarioKind {
             ScenarioKind::MuSteps => "mu-steps",
             ScenarioKind::Straight => "straight",
             ScenarioKind::Sine => "sine",
+            ScenarioKind::Brake => "brake",
+            ScenarioKind::Accelerate => "accelerate",
+            ScenarioKind::Abs => "abs",
+            ScenarioKind::NormalDrive => "normal-drive",
         })
     }
 }
@@ -157,6 +169,34 @@ pub struct Scenario {
     pub duration: f64,
     pub steering: Steering,
     pub road: Road,
+    /// Where a driver's pedal replaces the speed controller; between them the controller
+    /// holds the speed the car has.
+    pub pedal: Vec<PedalPhase>,
+    /// ABS and traction control ([`SlipControl`](super::vehicle::SlipControl)) on.
+    pub slip_control: bool,
+}
+
+/// A time span with the longitudinal acceleration a driver asks for, m/s² (negative:
+/// braking). A braking ends early once the car is down to [`PedalPhase::MIN_SPEED`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PedalPhase {
+    pub start: f64,
+    pub duration: f64,
+    pub accel: f64,
+}
+
+impl PedalPhase {
+    /// m/s: below it a braking stops (the estimator holds its estimate below 5 m/s anyway).
+    pub const MIN_SPEED: f64 = 6.0;
+
+    /// The pedal at time `t` and speed `speed`, if a phase is on.
+    pub fn at(phases: &[PedalPhase], t: f64, speed: f64) -> Option<f64> {
+        phases
+            .iter()
+            .find(|p| t >= p.start && t < p.start + p.duration)
+            .filter(|p| p.accel >= 0.0 || speed > Self::MIN_SPEED)
+            .map(|p| p.accel)
+    }
 }
 
 /// Optional overrides of a scenario's defaults.
@@ -168,6 +208,8 @@ pub struct Overrides {
     pub duration: Option<f64>,
     /// Replaces the steering with a scripted profile.
     pub steering: Option<Steering>,
+    /// The braking or acceleration of `brake`, `accelerate` and `abs`, in g (its magnitude).
+    pub accel_g: Option<f64>,
 }
 
 impl Scenario {
@@ -178,6 +220,14 @@ impl Scenario {
             ScenarioKind::MuSteps => (80.0, 12.0, 2.5),
             ScenarioKind::Straight => (60.0, 20.0, 0.0),
             ScenarioKind::Sine => (60.0, 10.0, 2.0),
+            ScenarioKind::Brake | ScenarioKind::Abs => (80.0, 8.0, 0.0),
+            ScenarioKind::Accelerate => (30.0, 7.0, 0.0),
+            ScenarioKind::NormalDrive => (70.0, 600.0, 0.0),
+        };
+        let straight = Steering::Ramp {
+            start: 0.0,
+            duration: 1.0,
+            max: 0.0,
         };
         let steer = deg(o.steer_deg.unwrap_or(steer_deg));
         let steering = o.steering.clone().unwrap_or(match kind {
@@ -191,11 +241,11 @@ impl Scenario {
                 rise: 0.2,
                 max: steer,
             },
-            ScenarioKind::Straight => Steering::Ramp {
-                start: 0.0,
-                duration: 1.0,
-                max: 0.0,
-            },
+            ScenarioKind::Straight
+            | ScenarioKind::Brake
+            | ScenarioKind::Accelerate
+            | ScenarioKind::Abs => straight,
+            ScenarioKind::NormalDrive => normal_drive::steering(),
             ScenarioKind::Sine => Steering::Sine {
                 start: 1.0,
                 amplitude: steer,
@@ -212,7 +262,32 @@ impl Scenario {
                     (190.0, 0.6),
                 ],
             },
+            (ScenarioKind::Brake, None) => Road::uniform(0.5),
+            (ScenarioKind::Accelerate, None) => Road::uniform(0.2),
+            (ScenarioKind::Abs, None) => Road::uniform(0.15),
+            (ScenarioKind::NormalDrive, None) => normal_drive::road(),
             _ => Road::uniform(0.4),
+        };
+        let g =
+            |default: f64| o.accel_g.unwrap_or(default).abs() * crate::estimator::vehicle::GRAVITY;
+        let pedal = match kind {
+            ScenarioKind::Brake => vec![PedalPhase {
+                start: 2.0,
+                duration: 3.0,
+                accel: -g(0.4),
+            }],
+            ScenarioKind::Accelerate => vec![PedalPhase {
+                start: 1.0,
+                duration: 4.0,
+                accel: g(0.5),
+            }],
+            ScenarioKind::Abs => vec![PedalPhase {
+                start: 2.0,
+                duration: 4.0,
+                accel: -g(0.8),
+            }],
+            ScenarioKind::NormalDrive => normal_drive::pedal(),
+            _ => Vec::new(),
         };
         Scenario {
             kind,
@@ -220,7 +295,79 @@ impl Scenario {
             duration: o.duration.unwrap_or(duration),
             steering,
             road,
+            slip_control: !pedal.is_empty(),
+            pedal,
         }
+    }
+}
+
+/// The ten-minute mixed drive: ten one-minute blocks, each with a curve (alternately left and
+/// right), a braking, an acceleration back to speed and an S-bend between straights, with
+/// amplitudes that vary from block to block; the road changes μ every 600–1500 m.
+mod normal_drive {
+    use super::{PedalPhase, Road, Steering};
+    use crate::estimator::vehicle::GRAVITY;
+
+    const BLOCK: f64 = 60.0;
+    /// Peak road-wheel angle of each block's curve, degrees.
+    const CURVE_DEG: [f64; 10] = [2.0, 1.2, 3.0, 1.6, 2.5, 0.8, 2.2, 1.4, 2.8, 1.8];
+    /// Each block's braking, g, for 2 s.
+    const BRAKE_G: [f64; 10] = [0.3, 0.15, 0.45, 0.2, 0.5, 0.1, 0.35, 0.25, 0.4, 0.2];
+    const ACCEL_G: f64 = 0.2;
+
+    pub fn steering() -> Steering {
+        let mut points = vec![(0.0, 0.0)];
+        for (k, deg) in CURVE_DEG.iter().enumerate() {
+            let t0 = BLOCK * k as f64;
+            let side = if k % 2 == 0 { 1.0 } else { -1.0 };
+            let peak = side * deg.to_radians();
+            points.extend([
+                (t0 + 6.0, 0.0),
+                (t0 + 8.0, peak),
+                (t0 + 14.0, peak),
+                (t0 + 16.0, 0.0),
+                (t0 + 36.0, 0.0),
+            ]);
+            // The S-bend: three periods of a 0.25 Hz sine at 60 % of the curve's angle.
+            for i in 1..48 {
+                let t = 0.25 * f64::from(i);
+                let angle = 0.6 * peak * (2.0 * std::f64::consts::PI * 0.25 * t).sin();
+                points.push((t0 + 36.0 + t, angle));
+            }
+            points.push((t0 + 48.0, 0.0));
+        }
+        Steering::Scripted(points)
+    }
+
+    pub fn pedal() -> Vec<PedalPhase> {
+        let mut phases = Vec::new();
+        for (k, g) in BRAKE_G.iter().enumerate() {
+            let t0 = BLOCK * k as f64;
+            phases.push(PedalPhase {
+                start: t0 + 20.0,
+                duration: 2.0,
+                accel: -g * GRAVITY,
+            });
+            // Back to about the speed before the braking.
+            phases.push(PedalPhase {
+                start: t0 + 30.0,
+                duration: 2.0 * g / ACCEL_G,
+                accel: ACCEL_G * GRAVITY,
+            });
+        }
+        phases
+    }
+
+    pub fn road() -> Road {
+        const LENGTH: [f64; 8] = [900.0, 1200.0, 700.0, 1500.0, 600.0, 1000.0, 800.0, 1300.0];
+        const MU: [f64; 7] = [0.9, 0.5, 0.3, 0.7, 0.4, 0.8, 0.6];
+        let mut segments = vec![(f64::NEG_INFINITY, MU[0])];
+        let mut at = 0.0;
+        for i in 1..20 {
+            at += LENGTH[(i - 1) % LENGTH.len()];
+            segments.push((at, MU[i % MU.len()]));
+        }
+        Road { segments }
     }
 }
 
@@ -301,5 +448,44 @@ mod tests {
         assert_eq!(sc.road.mu_at(80.0), 0.5);
         assert_eq!(sc.road.mu_at(1000.0), 0.6);
         assert_eq!(sc.road.steps().count(), 3);
+    }
+
+    #[test]
+    fn longitudinal_scenarios_brake_and_accelerate_in_a_straight_line() {
+        let o = Overrides {
+            accel_g: Some(0.3),
+            ..Default::default()
+        };
+        let brake = Scenario::new(ScenarioKind::Brake, &o);
+        assert_eq!(brake.steering.angle(3.0), 0.0);
+        assert!(brake.slip_control);
+        let g = crate::estimator::vehicle::GRAVITY;
+        assert_eq!(PedalPhase::at(&brake.pedal, 1.0, 20.0), None);
+        assert_eq!(PedalPhase::at(&brake.pedal, 3.0, 20.0), Some(-0.3 * g));
+        assert_eq!(
+            PedalPhase::at(&brake.pedal, 3.0, 5.0),
+            None,
+            "too slow to brake on"
+        );
+        let go = Scenario::new(ScenarioKind::Accelerate, &o);
+        assert_eq!(PedalPhase::at(&go.pedal, 2.0, 5.0), Some(0.3 * g));
+        // The paper's scenarios have no pedal and no slip control.
+        let ramp = Scenario::new(ScenarioKind::Ramp, &Overrides::default());
+        assert!(ramp.pedal.is_empty() && !ramp.slip_control);
+    }
+
+    #[test]
+    fn the_normal_drive_turns_both_ways_and_changes_friction() {
+        let sc = Scenario::new(ScenarioKind::NormalDrive, &Overrides::default());
+        assert_eq!(sc.duration, 600.0);
+        let angles: Vec<f64> = (0..6000)
+            .map(|i| sc.steering.angle(0.1 * f64::from(i)))
+            .collect();
+        assert!(angles.iter().any(|&a| a > 0.04) && angles.iter().any(|&a| a < -0.04));
+        assert!(sc.road.steps().count() >= 10);
+        assert_eq!(sc.pedal.len(), 20);
+        let mirror = sc.turning(Turn::Right);
+        assert_eq!(mirror.steering.angle(10.0), -sc.steering.angle(10.0));
+        assert_eq!(mirror.pedal, sc.pedal);
     }
 }

@@ -126,6 +126,74 @@ impl State {
 pub struct Inputs {
     pub steer: f64,
     pub speed_target: f64,
+    /// A driver's pedal instead of the speed controller: the longitudinal acceleration asked
+    /// for, m/s² (negative braking). The controller's integrator is held meanwhile.
+    pub pedal: Option<f64>,
+    /// What the slip control ([`SlipControl`]: ABS and traction control) leaves of each
+    /// wheel's drive or brake torque, FL FR RL RR, 0 to 1.
+    pub torque_scale: [f64; 4],
+}
+
+impl Inputs {
+    /// Steering and the speed controller, full torque on every wheel.
+    pub fn cruise(steer: f64, speed_target: f64) -> Self {
+        Inputs {
+            steer,
+            speed_target,
+            pedal: None,
+            torque_scale: [1.0; 4],
+        }
+    }
+}
+
+/// ABS and traction control as a production ESC does them, reduced to their effect: a wheel
+/// that slips beyond `release` (lengthwise, either way) has its torque cut at `dump_rate`, and
+/// gets it back at `apply_rate` once its slip is below `reapply`. Braking hard on ice it
+/// cycles, a few times a second, around the peak of the tire's curve; without it a hard stop
+/// locks the rear wheels and traction spins the driven ones up without bound.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SlipControl {
+    pub release: f64,
+    pub reapply: f64,
+    /// Per second.
+    pub dump_rate: f64,
+    pub apply_rate: f64,
+    scale: [f64; 4],
+    dumping: [bool; 4],
+}
+
+impl Default for SlipControl {
+    fn default() -> Self {
+        SlipControl {
+            release: 0.08,
+            reapply: 0.03,
+            dump_rate: 12.0,
+            apply_rate: 4.0,
+            scale: [1.0; 4],
+            dumping: [false; 4],
+        }
+    }
+}
+
+impl SlipControl {
+    /// Updates each wheel's torque share from its slip ratio over `dt`, and returns it.
+    pub fn update(&mut self, slip_ratio: &[f64; 4], dt: f64) -> [f64; 4] {
+        for (i, k) in slip_ratio.iter().enumerate() {
+            let k = k.abs();
+            if k > self.release {
+                self.dumping[i] = true;
+            } else if k < self.reapply {
+                self.dumping[i] = false;
+            }
+            let rate = if self.dumping[i] {
+                -self.dump_rate
+            } else {
+                self.apply_rate
+            };
+            self.scale[i] = (self.scale[i] + rate * dt).clamp(0.0, 1.0);
+        }
+        self.scale
+    }
 }
 
 /// Quantities derived at a state: what sensors and truth columns read.
@@ -244,7 +312,7 @@ impl TruthParams {
 
     /// Drive and brake torque per wheel (N·m, positive driving) for a longitudinal force
     /// demand (N).
-    fn wheel_torques(&self, demand: f64, wheel_speed: &[f64; 4]) -> [f64; 4] {
+    fn wheel_torques(&self, demand: f64, wheel_speed: &[f64; 4], scale: &[f64; 4]) -> [f64; 4] {
         let r: [f64; 4] = std::array::from_fn(|i| self.tires[i].radius);
         if demand >= 0.0 {
             let v = &self.vehicle;
@@ -259,7 +327,7 @@ impl TruthParams {
                 1.0 - front_share,
                 1.0 - front_share,
             ];
-            std::array::from_fn(|i| 0.5 * share[i] * demand * r[i])
+            std::array::from_fn(|i| 0.5 * share[i] * demand * r[i] * scale[i])
         } else {
             let share = [
                 self.brake_front_share,
@@ -269,7 +337,7 @@ impl TruthParams {
             ];
             std::array::from_fn(|i| {
                 let tread = wheel_speed[i] * r[i];
-                0.5 * share[i] * demand * r[i] * (tread / BRAKE_SMOOTHING).tanh()
+                0.5 * share[i] * demand * r[i] * (tread / BRAKE_SMOOTHING).tanh() * scale[i]
             })
         }
     }
@@ -286,10 +354,14 @@ impl TruthParams {
         let cambers = self.cambers(s);
         let speed_error = input.speed_target - s.vx;
         let resist = self.drag * s.vx * s.vx.abs() + self.rolling_resistance * v.mass * GRAVITY;
-        let demand =
-            (resist + self.speed_kp * speed_error + self.speed_ki * s.speed_error_integral)
-                .clamp(-0.8 * v.mass * GRAVITY, 0.5 * v.mass * GRAVITY);
-        let torques = self.wheel_torques(demand, &s.wheel_speed);
+        let weight = v.mass * GRAVITY;
+        // A pedal can ask for more braking than the speed controller ever does.
+        let demand = match input.pedal {
+            Some(ax) => (v.mass * ax + resist).clamp(-1.2 * weight, 0.5 * weight),
+            None => (resist + self.speed_kp * speed_error + self.speed_ki * s.speed_error_integral)
+                .clamp(-0.8 * weight, 0.5 * weight),
+        };
+        let torques = self.wheel_torques(demand, &s.wheel_speed, &input.torque_scale);
 
         let mut fx_body = -resist;
         let mut fy_body = 0.0;
@@ -359,7 +431,11 @@ impl TruthParams {
             d_alpha[3],
             (o.ax - s.ax_lagged) / self.load_transfer_lag,
             (o.ay - s.ay_lagged) / self.load_transfer_lag,
-            speed_error,
+            if input.pedal.is_some() {
+                0.0
+            } else {
+                speed_error
+            },
             d_wheel[0],
             d_wheel[1],
             d_wheel[2],
@@ -412,10 +488,7 @@ mod tests {
     fn settle(steer: f64, speed: f64, mu: f64, seconds: f64) -> (State, Outputs, TruthParams) {
         let p = TruthParams::default();
         let mut s = State::rolling(&p, speed);
-        let input = Inputs {
-            steer,
-            speed_target: speed,
-        };
+        let input = Inputs::cruise(steer, speed);
         let road = move |_: f64| mu;
         for _ in 0..(seconds / 1e-3) as usize {
             s = p.step(&s, &input, &road, 1e-3);
@@ -524,10 +597,7 @@ mod tests {
     fn change_speed(car: crate::sim::cars::Car, target: f64, seconds: f64) -> (State, Outputs) {
         let p = car.truth();
         let mut s = State::rolling(&p, 25.0);
-        let input = Inputs {
-            steer: 0.0,
-            speed_target: target,
-        };
+        let input = Inputs::cruise(0.0, target);
         let road = |_: f64| 0.8;
         for _ in 0..(seconds / 1e-3) as usize {
             s = p.step(&s, &input, &road, 1e-3);
