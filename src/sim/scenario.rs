@@ -302,7 +302,7 @@ impl Scenario {
 }
 
 /// The ten-minute mixed drive: ten one-minute blocks, each with a curve (alternately left and
-/// right), a braking, an acceleration back to speed and an S-bend between straights, with
+/// right in pairs), a braking, an acceleration back to speed and an S-bend between straights, with
 /// amplitudes that vary from block to block; the road changes μ every 600–1500 m.
 mod normal_drive {
     use super::{PedalPhase, Road, Steering};
@@ -319,7 +319,8 @@ mod normal_drive {
         let mut points = vec![(0.0, 0.0)];
         for (k, deg) in CURVE_DEG.iter().enumerate() {
             let t0 = BLOCK * k as f64;
-            let side = if k % 2 == 0 { 1.0 } else { -1.0 };
+            // Left, left, right, right, …: big and small curves both ways.
+            let side = if k % 4 < 2 { 1.0 } else { -1.0 };
             let peak = side * deg.to_radians();
             points.extend([
                 (t0 + 6.0, 0.0),
@@ -481,7 +482,7 @@ mod tests {
         let angles: Vec<f64> = (0..6000)
             .map(|i| sc.steering.angle(0.1 * f64::from(i)))
             .collect();
-        assert!(angles.iter().any(|&a| a > 0.04) && angles.iter().any(|&a| a < -0.04));
+        assert!(angles.iter().any(|&a| a > 0.045) && angles.iter().any(|&a| a < -0.045));
         assert!(sc.road.steps().count() >= 10);
         assert_eq!(sc.pedal.len(), 20);
         let mirror = sc.turning(Turn::Right);
