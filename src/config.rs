@@ -621,6 +621,18 @@ fn validate_tire(t: &TireParams) -> Result<(), (&'static str, ValueProblem)> {
         ("zeta_3", t.zeta_3),
         ("zeta_4", t.zeta_4),
         ("inclination", t.inclination),
+        ("p_cx1", t.p_cx1),
+        ("p_dx1", t.p_dx1),
+        ("p_dx2", t.p_dx2),
+        ("p_ex1", t.p_ex1),
+        ("p_ex2", t.p_ex2),
+        ("p_ex3", t.p_ex3),
+        ("r_bx1", t.r_bx1),
+        ("r_bx2", t.r_bx2),
+        ("r_cx1", t.r_cx1),
+        ("r_ex1", t.r_ex1),
+        ("r_ex2", t.r_ex2),
+        ("r_hx1", t.r_hx1),
     ];
     if let Some(&(key, value)) = all.iter().find(|(_, v)| !v.is_finite()) {
         return Err((key, ValueProblem::NotFinite(value)));

@@ -9,12 +9,15 @@
 use super::axles::{Axle, Axles};
 use super::friction::{AxleFriction, AxleSample, fuse};
 use super::front_end::FrontEnd;
+use super::longitudinal::{AxleView, Longitudinal, merge};
 use super::{Estimate, EstimatorParams, FrictionEstimator, Measurement};
 
 pub struct Hierarchical {
     p: EstimatorParams,
     front_end: FrontEnd,
     friction: Axles<AxleFriction>,
+    /// μ from braking and traction, when the car sends wheel speeds.
+    longitudinal: Longitudinal,
     mu: f64,
 }
 
@@ -23,6 +26,7 @@ impl Hierarchical {
         Hierarchical {
             front_end: FrontEnd::new(&p),
             friction: Axles::both(AxleFriction::new(&p.friction)),
+            longitudinal: Longitudinal::new(&p.friction),
             mu: p.friction.mu_initial,
             p,
         }
@@ -66,10 +70,28 @@ impl FrictionEstimator for Hierarchical {
                 s.dt,
             );
         }
-        let confidence = (self.friction.as_ref())
-            .zip(loads)
-            .map(|(axle, load)| axle.confidence(&p.friction, load));
-        let mu = self.friction.as_ref().map(AxleFriction::mu);
+        self.longitudinal
+            .step(p, &s.m, alpha, self.front_end.vy(), s.forces.front, s.dt);
+        // Each axle's lateral and longitudinal paths by information: the lateral alone
+        // without wheel speeds.
+        let merge_axle = |axle| {
+            let lateral = &self.friction[axle];
+            merge(
+                AxleView {
+                    mu: lateral.mu(),
+                    confidence: lateral.confidence(&p.friction, loads[axle]),
+                    information: lateral.sigma().powi(-2),
+                },
+                self.longitudinal
+                    .view(&p.friction, loads.front + loads.rear),
+            )
+        };
+        let merged = Axles {
+            front: merge_axle(Axle::Front),
+            rear: merge_axle(Axle::Rear),
+        };
+        let confidence = merged.map(|(_, c)| c);
+        let mu = merged.map(|(mu, _)| mu);
         self.mu = fuse(mu, loads, confidence, self.mu);
         let c = confidence.front.max(confidence.rear);
         Estimate {

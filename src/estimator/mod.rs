@@ -10,6 +10,8 @@
 //! - [`smhe`]: upper layer, the single-step MHE of the axle forces (a QP per step);
 //! - [`lateral_velocity`]: the `V_y` observer the paper leaves out;
 //! - [`offsets`]: the sensor zero-point learning that keeps that observer from drifting;
+//! - [`longitudinal`]: μ from braking and traction with wheel speeds (slip ratio, inverse
+//!   longitudinal MF 5.2), fused with the lateral path by information;
 //! - [`friction`]: lower layer, the inverse tire model per axle, its filter and the fusion;
 //! - [`hierarchical`]: the paper's method, the layers put together;
 //! - [`mhe`]: the paper's baseline, a traditional MHE on μ with horizon 10.
@@ -22,6 +24,7 @@ pub mod friction;
 pub mod front_end;
 pub mod hierarchical;
 pub mod lateral_velocity;
+pub mod longitudinal;
 pub mod mhe;
 mod mhe_qp;
 pub mod offsets;
@@ -53,7 +56,7 @@ pub struct Measurement {
     /// Longitudinal acceleration, m/s².
     pub ax: f64,
     /// Mean circumferential wheel speed `ω R` of each axle's two wheels, m/s, when the car
-    /// sends wheel speeds: what the longitudinal path takes the slip ratio
+    /// sends wheel speeds: what the longitudinal path ([`longitudinal`]) takes the slip ratio
     /// from. None leaves that path out.
     pub wheel_speeds: Option<Axles<f64>>,
 }

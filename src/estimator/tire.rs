@@ -68,6 +68,23 @@ pub struct TireParams {
     pub r_ey2: f64,
     pub r_hy1: f64,
     pub r_hy2: f64,
+    /// Longitudinal force in pure slip (MF 5.2 Eq. 4.E9–4.E18: shape `p_Cx1`, peak
+    /// `p_Dx1 + p_Dx2 df_z`, curvature `p_Ex1 + p_Ex2 df_z + p_Ex3 df_z²`), for the
+    /// longitudinal path ([`super::longitudinal`]).
+    pub p_cx1: f64,
+    pub p_dx1: f64,
+    pub p_dx2: f64,
+    pub p_ex1: f64,
+    pub p_ex2: f64,
+    pub p_ex3: f64,
+    /// The combined-slip weight `G_xα` of the longitudinal force (Eq. 4.E50–4.E57): how much
+    /// braking or traction a tire keeps at a slip angle.
+    pub r_bx1: f64,
+    pub r_bx2: f64,
+    pub r_cx1: f64,
+    pub r_ex1: f64,
+    pub r_ex2: f64,
+    pub r_hx1: f64,
 }
 
 impl Default for TireParams {
@@ -117,6 +134,18 @@ impl Default for TireParams {
             r_ey2: 0.41,
             r_hy1: 0.0007,
             r_hy2: 0.024,
+            p_cx1: 1.62,
+            p_dx1: 1.035,
+            p_dx2: -0.0487,
+            p_ex1: 0.5,
+            p_ex2: -0.122,
+            p_ex3: -0.063,
+            r_bx1: 9.0,
+            r_bx2: -8.75,
+            r_cx1: 1.125,
+            r_ex1: 0.078,
+            r_ex2: -0.16,
+            r_hx1: 0.0045181,
         }
     }
 }

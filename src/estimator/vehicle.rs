@@ -58,6 +58,9 @@ pub struct VehicleParams {
     /// the `[tire]` gives.
     pub tire_stiffness_front: Option<f64>,
     pub tire_stiffness_rear: Option<f64>,
+    /// Share of the brake force on the front axle (the brake balance), 0 to 1: how the
+    /// longitudinal path splits a braking between the axles. Default 0.65.
+    pub brake_front_share: f64,
 }
 
 /// The inclination of an axle's two wheels, rad, positive with the top to the right (ISO
@@ -100,6 +103,7 @@ impl Default for VehicleParams {
             front_roll_share: None,
             tire_stiffness_front: None,
             tire_stiffness_rear: None,
+            brake_front_share: 0.65,
         }
     }
 }
@@ -233,6 +237,12 @@ impl VehicleParams {
                     "vehicle.{key} must be a positive number, got {value}"
                 ));
             }
+        }
+        let share = self.brake_front_share;
+        if !(share.is_finite() && (0.0..=1.0).contains(&share)) {
+            return Err(format!(
+                "vehicle.brake_front_share must be 0 to 1, got {share}"
+            ));
         }
         for (key, value) in [
             ("drag_area", self.drag_area),

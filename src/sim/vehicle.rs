@@ -455,9 +455,26 @@ impl TruthParams {
             static_camber_front_deg: sp.static_camber.front.to_degrees(),
             static_camber_rear_deg: sp.static_camber.rear.to_degrees(),
             front_roll_share: Some(self.front_roll_share),
+            brake_front_share: self.brake_front_share,
             ..self.vehicle.clone()
         };
-        crate::estimator::EstimatorParams::new(vehicle, self.tires[0].lateral.clone())
+        let c = &self.tires[0].combined;
+        let tire = crate::estimator::TireParams {
+            p_cx1: c.p_cx1,
+            p_dx1: c.p_dx1,
+            p_dx2: c.p_dx2,
+            p_ex1: c.p_ex1,
+            p_ex2: c.p_ex2,
+            p_ex3: c.p_ex3,
+            r_bx1: c.r_bx1,
+            r_bx2: c.r_bx2,
+            r_cx1: c.r_cx1,
+            r_ex1: c.r_ex1,
+            r_ex2: c.r_ex2,
+            r_hx1: c.r_hx1,
+            ..self.tires[0].lateral.clone()
+        };
+        crate::estimator::EstimatorParams::new(vehicle, tire)
     }
 
     /// Outputs at a state without stepping.

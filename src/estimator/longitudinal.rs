@@ -1,0 +1,488 @@
+//! The longitudinal path: μ from braking and traction, in a straight line, with wheel speeds.
+//!
+//! Per step and axle, when the car sends wheel speeds ([`Measurement::wheel_speeds`]):
+//! - the **longitudinal force** of the axle from the x force balance: traction goes to the
+//!   driven axle(s) ([`VehicleParams::longitudinal_forces`]), a braking is split by the brake
+//!   balance `brake_front_share`;
+//! - the **slip ratio** `κ = (ω R − v)/v` of the axle's mean wheel speed against the vehicle
+//!   speed (the front wheels' speed along their own heading);
+//! - μ from the **inverse longitudinal MF 5.2** (pure slip, Eq. 4.E9–4.E18, weighted by the
+//!   combined-slip `G_xα` of the axle's slip angle, Eq. 4.E50–4.E57): the μ at which the
+//!   car's tires (two per axle, at half the axle load) carry that force at those slips.
+//!
+//! As on the lateral side, a sample says something about μ only away from the linear range
+//! (`F_x ≈ K_x κ` does not depend on μ). Its **excitation** is the nonlinearity
+//! `1 − F_x/(K_x κ)` with κ shrunk by its noise, so that no estimate of μ enters it; its
+//! **weight** is its information `(∂F/∂μ)² / (σ_F² + (ε F)² + (∂F/∂κ σ_κ)²)`. A filter per axle
+//! forgets like the lateral one ([`Observability`]); [`merge`] then fuses each axle's two
+//! paths by information, which is the one place [`super::Hierarchical`] calls.
+//!
+//! The inverse is solved for the **whole car** (the sum of both axles' forces at their own
+//! slips), not per axle: the IMU gives the sum well, but its split between the axles (the
+//! brake balance, and the wheels' own inertia while ABS cycles them) only roughly, and a
+//! per-axle inverse turned a 1 % error in the split into 10 % in μ near 0.8 μ g. The vehicle
+//! speed the slip is taken against goes through a complementary filter (a_x integrated,
+//! pulled towards the speed signal): white speed noise otherwise biases μ low, since a
+//! sample whose slip the noise made smaller looks more saturated and weighs more.
+//!
+//! Known limits: on μ ≥ 0.5, brakings below about 0.8 μ g are not excited enough to be
+//! valid, and the held μ after a gentle braking (0.2 g) on μ 0.3–0.5 reads about 0.21 (not
+//! valid, but it becomes the most probable μ when the lateral path has nothing); the truth's
+//! drag and rolling resistance must be configured (`drag_area`, `rolling_resistance`), or
+//! every force, and μ, reads ~10 % off at low μ.
+//!
+//! Without wheel speeds nothing here runs and [`merge`] returns the lateral path unchanged,
+//! bit for bit.
+
+use super::axles::Axles;
+use super::friction::{FrictionTuning, Observability};
+use super::tire::{LoadTerms, TireParams};
+use super::vehicle::{GRAVITY, VehicleParams};
+use super::{EstimatorParams, Measurement};
+
+/// Tuning of the longitudinal path.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LongitudinalTuning {
+    /// Noise of one axle's slip ratio: two wheel-speed sensors averaged, over the speed, plus
+    /// what a rolling radius a fraction of a per cent off does.
+    pub slip_noise: f64,
+    /// Noise of one axle's longitudinal force, N (the IMU's a_x noise times the mass, and
+    /// the brake balance's error).
+    pub force_noise: f64,
+    /// Relative error of the force model (load transfer lag, brake balance, pitch).
+    pub model_error: f64,
+    /// Nonlinearity below which a sample is not used (the tire is still linear).
+    pub nonlinearity_min: f64,
+    /// Nonlinearity at which a sample counts as fully excited.
+    pub nonlinearity_full: f64,
+    /// A force below this share of the axle's load carries no information worth the noise.
+    pub force_share_min: f64,
+    /// Below this speed (m/s) the slip ratio is meaningless.
+    pub min_speed: f64,
+    /// Time constant (s) of the complementary filter on the vehicle speed (a_x integrated,
+    /// pulled towards the speed signal). Without it the speed noise alone (a few 0.001 of
+    /// slip) biases μ low: a sample whose slip the noise made smaller looks more saturated,
+    /// gives a lower μ and weighs more. Slip and force themselves are not smoothed: under
+    /// ABS they cycle, and the mean of a curve is not the curve of the mean.
+    pub speed_smoothing: f64,
+}
+
+impl Default for LongitudinalTuning {
+    fn default() -> Self {
+        LongitudinalTuning {
+            slip_noise: 0.001,
+            force_noise: 150.0,
+            model_error: 0.04,
+            nonlinearity_min: 0.15,
+            nonlinearity_full: 0.3,
+            force_share_min: 0.08,
+            min_speed: 5.0,
+            speed_smoothing: 0.3,
+        }
+    }
+}
+
+/// The longitudinal model of one tire at its load: Eq. 4.E9–4.E18 less what is zero in
+/// MF 5.2's defaults (`S_Hx`, `S_Vx`, `p_Ex4`).
+#[derive(Debug, Clone, Copy)]
+struct LongitudinalTire {
+    c: f64,
+    /// `μ_x / μ` at this load.
+    mu_x0: f64,
+    fz: f64,
+    e: f64,
+    kx: f64,
+    /// `G_xα` at κ = 0's shape parameters.
+    g: CombinedLongitudinal,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct CombinedLongitudinal {
+    r_bx1: f64,
+    r_bx2: f64,
+    c: f64,
+    e: f64,
+    shift: f64,
+}
+
+/// `cos[C atan{B x − E (B x − atan B x)}]`.
+fn weight_shape(b: f64, c: f64, e: f64, x: f64) -> f64 {
+    let bx = b * x;
+    (c * (bx - e * (bx - bx.atan())).atan()).cos()
+}
+
+impl CombinedLongitudinal {
+    /// `G_xα`: the share of its pure-slip force a tire keeps at slip angle `alpha`.
+    fn weight(&self, kappa: f64, alpha: f64) -> f64 {
+        let b = self.r_bx1 * (self.r_bx2 * kappa).atan().cos();
+        let g = weight_shape(b, self.c, self.e, alpha + self.shift)
+            / weight_shape(b, self.c, self.e, self.shift);
+        if g.is_finite() {
+            g.clamp(0.0, 1.0)
+        } else {
+            1.0
+        }
+    }
+}
+
+impl LongitudinalTire {
+    fn new(p: &TireParams, fz: f64) -> Self {
+        let terms: LoadTerms = p.load_terms(fz);
+        let fz = fz.max(0.0);
+        let fz0 = p.fz0 * p.lambda_fz0;
+        let dfz = (fz - fz0) / fz0;
+        LongitudinalTire {
+            c: p.p_cx1,
+            mu_x0: p.p_dx1 + p.p_dx2 * dfz,
+            fz,
+            e: (p.p_ex1 + p.p_ex2 * dfz + p.p_ex3 * dfz * dfz).min(1.0),
+            kx: terms.slip_stiffness(),
+            g: CombinedLongitudinal {
+                r_bx1: p.r_bx1,
+                r_bx2: p.r_bx2,
+                c: p.r_cx1,
+                e: (p.r_ex1 + p.r_ex2 * dfz).min(1.0),
+                shift: p.r_hx1,
+            },
+        }
+    }
+
+    /// Pure-slip force at slip `kappa` and friction `mu`.
+    fn force(&self, kappa: f64, mu: f64) -> f64 {
+        let d = self.mu_x0 * mu * self.fz;
+        if d <= 0.0 || self.c == 0.0 {
+            return 0.0;
+        }
+        let bk = self.kx / (self.c * d) * kappa;
+        d * (self.c * (bk - self.e * (bk - bk.atan())).atan()).sin()
+    }
+}
+
+/// An axle's two tires at half its load.
+#[derive(Debug, Clone, Copy)]
+struct AxleModel {
+    tire: LongitudinalTire,
+    /// `G_xα` at this step's slip.
+    weight: f64,
+}
+
+impl AxleModel {
+    fn force(&self, kappa: f64, mu: f64) -> f64 {
+        2.0 * self.weight * self.tire.force(kappa, mu)
+    }
+
+    /// Axle slip stiffness, N per unit slip.
+    fn stiffness(&self) -> f64 {
+        2.0 * self.weight * self.tire.kx
+    }
+
+    #[cfg(test)]
+    /// `1 − F/(K_x κ)`: 0 in the linear range, towards 1 sliding. A force of the other sign
+    /// than its slip gives 0.
+    fn nonlinearity(&self, kappa: f64, fx: f64) -> f64 {
+        let linear = self.stiffness() * kappa;
+        if linear.abs() <= f64::EPSILON || fx * linear <= 0.0 {
+            return 0.0;
+        }
+        (1.0 - fx / linear).clamp(0.0, 1.0)
+    }
+
+    #[cfg(test)]
+    /// The μ in `[lo, hi]` at which the axle carries `fx` at `kappa`: bisection, since the
+    /// force grows in magnitude with μ at a fixed slip. None when no μ there does.
+    fn solve_mu(&self, kappa: f64, fx: f64, lo: f64, hi: f64) -> Option<f64> {
+        let residual = |mu: f64| self.force(kappa, mu).abs() - fx.abs();
+        let (mut a, mut b) = (lo, hi);
+        if residual(a) > 0.0 || residual(b) < 0.0 {
+            return None;
+        }
+        for _ in 0..40 {
+            let mid = 0.5 * (a + b);
+            if residual(mid) > 0.0 {
+                b = mid;
+            } else {
+                a = mid;
+            }
+        }
+        Some(0.5 * (a + b))
+    }
+}
+
+/// Both axles at their slip ratios.
+#[derive(Debug, Clone, Copy)]
+struct CarModel {
+    axles: Axles<AxleModel>,
+    kappa: Axles<f64>,
+}
+
+impl CarModel {
+    fn force(&self, mu: f64) -> f64 {
+        self.axles.front.force(self.kappa.front, mu) + self.axles.rear.force(self.kappa.rear, mu)
+    }
+
+    /// `∂F/∂κ` of the car with both slips moving together: what a slip error costs in force.
+    fn slip_slope(&self, mu: f64) -> f64 {
+        let d = 1e-5;
+        let at =
+            |k: Axles<f64>| self.axles.front.force(k.front, mu) + self.axles.rear.force(k.rear, mu);
+        (at(self.kappa.map(|k| k + d)) - at(self.kappa.map(|k| k - d))) / (2.0 * d)
+    }
+
+    /// `1 − F/Σ(K_x κ)` at slips `kappa`, as [`AxleModel::nonlinearity`].
+    fn nonlinearity(&self, kappa: Axles<f64>, fx: f64) -> f64 {
+        let linear =
+            self.axles.front.stiffness() * kappa.front + self.axles.rear.stiffness() * kappa.rear;
+        if linear.abs() <= f64::EPSILON || fx * linear <= 0.0 {
+            return 0.0;
+        }
+        (1.0 - fx / linear).clamp(0.0, 1.0)
+    }
+
+    /// As [`AxleModel::solve_mu`], for the sum of the axles' forces.
+    fn solve_mu(&self, fx: f64, lo: f64, hi: f64) -> Option<f64> {
+        let residual = |mu: f64| self.force(mu).abs() - fx.abs();
+        let (mut a, mut b) = (lo, hi);
+        if residual(a) > 0.0 || residual(b) < 0.0 {
+            return None;
+        }
+        for _ in 0..40 {
+            let mid = 0.5 * (a + b);
+            if residual(mid) > 0.0 {
+                b = mid;
+            } else {
+                a = mid;
+            }
+        }
+        Some(0.5 * (a + b))
+    }
+}
+
+/// The force on each axle from the x force balance (N, positive driving).
+pub fn axle_forces(v: &VehicleParams, m: &Measurement, fy_front: f64) -> Axles<f64> {
+    let resistance =
+        v.drag_area * m.speed * m.speed.abs() + v.rolling_resistance * v.mass * GRAVITY;
+    let traction = v.mass * m.ax + resistance;
+    if traction >= 0.0 {
+        v.longitudinal_forces(m.ax, m.speed, fy_front, m.steer)
+    } else {
+        // Braking: every wheel brakes, by the brake balance.
+        Axles {
+            front: traction * v.brake_front_share / m.steer.cos().max(0.5),
+            rear: traction * (1.0 - v.brake_front_share),
+        }
+    }
+}
+
+/// The slip ratio of each axle's wheels against the ground: the front wheels roll along
+/// their own heading, at `v cos δ + (V_y + r l_f) sin δ`.
+pub fn slip_ratios(v: &VehicleParams, m: &Measurement, wheels: Axles<f64>, vy: f64) -> Axles<f64> {
+    let (sin, cos) = m.steer.sin_cos();
+    let ground = Axles {
+        front: m.speed * cos + (vy + m.yaw_rate * v.lf) * sin,
+        rear: m.speed,
+    };
+    wheels.zip(ground).map(|(w, g)| (w - g) / g.abs().max(1.0))
+}
+
+/// The longitudinal filter.
+#[derive(Debug, Clone)]
+struct AxleFilter {
+    mu: f64,
+    observability: Observability,
+}
+
+/// The longitudinal path of both axles.
+#[derive(Debug, Clone)]
+pub struct Longitudinal {
+    tuning: LongitudinalTuning,
+    filter: AxleFilter,
+    /// The filtered vehicle speed, None after a step without wheel speeds.
+    speed: Option<f64>,
+}
+
+/// One path's view of an axle, for [`merge`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AxleView {
+    pub mu: f64,
+    pub confidence: f64,
+    /// Information about μ, 1/σ².
+    pub information: f64,
+}
+
+impl Longitudinal {
+    pub fn new(friction: &FrictionTuning) -> Self {
+        Longitudinal {
+            tuning: LongitudinalTuning::default(),
+            filter: AxleFilter {
+                mu: friction.mu_initial,
+                observability: Observability::default(),
+            },
+            speed: None,
+        }
+    }
+
+    /// One step: `m` is the offset-corrected measurement (with its wheel speeds), `alpha`
+    /// and `vy` the lateral path's slip angles and lateral velocity, `fy_front` its front
+    /// force. Without wheel speeds it ages what it knows and learns nothing.
+    pub fn step(
+        &mut self,
+        p: &EstimatorParams,
+        m: &Measurement,
+        alpha: Axles<f64>,
+        vy: f64,
+        fy_front: f64,
+        dt: f64,
+    ) {
+        let t = self.tuning;
+        let f = &p.friction;
+        let usable = m.wheel_speeds.is_some() && m.speed >= t.min_speed;
+        self.speed = usable.then(|| match self.speed {
+            Some(v) => {
+                let predicted = v + m.ax * dt;
+                predicted + (1.0 - (-dt / t.speed_smoothing).exp()) * (m.speed - predicted)
+            }
+            None => m.speed,
+        });
+        let m = &Measurement {
+            speed: self.speed.unwrap_or(m.speed),
+            ..*m
+        };
+        let sample = m
+            .wheel_speeds
+            .filter(|w| w.front.is_finite() && w.rear.is_finite() && m.speed >= t.min_speed)
+            .map(|w| slip_ratios(&p.vehicle, m, w, vy));
+        let Some(kappa) = sample else {
+            self.filter.observability.advance(f, dt, 0.0);
+            return;
+        };
+        // The whole car, not each axle: the IMU measures the sum of the tire forces well,
+        // but how it splits between the axles (brake balance, the wheels' own inertia while
+        // ABS cycles them) is only known roughly.
+        let fx = axle_forces(&p.vehicle, m, fy_front);
+        let total = fx.front + fx.rear;
+        let loads = p.vehicle.axle_loads(m.ax);
+        let model = CarModel {
+            axles: loads.zip(kappa).zip(alpha).map(|((load, kappa), alpha)| {
+                let tire = LongitudinalTire::new(&p.tire, 0.5 * load);
+                AxleModel {
+                    weight: tire.g.weight(kappa, alpha),
+                    tire,
+                }
+            }),
+            kappa,
+        };
+        let weight_total = loads.front + loads.rear;
+        let shrunk = kappa.map(|k| k.signum() * (k.abs() - t.slip_noise).max(0.0));
+        let nonlinearity = model.nonlinearity(shrunk, total);
+        let strong = total.abs() >= t.force_share_min * weight_total;
+        let solved = (nonlinearity >= t.nonlinearity_min && strong)
+            .then(|| model.solve_mu(total, f.mu_min, f.mu_max))
+            .flatten();
+        let filter = &mut self.filter;
+        let Some(mu) = solved else {
+            filter.observability.advance(f, dt, 0.0);
+            return;
+        };
+        let excitation = ((nonlinearity - t.nonlinearity_min)
+            / (t.nonlinearity_full - t.nonlinearity_min))
+            .clamp(0.0, 1.0);
+        let h = 1e-4;
+        let sensitivity =
+            (model.force(mu + h).abs() - model.force((mu - h).max(1e-6)).abs()) / (2.0 * h);
+        let slope = model.slip_slope(mu);
+        let weight = sensitivity.powi(2)
+            / (t.force_noise.powi(2)
+                + (t.model_error * total).powi(2)
+                + (slope * t.slip_noise).powi(2));
+        filter.observability.advance(f, dt, excitation);
+        if weight.is_finite() && weight > 0.0 {
+            filter.observability.add_information(weight);
+            let info = filter.observability.information();
+            filter.mu += weight / info * (mu - filter.mu);
+        }
+    }
+
+    /// What the path knows, for an axle: the car's μ, its confidence at the car's `weight`
+    /// (N), and its information.
+    pub fn view(&self, f: &FrictionTuning, weight: f64) -> AxleView {
+        let a = &self.filter;
+        AxleView {
+            mu: a.mu,
+            confidence: a.observability.confidence(f, weight),
+            information: a.observability.information(),
+        }
+    }
+}
+
+/// Fuses an axle's lateral and longitudinal views by information, each weighted by its
+/// confidence (a path that is not excited does not drag the other). The confidence is the
+/// better of the two. With no longitudinal confidence it is the lateral view, unchanged.
+pub fn merge(lateral: AxleView, longitudinal: AxleView) -> (f64, f64) {
+    let wx = longitudinal.confidence * longitudinal.information;
+    if !(wx > 0.0 && wx.is_finite()) {
+        return (lateral.mu, lateral.confidence);
+    }
+    let wy = lateral.confidence * lateral.information;
+    let wy = if wy.is_finite() { wy } else { 0.0 };
+    let mu = (wy * lateral.mu + wx * longitudinal.mu) / (wy + wx);
+    (mu, lateral.confidence.max(longitudinal.confidence))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn axle(load: f64) -> AxleModel {
+        AxleModel {
+            tire: LongitudinalTire::new(&TireParams::default(), 0.5 * load),
+            weight: 1.0,
+        }
+    }
+
+    #[test]
+    fn the_inverse_returns_the_friction_of_a_saturating_force_either_way() {
+        let a = axle(7000.0);
+        for mu in [0.15, 0.3, 0.5, 0.9] {
+            for kappa in [-0.15, -0.05, 0.05, 0.2] {
+                let fx = a.force(kappa, mu);
+                if a.nonlinearity(kappa, fx) < 0.1 {
+                    continue;
+                }
+                let got = a.solve_mu(kappa, fx, 0.05, 2.0).unwrap();
+                assert!((got - mu).abs() < 1e-6, "μ {mu} κ {kappa}: {got}");
+            }
+        }
+        // Linear range: the force hardly depends on μ, and it says so.
+        let fx = a.force(0.002, 0.9);
+        assert!(a.nonlinearity(0.002, fx) < 0.05);
+    }
+
+    #[test]
+    fn merging_without_longitudinal_confidence_is_the_lateral_view() {
+        let lateral = AxleView {
+            mu: 0.41,
+            confidence: 0.7,
+            information: 3e4,
+        };
+        let none = AxleView {
+            mu: 0.9,
+            confidence: 0.0,
+            information: 1e9,
+        };
+        assert_eq!(merge(lateral, none), (0.41, 0.7));
+        let sure = AxleView {
+            mu: 0.5,
+            confidence: 0.9,
+            information: 3e4,
+        };
+        let (mu, c) = merge(lateral, sure);
+        assert!(mu > 0.41 && mu < 0.5 && c == 0.9, "{mu} {c}");
+    }
+
+    #[test]
+    fn a_slip_angle_costs_braking_force() {
+        let t = LongitudinalTire::new(&TireParams::default(), 3000.0);
+        assert!((t.g.weight(-0.05, 0.0) - 1.0).abs() < 0.01);
+        assert!(t.g.weight(-0.05, 0.08) < 0.95);
+    }
+}
