@@ -19,7 +19,8 @@ fn simulate_then_estimate_writes_the_documented_columns() {
     let header = text.lines().next().unwrap();
     assert_eq!(
         header,
-        "t,speed,steer,yaw_rate,ay,ax,mu_true,fy_front_true,fy_rear_true,vy_true"
+        "t,speed,steer,yaw_rate,ay,ax,mu_true,fy_front_true,fy_rear_true,vy_true,\
+         wheel_fl,wheel_fr,wheel_rl,wheel_rr"
     );
     assert_eq!(text.lines().count(), 1 + 401, "100 Hz for 4 s, both ends");
 
