@@ -301,6 +301,12 @@ pub struct Inputs {
     pub yaw_rate: Option<InputSignal>,
     pub lateral_acceleration: Option<InputSignal>,
     pub longitudinal_acceleration: Option<InputSignal>,
+    /// The mean wheel speed of the front and of the rear axle (both or neither): the
+    /// axle's two wheel-speed signals with `combine = "mean"`. Optional: with them the
+    /// estimator also reads μ from braking and traction (the longitudinal path); a stale
+    /// wheel speed leaves that path out for the step and does not stop the estimator.
+    pub wheel_speed_front: Option<InputSignal>,
+    pub wheel_speed_rear: Option<InputSignal>,
 }
 
 /// One quantity: a message, one or more of its signals, and how to turn them into SI with
@@ -596,6 +602,8 @@ pub enum ValueProblem {
     TopicLevel,
     #[error("and uplink.client_key_file go together: give both or neither")]
     CertWithoutKey,
+    #[error("needs [inputs.{0}] too: wheel speeds come per axle, front and rear")]
+    WheelSpeedUnpaired(&'static str),
     /// The vehicle's own check, whose message names the key.
     #[error("{0}")]
     Vehicle(String),
@@ -725,6 +733,24 @@ impl Config {
         if let Some(u) = &self.uplink {
             u.validate()?;
         }
+        match (
+            &self.inputs.wheel_speed_front,
+            &self.inputs.wheel_speed_rear,
+        ) {
+            (Some(_), None) => {
+                return Err((
+                    "inputs.wheel_speed_front".into(),
+                    ValueProblem::WheelSpeedUnpaired("wheel_speed_rear"),
+                ));
+            }
+            (None, Some(_)) => {
+                return Err((
+                    "inputs.wheel_speed_rear".into(),
+                    ValueProblem::WheelSpeedUnpaired("wheel_speed_front"),
+                ));
+            }
+            _ => {}
+        }
         for (name, input) in self.inputs.iter() {
             let key = |field: &str| format!("inputs.{name}.{field}");
             if input.signals.is_empty() {
@@ -792,6 +818,8 @@ impl Inputs {
             ("yaw_rate", &self.yaw_rate),
             ("lateral_acceleration", &self.lateral_acceleration),
             ("longitudinal_acceleration", &self.longitudinal_acceleration),
+            ("wheel_speed_front", &self.wheel_speed_front),
+            ("wheel_speed_rear", &self.wheel_speed_rear),
         ]
         .into_iter()
         .filter_map(|(n, s)| s.as_ref().map(|s| (n, s)))
@@ -873,6 +901,18 @@ fn validate_tire(t: &TireParams) -> Result<(), (&'static str, ValueProblem)> {
         ("zeta_3", t.zeta_3),
         ("zeta_4", t.zeta_4),
         ("inclination", t.inclination),
+        ("p_cx1", t.p_cx1),
+        ("p_dx1", t.p_dx1),
+        ("p_dx2", t.p_dx2),
+        ("p_ex1", t.p_ex1),
+        ("p_ex2", t.p_ex2),
+        ("p_ex3", t.p_ex3),
+        ("r_bx1", t.r_bx1),
+        ("r_bx2", t.r_bx2),
+        ("r_cx1", t.r_cx1),
+        ("r_ex1", t.r_ex1),
+        ("r_ex2", t.r_ex2),
+        ("r_hx1", t.r_hx1),
     ];
     if let Some(&(key, value)) = all.iter().find(|(_, v)| !v.is_finite()) {
         return Err((key, ValueProblem::NotFinite(value)));

@@ -252,6 +252,8 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
                 "counts": s.counts,
                 "steps": s.steps,
                 "valid_steps": s.valid_steps,
+                "mean_bounds_width": s.bounds_width_sum / s.steps.max(1) as f64,
+                "bounded_steps": s.bounded_steps,
                 "output_frames": s.output_frames,
                 "rss_kib_after_each_loop": r.rss,
             });
@@ -277,6 +279,8 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
                     "counts": total.counts,
                     "steps": total.steps,
                     "valid_steps": total.valid_steps,
+                    "mean_bounds_width": total.bounds_width_sum / total.steps.max(1) as f64,
+                    "bounded_steps": total.bounded_steps,
                     "output_frames": total.output_frames,
                 },
             })
@@ -494,6 +498,8 @@ fn total<'r>(results: impl Iterator<Item = &'r LogResult>) -> ReplaySummary {
         t.counts.rejected += c.rejected;
         t.steps += s.steps;
         t.valid_steps += s.valid_steps;
+        t.bounds_width_sum += s.bounds_width_sum;
+        t.bounded_steps += s.bounded_steps;
         t.output_frames += s.output_frames;
     }
     t
@@ -516,11 +522,17 @@ fn report(what: &str, log: &Path, summary: &ReplaySummary) {
             c.rejected as usize - c.first_rejections.len()
         );
     }
+    let steps = summary.steps.max(1) as f64;
     eprintln!(
         "frictiond: {} estimator steps, {} valid ({:.1} %), {} output frames",
         summary.steps,
         summary.valid_steps,
-        100.0 * summary.valid_steps as f64 / summary.steps.max(1) as f64,
+        100.0 * summary.valid_steps as f64 / steps,
         summary.output_frames
+    );
+    eprintln!(
+        "frictiond: bounds: mean width {:.3}; an upper bound below the top of the range in {:.1} % of the steps",
+        summary.bounds_width_sum / steps,
+        100.0 * summary.bounded_steps as f64 / steps
     );
 }

@@ -94,7 +94,8 @@ pub struct FrictionTuning {
     pub mu_drift: f64,
     /// Valid: within this share of the truth with 95 % probability.
     pub valid_error: f64,
-    /// Noise of the friction in use, `√(a_x² + a_y²)/g`, in m/s² of acceleration.
+    /// Noise of the friction in use, `√(a_x² + a_y²)/g`, in m/s² of acceleration: the
+    /// sensors', and what the body's pitch and roll and an unconfigured drag put into it.
     pub used_friction_noise: f64,
 }
 
@@ -123,7 +124,7 @@ impl Default for FrictionTuning {
 
             mu_drift: 0.02,
             valid_error: 0.10,
-            used_friction_noise: 0.15,
+            used_friction_noise: 0.3,
         }
     }
 }

@@ -12,12 +12,15 @@ use super::friction::{
     AxleFriction, AxleSample, bounds, fuse, fuse_sigma, is_valid, used_friction,
 };
 use super::front_end::FrontEnd;
+use super::longitudinal::{AxleView, Longitudinal, merge};
 use super::{Estimate, EstimatorParams, FrictionEstimator, Measurement};
 
 pub struct Hierarchical {
     p: EstimatorParams,
     front_end: FrontEnd,
     friction: Axles<AxleFriction>,
+    /// μ from braking and traction, when the car sends wheel speeds.
+    longitudinal: Longitudinal,
     mu: f64,
     /// The last step's S-MHE forces, and their rate of change smoothed over
     /// [`FORCE_RATE_SMOOTHING`]: the step-to-step difference is mostly the QP's noise.
@@ -42,6 +45,7 @@ impl Hierarchical {
         Hierarchical {
             front_end: FrontEnd::new(&p),
             friction: Axles::both(AxleFriction::new(&p.friction)),
+            longitudinal: Longitudinal::new(&p.friction),
             mu: p.friction.mu_initial,
             previous_forces: None,
             force_rate: Axles::default(),
@@ -54,7 +58,7 @@ impl Hierarchical {
         let forces = self.front_end.forces();
         let t = &self.p.friction;
         let used = if m.is_plausible() {
-            used_friction(t, m.ax, m.ay)
+            used_friction(t, tire_ax(&self.p, m), m.ay)
         } else {
             0.0
         };
@@ -116,12 +120,36 @@ impl FrictionEstimator for Hierarchical {
                 s.dt,
             );
         }
-        let confidence = (self.friction.as_ref())
-            .zip(loads)
-            .map(|(axle, load)| axle.confidence(&p.friction, load));
-        let mu = self.friction.as_ref().map(AxleFriction::mu);
-        let sigma = self.friction.as_ref().map(|a| a.sigma(&p.friction));
-        let used = used_friction(&p.friction, s.m.ax, s.m.ay);
+        self.longitudinal
+            .step(p, &s.m, alpha, self.front_end.vy(), s.forces.front, s.dt);
+        // Each axle's lateral and longitudinal paths by information: the lateral alone
+        // without wheel speeds. The deviations combine the same way.
+        let longitudinal = self
+            .longitudinal
+            .view(&p.friction, loads.front + loads.rear);
+        let longitudinal_sigma = view_sigma(&longitudinal);
+        let merge_axle = |axle| {
+            let lateral = &self.friction[axle];
+            let sigma = lateral.sigma(&p.friction);
+            let (mu, confidence) = merge(
+                AxleView {
+                    mu: lateral.mu(),
+                    confidence: lateral.confidence(&p.friction, loads[axle]),
+                    information: sigma.powi(-2),
+                },
+                longitudinal,
+            );
+            let sigma = (sigma.powi(-2) + longitudinal_sigma.powi(-2)).powf(-0.5);
+            (mu, confidence, sigma)
+        };
+        let merged = Axles {
+            front: merge_axle(Axle::Front),
+            rear: merge_axle(Axle::Rear),
+        };
+        let confidence = merged.map(|(_, c, _)| c);
+        let mu = merged.map(|(mu, _, _)| mu);
+        let sigma = merged.map(|(_, _, sigma)| sigma);
+        let used = used_friction(&p.friction, tire_ax(p, &s.m), s.m.ay);
         // The road carries what the car uses: the most probable value is not below it.
         self.mu = fuse(mu, loads, confidence, self.mu).max(used);
         let sigma = fuse_sigma(sigma, loads, confidence);
@@ -141,4 +169,29 @@ impl FrictionEstimator for Hierarchical {
             vy: self.front_end.vy(),
         }
     }
+}
+
+/// The deviation of the longitudinal path's μ: its statistics, and a relative error of
+/// [`LONGITUDINAL_MODEL_ERROR`] through its confidence (which stands for its excitation);
+/// infinite without it.
+fn view_sigma(v: &AxleView) -> f64 {
+    if !(v.confidence > 0.0 && v.information > 0.0) {
+        return f64::INFINITY;
+    }
+    let model = LONGITUDINAL_MODEL_ERROR * v.mu / v.confidence;
+    (1.0 / v.information + model * model).sqrt()
+}
+
+/// The longitudinal path's relative error at full confidence. Its samples are not yet checked
+/// against the truth the way the lateral path's are (coverage); this makes it valid from a
+/// confidence of about 0.4 on, where tests/longitudinal.rs finds it within 5 % (11 % in wheel spin).
+const LONGITUDINAL_MODEL_ERROR: f64 = 0.02;
+
+/// The longitudinal acceleration the tires make: the measured one less what drag and rolling
+/// resistance do (they slow the car without the tires' friction).
+fn tire_ax(p: &EstimatorParams, m: &Measurement) -> f64 {
+    let v = &p.vehicle;
+    let resistance = v.drag_area * m.speed * m.speed.abs()
+        + v.rolling_resistance * v.mass * super::vehicle::GRAVITY;
+    m.ax + resistance / v.mass
 }

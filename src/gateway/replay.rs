@@ -49,6 +49,10 @@ pub struct ReplaySummary {
     pub counts: LogCounts,
     pub steps: u64,
     pub valid_steps: u64,
+    /// Sum of `mu_upper − mu_lower` over the steps, and the steps whose upper bound is below
+    /// the top of the range (where the road said something about saturation).
+    pub bounds_width_sum: f64,
+    pub bounded_steps: u64,
     pub output_frames: u64,
     /// Timestamp of the last frame used, s (with the offset applied).
     pub last_time: Option<f64>,
@@ -81,6 +85,7 @@ pub fn replay(
         summary,
         due: Vec::new(),
         frame: LogFrame::EMPTY,
+        mu_top: crate::estimator::friction::FrictionTuning::default().mu_max - 1e-9,
     };
     let mut split_line = Vec::new();
     loop {
@@ -164,6 +169,8 @@ struct Replayer<'a, 'i> {
     due: Vec<OutputFrame>,
     /// The frame of the line at hand, parsed in place.
     frame: LogFrame,
+    /// The top of μ's range: an upper bound there says nothing yet.
+    mu_top: f64,
 }
 
 impl Replayer<'_, '_> {
@@ -221,6 +228,8 @@ impl Replayer<'_, '_> {
         {
             summary.steps += 1;
             summary.valid_steps += u64::from(e.valid);
+            summary.bounds_width_sum += e.mu_upper - e.mu_lower;
+            summary.bounded_steps += u64::from(e.mu_upper < self.mu_top);
             self.sink.estimate(e)?;
         }
         for o in &self.due {
