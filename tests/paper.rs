@@ -116,28 +116,17 @@ fn mirror_images_agree_on_every_car() {
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
-/// The paper's car turning left meets the original bar (mean error 0.01, back within 5 % in
-/// 1 s after each step), and so do the others' mean errors except the hatchback's (0.011: its
-/// low-shape-factor tire is rarely excited enough to be valid, 37 % of the drive). The paper's
-/// car turning right takes 2.0 s after the 0.5 -> 0.3 step (the rear axle slides, the S-MHE
-/// force lags it and the rear μ reads low for a while; with a symmetric tire both directions
-/// take 1.0-1.1 s there, so the left turn's 0.2 s is the tire's asymmetry). Asserted as
-/// measured; the target (0.01 everywhere) stays open.
+/// Every car, turning either way, meets the paper's bar: mean error over the valid samples
+/// 0.01, and back within 5 % of each new μ within 1 s of the step. (Before validity asked for
+/// a small deviation, the hatchback's was 0.011 and the paper's car turning right took 2.0 s
+/// after the 0.5 -> 0.3 step: samples taken while the rear axle's force changed fast read it
+/// low; they are no longer used.)
 #[test]
 fn friction_steps_are_followed_on_every_car_in_both_directions() {
     let mut failures = Vec::new();
     for car in &REPORT.cars {
         for turn in Turn::BOTH {
-            let mae_bound = if car.car == Car::Hatchback {
-                0.0125
-            } else {
-                0.01
-            };
-            let recovery_bound = if car.car == Car::Paper && turn == Turn::Right {
-                2.5
-            } else {
-                1.0
-            };
+            let (mae_bound, recovery_bound) = (0.01, 1.0);
             let steps = &car.mu_steps.get(turn).smhe_itm;
             if steps.mae.is_nan() || steps.mae > mae_bound {
                 failures.push(format!("{} {turn}: mean abs error {}", car.car, steps.mae));

@@ -4,10 +4,8 @@
 //! delivered after a restart; a wrong password or CA is refused with a clear log line and
 //! retried with backoff. The subscriber is Mosquitto's own `mosquitto_sub`.
 //!
-//! The issue's outage is 30 s; here it is [`OUTAGE`] (5 s), to keep the test short: what it
-//! shows (records made while the broker is away wait in the queue and all arrive, in order,
-//! after it is back) does not depend on the outage's length, only the queue's size does, and
-//! the full-queue test covers that.
+//! The outage is [`OUTAGE`], 30 s as the issue has it: records made while the broker is away
+//! wait in the queue and all arrive, in order, after it is back.
 
 mod support;
 
@@ -23,7 +21,7 @@ use support::mqtt::{Broker, Subscriber, assert_all_in_order, gpsfake, seqs};
 use support::process::Process;
 use support::{frictiond, simulate_candump, temp_dir};
 
-const OUTAGE: Duration = Duration::from_secs(5);
+const OUTAGE: Duration = Duration::from_secs(30);
 const TOPIC: &str = "fleet/+/friction";
 
 /// examples/frictiond.toml with its DBC found from `dir`, and `[uplink]` with `uplink` lines.
@@ -185,7 +183,7 @@ fn a_broker_outage_mid_stream_loses_nothing() {
     assert_eq!(c.queued, 0, "all delivered: {c:?}");
     assert_eq!(c.dropped_queue_full, 0);
     assert_eq!(handle.dropped(), 0);
-    // 20 Hz for 7 s is 140; fewer on a loaded machine (the feed's sleeps stretch).
+    // 20 Hz for 32 s is 640; fewer on a loaded machine (the feed's sleeps stretch).
     assert!(c.records >= 40, "{c:?}");
     let payloads = sub.wait_for(Duration::from_secs(15), |p| {
         seqs(p)

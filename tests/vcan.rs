@@ -485,7 +485,9 @@ fn drive_in_process(extra: &[&str]) -> Drive {
     let dir = temp_dir();
     let log = dir.path().join("drive.log");
     simulate_candump("ramp", 7, extra, &log);
-    let inputs = [" 101#", " 102#", " 104#"];
+    // VEHICLE_DYNAMICS, STEERING, WHEEL_SPEEDS, VEHICLE_SPEED: every message the example
+    // config maps.
+    let inputs = [" 101#", " 102#", " 103#", " 104#"];
     let input_frames = std::fs::read_to_string(&log)
         .unwrap()
         .lines()
@@ -524,7 +526,8 @@ fn drive_in_process(extra: &[&str]) -> Drive {
     }
 }
 
-/// Every input frame decoded, every output frame sent and seen, nothing else counted.
+/// Every input frame decoded, every output frame sent and seen, nothing else counted. Each
+/// FRICTION_ESTIMATE seen came with its FRICTION_BOUNDS.
 fn assert_clean_counters(drive: &Drive) {
     let c = drive.counters;
     assert_eq!(
@@ -532,7 +535,7 @@ fn assert_clean_counters(drive: &Drive) {
         Counters {
             received: drive.input_frames,
             decoded: drive.input_frames,
-            sent: drive.outputs.len() as u64,
+            sent: 2 * drive.outputs.len() as u64,
             ..Counters::default()
         },
         "the counters of a clean drive"
