@@ -125,6 +125,19 @@ pub fn estimator_step(data: &[u8]) {
             "{e:?}"
         );
         assert!((0.0..=1.0).contains(&e.confidence), "{e:?}");
-        assert!(!(e.valid && e.confidence < 0.5), "{e:?}");
+        // The bounds are ordered, within the range, and a valid μ has narrow ones (σ ≤
+        // 0.1 μ / 1.96, bounds ±1.645 σ, so width ≤ 0.17 μ).
+        assert!(
+            0.0 <= e.mu_lower && e.mu_lower <= e.mu_upper && e.mu_upper <= 1.2 + 1e-9,
+            "{e:?}"
+        );
+        if method == Method::Hierarchical {
+            assert!(
+                !e.valid || e.mu_upper - e.mu_lower <= 0.17 * e.mu + 1e-9,
+                "{e:?}"
+            );
+        } else {
+            assert!(!(e.valid && e.confidence < 0.5), "{e:?}");
+        }
     }
 }

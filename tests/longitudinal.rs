@@ -14,22 +14,31 @@ use frictiond::sim::scenario::{Overrides, Turn};
 use frictiond::sim::{Scenario, ScenarioKind, SensorModel, simulate};
 use frictiond::trace::SensorSample;
 
-/// The paper car's own parameters with its drag and rolling resistance, as a user who knows
-/// the car would configure them (the longitudinal force is `m a_x` plus these).
-fn params() -> EstimatorParams {
-    let mut p = Car::Paper.truth().estimator_params();
-    p.vehicle.drag_area = 0.42;
-    p.vehicle.rolling_resistance = 0.012;
+/// A car's own parameters with its drag and rolling resistance, as a user who knows the car
+/// would configure them (the longitudinal force is `m a_x` plus these).
+fn params_of(car: Car) -> EstimatorParams {
+    let truth = car.truth();
+    let mut p = truth.estimator_params();
+    p.vehicle.drag_area = truth.drag;
+    p.vehicle.rolling_resistance = truth.rolling_resistance;
     p
 }
 
-fn drive(kind: ScenarioKind, o: &Overrides, turn: Turn) -> Vec<SensorSample> {
+fn params() -> EstimatorParams {
+    params_of(Car::Paper)
+}
+
+fn drive_of(car: Car, kind: ScenarioKind, o: &Overrides, turn: Turn) -> Vec<SensorSample> {
     let sc = Scenario::new(kind, o).turning(turn);
     simulate(
         &sc,
-        &Car::Paper.truth(),
+        &car.truth(),
         &SensorModel::default().with_wheel_speeds(),
     )
+}
+
+fn drive(kind: ScenarioKind, o: &Overrides, turn: Turn) -> Vec<SensorSample> {
+    drive_of(Car::Paper, kind, o, turn)
 }
 
 struct Braking {
@@ -39,14 +48,14 @@ struct Braking {
     valid: usize,
 }
 
-fn braking(mu: f64, g: f64) -> Braking {
+fn braking(car: Car, mu: f64, g: f64) -> Braking {
     let o = Overrides {
         mu: Some(mu),
         accel_g: Some(g),
         ..Default::default()
     };
-    let samples = drive(ScenarioKind::Brake, &o, Turn::Left);
-    let run = run_on(Method::Hierarchical, samples, params());
+    let samples = drive_of(car, ScenarioKind::Brake, &o, Turn::Left);
+    let run = run_on(Method::Hierarchical, samples, params_of(car));
     // The braking starts at 2 s; its deceleration once the load has transferred.
     let window: Vec<f64> = (run.samples.iter())
         .filter(|s| (2.5..4.0).contains(&s.t))
@@ -67,81 +76,95 @@ fn braking(mu: f64, g: f64) -> Braking {
 
 #[test]
 fn a_braking_at_0_8_mu_g_is_valid_within_half_a_second_and_within_5_percent() {
-    println!("  μ   asked  decel  first valid   valid  worst error");
+    println!("car        μ   asked  decel  first valid   valid  worst error");
     let mut checked = 0;
-    for mu in [0.3, 0.5, 0.9] {
-        for g in [0.2, 0.4, 0.6] {
-            let b = braking(mu, g);
-            println!(
-                "{mu:.1}  {g:.1} g  {:.2} g  {:>9}  {:>6}  {:.1} %",
-                b.decel_g,
-                b.first_valid
-                    .map_or("never".into(), |t| format!("{t:.2} s")),
-                b.valid,
-                100.0 * b.worst_error
-            );
-            // Whatever the braking, a valid μ is never more than 10 % off.
-            assert!(b.worst_error <= 0.10, "μ {mu}, {g} g: {:.3}", b.worst_error);
-            if b.decel_g >= 0.8 * mu {
-                checked += 1;
-                let t = b.first_valid.expect("valid during a braking at ≥ 0.8 μ g");
-                assert!(t <= 0.5, "μ {mu}, {g} g: first valid {t:.2} s after");
-                assert!(b.worst_error <= 0.05, "μ {mu}, {g} g: {:.3}", b.worst_error);
+    for car in Car::ALL {
+        for mu in [0.3, 0.5, 0.9] {
+            for g in [0.2, 0.4, 0.6] {
+                let b = braking(car, mu, g);
+                println!(
+                    "{car:<9}  {mu:.1}  {g:.1} g  {:.2} g  {:>9}  {:>6}  {:.1} %",
+                    b.decel_g,
+                    b.first_valid
+                        .map_or("never".into(), |t| format!("{t:.2} s")),
+                    b.valid,
+                    100.0 * b.worst_error
+                );
+                // Whatever the braking, a valid μ is never more than 10 % off.
+                assert!(
+                    b.worst_error <= 0.10,
+                    "{car} μ {mu}, {g} g: {:.3}",
+                    b.worst_error
+                );
+                if b.decel_g >= 0.8 * mu {
+                    checked += 1;
+                    let t = b.first_valid.expect("valid during a braking at ≥ 0.8 μ g");
+                    assert!(t <= 0.5, "{car} μ {mu}, {g} g: first valid {t:.2} s after");
+                    assert!(
+                        b.worst_error <= 0.05,
+                        "{car} μ {mu}, {g} g: {:.3}",
+                        b.worst_error
+                    );
+                }
             }
         }
     }
-    // μ 0.3 at 0.4 and 0.6 g (ABS holds 0.28 g), μ 0.5 at 0.6 g.
-    assert!(checked >= 3, "{checked} brakings at ≥ 0.8 μ g");
+    // On each car μ 0.3 at 0.4 and 0.6 g (ABS holds about 0.28 g), μ 0.5 at 0.6 g.
+    assert!(checked >= 9, "{checked} brakings at ≥ 0.8 μ g");
 }
 
 #[test]
 fn abs_on_ice_and_wheel_spin_on_snow_give_the_road_friction() {
-    for (kind, mu, tolerance) in [
-        (ScenarioKind::Abs, 0.15, 0.05),
-        // Traction control cycles the spinning wheels: the first valid samples read up to
-        // 11 % high (the settled value 5 % high).
-        (ScenarioKind::Accelerate, 0.2, 0.12),
-    ] {
-        let run = run_on(
-            Method::Hierarchical,
-            drive(kind, &Overrides::default(), Turn::Left),
-            params(),
-        );
-        let valid: Vec<_> = run.estimates.iter().filter(|e| e.valid).collect();
-        let worst = valid
-            .iter()
-            .map(|e| (e.mu - mu).abs() / mu)
-            .fold(0.0, f64::max);
-        println!(
-            "{kind}: μ {mu}, {} valid, first at {:?} s, worst error {:.1} %",
-            valid.len(),
-            valid.first().map(|e| e.t),
-            100.0 * worst
-        );
-        assert!(valid.len() > 100, "{kind}: {} valid", valid.len());
-        assert!(worst <= tolerance, "{kind}: {worst:.3}");
+    for car in Car::ALL {
+        for (kind, mu, tolerance) in [
+            (ScenarioKind::Abs, 0.15, 0.05),
+            // Traction control cycles the spinning wheels: the first valid samples read up to
+            // 11 % high (the settled value 5 % high).
+            (ScenarioKind::Accelerate, 0.2, 0.12),
+        ] {
+            let run = run_on(
+                Method::Hierarchical,
+                drive_of(car, kind, &Overrides::default(), Turn::Left),
+                params_of(car),
+            );
+            let valid: Vec<_> = run.estimates.iter().filter(|e| e.valid).collect();
+            let worst = valid
+                .iter()
+                .map(|e| (e.mu - mu).abs() / mu)
+                .fold(0.0, f64::max);
+            println!(
+                "{car} {kind}: μ {mu}, {} valid, first at {:?} s, worst error {:.1} %",
+                valid.len(),
+                valid.first().map(|e| e.t),
+                100.0 * worst
+            );
+            assert!(valid.len() > 100, "{car} {kind}: {} valid", valid.len());
+            assert!(worst <= tolerance, "{car} {kind}: {worst:.3}");
+        }
     }
 }
 
 #[test]
 fn straight_driving_without_braking_is_hardly_ever_valid() {
-    for mu in [0.4, 0.9] {
-        let o = Overrides {
-            mu: Some(mu),
-            ..Default::default()
-        };
-        let run = run_on(
-            Method::Hierarchical,
-            drive(ScenarioKind::Straight, &o, Turn::Left),
-            params(),
-        );
-        let share =
-            run.estimates.iter().filter(|e| e.valid).count() as f64 / run.estimates.len() as f64;
-        println!(
-            "straight, μ {mu}, with wheel speeds: {:.2} % valid",
-            100.0 * share
-        );
-        assert!(share <= 0.01, "μ {mu}: {share}");
+    for car in Car::ALL {
+        for mu in [0.4, 0.9] {
+            let o = Overrides {
+                mu: Some(mu),
+                ..Default::default()
+            };
+            let run = run_on(
+                Method::Hierarchical,
+                drive_of(car, ScenarioKind::Straight, &o, Turn::Left),
+                params_of(car),
+            );
+            let share = run.estimates.iter().filter(|e| e.valid).count() as f64
+                / run.estimates.len() as f64;
+            println!(
+                "{car} straight, μ {mu}, with wheel speeds: {:.2} % valid",
+                100.0 * share
+            );
+            assert!(share <= 0.01, "{car} μ {mu}: {share}");
+        }
     }
 }
 

@@ -127,7 +127,7 @@ impl FrictionEstimator for Hierarchical {
         let longitudinal = self
             .longitudinal
             .view(&p.friction, loads.front + loads.rear);
-        let longitudinal_sigma = view_sigma(&longitudinal);
+        let longitudinal_sigma = longitudinal.sigma();
         let merge_axle = |axle| {
             let lateral = &self.friction[axle];
             let sigma = lateral.sigma(&p.friction);
@@ -170,22 +170,6 @@ impl FrictionEstimator for Hierarchical {
         }
     }
 }
-
-/// The deviation of the longitudinal path's μ: its statistics, and a relative error of
-/// [`LONGITUDINAL_MODEL_ERROR`] through its confidence (which stands for its excitation);
-/// infinite without it.
-fn view_sigma(v: &AxleView) -> f64 {
-    if !(v.confidence > 0.0 && v.information > 0.0) {
-        return f64::INFINITY;
-    }
-    let model = LONGITUDINAL_MODEL_ERROR * v.mu / v.confidence;
-    (1.0 / v.information + model * model).sqrt()
-}
-
-/// The longitudinal path's relative error at full confidence. Its samples are not yet checked
-/// against the truth the way the lateral path's are (coverage); this makes it valid from a
-/// confidence of about 0.4 on, where tests/longitudinal.rs finds it within 5 % (11 % in wheel spin).
-const LONGITUDINAL_MODEL_ERROR: f64 = 0.02;
 
 /// The longitudinal acceleration the tires make: the measured one less what drag and rolling
 /// resistance do (they slow the car without the tires' friction).

@@ -191,21 +191,27 @@ impl AxleModel {
     /// The μ in `[lo, hi]` at which the axle carries `fx` at `kappa`: bisection, since the
     /// force grows in magnitude with μ at a fixed slip. None when no μ there does.
     fn solve_mu(&self, kappa: f64, fx: f64, lo: f64, hi: f64) -> Option<f64> {
-        let residual = |mu: f64| self.force(kappa, mu).abs() - fx.abs();
-        let (mut a, mut b) = (lo, hi);
-        if residual(a) > 0.0 || residual(b) < 0.0 {
-            return None;
-        }
-        for _ in 0..40 {
-            let mid = 0.5 * (a + b);
-            if residual(mid) > 0.0 {
-                b = mid;
-            } else {
-                a = mid;
-            }
-        }
-        Some(0.5 * (a + b))
+        bisect_mu(|mu| self.force(kappa, mu), fx, lo, hi)
     }
+}
+
+/// The μ in `[lo, hi]` at which `force(μ)` has the magnitude of `fx`, by bisection (the
+/// force grows in magnitude with μ at a fixed slip); None when no μ there does.
+fn bisect_mu(force: impl Fn(f64) -> f64, fx: f64, lo: f64, hi: f64) -> Option<f64> {
+    let residual = |mu: f64| force(mu).abs() - fx.abs();
+    let (mut a, mut b) = (lo, hi);
+    if residual(a) > 0.0 || residual(b) < 0.0 {
+        return None;
+    }
+    for _ in 0..40 {
+        let mid = 0.5 * (a + b);
+        if residual(mid) > 0.0 {
+            b = mid;
+        } else {
+            a = mid;
+        }
+    }
+    Some(0.5 * (a + b))
 }
 
 /// Both axles at their slip ratios.
@@ -240,20 +246,7 @@ impl CarModel {
 
     /// As [`AxleModel::solve_mu`], for the sum of the axles' forces.
     fn solve_mu(&self, fx: f64, lo: f64, hi: f64) -> Option<f64> {
-        let residual = |mu: f64| self.force(mu).abs() - fx.abs();
-        let (mut a, mut b) = (lo, hi);
-        if residual(a) > 0.0 || residual(b) < 0.0 {
-            return None;
-        }
-        for _ in 0..40 {
-            let mid = 0.5 * (a + b);
-            if residual(mid) > 0.0 {
-                b = mid;
-            } else {
-                a = mid;
-            }
-        }
-        Some(0.5 * (a + b))
+        bisect_mu(|mu| self.force(mu), fx, lo, hi)
     }
 }
 
@@ -308,6 +301,25 @@ pub struct AxleView {
     /// Information about μ, 1/σ².
     pub information: f64,
 }
+
+impl AxleView {
+    /// The deviation of the longitudinal path's μ, for the bounds: its statistics, and a
+    /// relative error of [`LONGITUDINAL_MODEL_ERROR`] through its confidence (which stands for
+    /// its excitation); infinite without either.
+    pub fn sigma(&self) -> f64 {
+        if !(self.confidence > 0.0 && self.information > 0.0) {
+            return f64::INFINITY;
+        }
+        let model = LONGITUDINAL_MODEL_ERROR * self.mu / self.confidence;
+        (1.0 / self.information + model * model).sqrt()
+    }
+}
+
+/// The longitudinal path's relative error at full confidence. Its samples are not yet checked
+/// against the truth the way the lateral path's are (coverage); this makes it valid from a
+/// confidence of about 0.4 on, where tests/longitudinal.rs finds it within 5 % (11 % in wheel
+/// spin).
+const LONGITUDINAL_MODEL_ERROR: f64 = 0.02;
 
 impl Longitudinal {
     pub fn new(friction: &FrictionTuning) -> Self {
