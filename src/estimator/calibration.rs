@@ -34,9 +34,10 @@
 use nalgebra::{Matrix4, Vector4};
 
 use super::axles::Axles;
+use super::offsets::SensorOffsets;
+use super::tire::AxleTerms;
 use super::vehicle::{GRAVITY, VehicleParams};
 use super::{EstimatorParams, Measurement};
-use super::{front_end::FrontEnd, tire::AxleTerms};
 
 /// What counts as a linear-range sample, and how loose the prior is.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -259,11 +260,13 @@ impl SampleFilter {
     }
 }
 
-/// The learning as a drive feeds it: the estimator's own front end (sensor offsets, the
-/// S-MHE) in front of the regression.
+/// The learning as a drive feeds it: the estimator's sensor-offset learning and its gap rules
+/// in front of the filter and the regression. (Not the S-MHE: see [`SampleFilter`].)
 pub struct Calibrator {
     params: EstimatorParams,
-    front_end: FrontEnd,
+    offsets: SensorOffsets,
+    /// The last usable sample's time.
+    previous: Option<f64>,
     filter: SampleFilter,
     regression: StiffnessRegression,
 }
@@ -273,26 +276,34 @@ impl Calibrator {
     pub fn new(params: EstimatorParams, tuning: CalibrationTuning) -> Self {
         let prior = static_stiffness(&params);
         Calibrator {
-            front_end: FrontEnd::new(&params),
+            offsets: SensorOffsets::default(),
+            previous: None,
             filter: SampleFilter::default(),
             regression: StiffnessRegression::new(prior, params.vehicle.steering_ratio, tuning),
             params,
         }
     }
 
-    /// Takes one sample; returns whether it counted.
+    /// Takes one sample; returns whether it counted. Implausible samples, gaps and low speeds
+    /// restart the filter, as they restart the estimator's dynamic states.
     pub fn observe(&mut self, m: &Measurement) -> bool {
-        let Some(s) = self.front_end.begin(&self.params, m) else {
+        let p = &self.params;
+        let dt = if m.is_plausible() {
+            self.previous.replace(m.t).map(|previous| m.t - previous)
+        } else {
+            None
+        };
+        let usable = dt.is_some_and(|dt| dt > 0.0 && dt <= p.max_gap)
+            && m.speed >= self.regression.tuning.min_speed;
+        let Some(dt) = dt.filter(|_| usable) else {
             self.filter.reset();
             return false;
         };
-        let v = &self.params.vehicle;
-        if s.m.speed < self.regression.tuning.min_speed {
-            self.filter.reset();
-            return false;
-        }
-        match self.filter.step(v, &s.m, s.dt) {
-            Some(x) => self.regression.observe(v.wheelbase(), &x),
+        self.offsets
+            .observe(&p.offsets, m.t, m.steer, m.yaw_rate, m.ay, dt);
+        let m = m.corrected(&self.offsets);
+        match self.filter.step(&p.vehicle, &m, dt) {
+            Some(x) => self.regression.observe(p.vehicle.wheelbase(), &x),
             None => false,
         }
     }
