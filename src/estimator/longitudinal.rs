@@ -319,7 +319,7 @@ impl AxleView {
 /// against the truth the way the lateral path's are (coverage); this makes it valid from a
 /// confidence of about 0.4 on, where tests/longitudinal.rs finds it within 5 % (11 % in wheel
 /// spin).
-const LONGITUDINAL_MODEL_ERROR: f64 = 0.02;
+pub const LONGITUDINAL_MODEL_ERROR: f64 = 0.02;
 
 impl Longitudinal {
     pub fn new(friction: &FrictionTuning) -> Self {
