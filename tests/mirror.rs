@@ -22,15 +22,19 @@ fn random_drive(seed: u64, steps: usize) -> Vec<Measurement> {
         ..Default::default()
     };
     let mut out = Vec::with_capacity(steps);
+    let (mut yaw_gain, mut ay_gain) = (0.85_f64, 0.98_f64);
     for _ in 0..steps {
         m.t += 0.01;
         m.speed = (m.speed + rng.random_range(-0.05..0.05)).clamp(6.0, 40.0);
         m.steer = (m.steer + rng.random_range(-0.002..0.002)).clamp(-0.08, 0.08);
-        // Yaw rate and a_y loosely follow the steer, with their own wander: the estimator
+        // Yaw rate and a_y loosely follow the steer, with their own wander (random walks of
+        // their gains, so that the forces do not jump every step, and noise): the estimator
         // must not care whether they are consistent, only that the mirror is.
+        yaw_gain = (yaw_gain + rng.random_range(-0.01..0.01)).clamp(0.6, 1.1);
+        ay_gain = (ay_gain + rng.random_range(-0.005..0.005)).clamp(0.9, 1.05);
         let kinematic = m.speed * m.steer / 2.6;
-        m.yaw_rate = kinematic * rng.random_range(0.6..1.1) + rng.random_range(-0.01..0.01);
-        m.ay = m.yaw_rate * m.speed * rng.random_range(0.9..1.05) + rng.random_range(-0.1..0.1);
+        m.yaw_rate = kinematic * yaw_gain + rng.random_range(-0.002..0.002);
+        m.ay = m.yaw_rate * m.speed * ay_gain + rng.random_range(-0.1..0.1);
         m.ax = (m.ax + rng.random_range(-0.1..0.1)).clamp(-3.0, 2.0);
         out.push(m);
     }
@@ -89,6 +93,7 @@ fn mirrored_sample_streams_give_mirrored_forces_and_the_same_friction() {
     }
     // The drives must reach the estimates that count, or the equalities say little. (Random
     // streams are not consistent enough to be valid: they reach confidence, not validity.)
+    eprintln!("{excited} confident steps");
     assert!(excited > 100, "{excited} confident steps");
 }
 

@@ -136,8 +136,9 @@ pub struct AxleSample {
     /// Standard deviation of the slip angle from the `V_y` observer, rad.
     pub slip_sigma: f64,
     pub force: f64,
-    /// How fast the force changes, N/s: the S-MHE's forces trail a changing force, so a
-    /// transient carries an error the statistics do not show.
+    /// How fast the car's axle forces change (the faster axle's), N/s: the S-MHE's forces
+    /// trail a changing force, and its split between the axles trails a changing yaw moment,
+    /// so a transient of either axle carries an error the statistics do not show.
     pub force_rate: f64,
     /// The slip-angle error of a transient, rad: while the lateral velocity changes
     /// (`a_y ≠ ω V_x`) the `V_y` observer trails it, and the slip angles with it. Near the

@@ -105,6 +105,12 @@ impl FrictionEstimator for Hierarchical {
         let k = s.dt / (OBSERVER_LAG + s.dt);
         self.lateral_velocity_change += k * (change - self.lateral_velocity_change);
         let slip_transient = self.lateral_velocity_change.max(change) * OBSERVER_LAG / m.speed;
+        // The S-MHE takes the axles' sum from a_y and their split from the yaw acceleration,
+        // which it infers with a lag, and the V_y observer ties both axles' slip angles
+        // together: so while either axle's force changes fast, both axles' samples are off
+        // (at the rear's peak in a 0.5 Hz slalom, by 10 % of the force and 0.25° of slip,
+        // while the front's force falls fast).
+        let car_force_rate = self.force_rate.front.abs().max(self.force_rate.rear.abs());
         for axle in Axle::BOTH {
             self.friction[axle].step(
                 &p.friction,
@@ -112,7 +118,7 @@ impl FrictionEstimator for Hierarchical {
                     slip_angle: alpha[axle],
                     slip_sigma,
                     force: s.forces[axle],
-                    force_rate: self.force_rate[axle],
+                    force_rate: car_force_rate,
                     slip_transient,
                     load: loads[axle],
                     terms: s.models.terms[axle],
@@ -150,9 +156,14 @@ impl FrictionEstimator for Hierarchical {
         let mu = merged.map(|(mu, _, _)| mu);
         let sigma = merged.map(|(_, _, sigma)| sigma);
         let used = used_friction(&p.friction, tire_ax(p, &s.m), s.m.ay);
-        // The road carries what the car uses: the most probable value is not below it.
-        self.mu = fuse(mu, loads, confidence, self.mu).max(used);
-        let sigma = fuse_sigma(sigma, loads, confidence);
+        // The road carries what the car uses: the most probable value is not below it, and
+        // an estimate the car is exceeding has been shown wrong by that much (the road
+        // changed since its samples, or they were off), which its deviation must own.
+        let fused = fuse(mu, loads, confidence, self.mu);
+        self.mu = fused.max(used);
+        let refuted_by = (used - fused).max(0.0);
+        let sigma =
+            (fuse_sigma(sigma, loads, confidence) * disagreement(mu, sigma)).hypot(refuted_by);
         let b = bounds(&p.friction, self.mu, sigma, used);
         let c = confidence.front.max(confidence.rear);
         Estimate {
@@ -168,6 +179,20 @@ impl FrictionEstimator for Hierarchical {
             fy_rear: s.forces.rear,
             vy: self.front_end.vy(),
         }
+    }
+}
+
+/// How far the axles' μ disagree beyond their deviations, as a factor (≥ 1) on the fused
+/// deviation: both axles stand on the same road, so a difference larger than their
+/// deviations explain is an error of the models they share (a lagging force split, a slip
+/// angle off in a transient), of unknown sign. The particle physicists' scale factor
+/// `√(χ²/(N − 1))` for inconsistent measurements of one quantity, with N = 2.
+fn disagreement(mu: Axles<f64>, sigma: Axles<f64>) -> f64 {
+    let ratio = (mu.front - mu.rear).abs() / sigma.front.hypot(sigma.rear);
+    if ratio.is_finite() {
+        ratio.max(1.0)
+    } else {
+        1.0
     }
 }
 
