@@ -3,8 +3,8 @@
 //!
 //! - **availability**: the share of steps marked valid;
 //! - **false-valid rate**: the share of valid steps whose μ is more than 10 % off the truth;
-//! - **time to valid**: from the start of the steering to the first valid step, per drive
-//!   that becomes valid;
+//! - **time to valid**: from the first step above 0.1 g (steering, braking or traction) to
+//!   the first valid step, per drive that becomes valid;
 //! - **coverage** of the bounds: the share of steps with the truth below the lower bound, and
 //!   above the upper one (5 % each is what they claim), and their mean width.
 //!
@@ -13,10 +13,10 @@
 use std::fmt;
 
 use crate::estimator::Method;
-use crate::reproduce::{drive, run_car};
+use crate::reproduce::{drive, run_on};
 use crate::sim::cars::Car;
 use crate::sim::scenario::{Overrides, Turn};
-use crate::sim::{Scenario, ScenarioKind, SensorModel};
+use crate::sim::{Scenario, ScenarioKind, SensorModel, simulate};
 
 /// The drives: each scenario kind on a few roads and steers.
 pub fn scenarios() -> Vec<(String, Scenario)> {
@@ -59,6 +59,27 @@ pub fn scenarios() -> Vec<(String, Scenario)> {
         );
         out.push((format!("sine {steer}° μ {mu}"), sine));
     }
+    // Straight-line braking and traction (the longitudinal path, with wheel speeds).
+    for (accel_g, mu) in [(0.25, 0.3), (0.4, 0.5), (0.6, 0.9)] {
+        let brake = Scenario::new(
+            ScenarioKind::Brake,
+            &Overrides {
+                accel_g: Some(accel_g),
+                mu: Some(mu),
+                ..Default::default()
+            },
+        );
+        out.push((format!("brake {accel_g} g μ {mu}"), brake));
+    }
+    for kind in [ScenarioKind::Accelerate, ScenarioKind::Abs] {
+        let name = format!("{kind} (its defaults)");
+        out.push((name, Scenario::new(kind, &Overrides::default())));
+    }
+    // Ten minutes of curves, brakings and straights on a changing road.
+    out.push((
+        "normal-drive".into(),
+        Scenario::new(ScenarioKind::NormalDrive, &Overrides::default()),
+    ));
     for mu in [0.4, 1.0] {
         let straight = Scenario::new(
             ScenarioKind::Straight,
@@ -161,19 +182,32 @@ pub struct AvailabilityReport {
     pub total: Tally,
 }
 
+/// The acceleration (`√(a_x² + a_y²)`, m/s²) from which a drive counts as excited, for the
+/// time to valid.
+const EXCITATION_START: f64 = 1.0;
+
 /// One drive's tally.
 fn tally(car: Car, scenario: &Scenario, sensors: &SensorModel, turn: Turn) -> Tally {
-    let (scenario, sensors) = drive(scenario, sensors, turn);
-    let run = run_car(car, Method::Hierarchical, &scenario, &sensors);
+    let (scenario, sensors) = drive(scenario, &sensors.with_wheel_speeds(), turn);
+    // As a user who knows the car configures it: its drag and rolling resistance too.
+    let truth = car.truth();
+    let mut params = truth.estimator_params();
+    params.vehicle.drag_area = truth.drag;
+    params.vehicle.rolling_resistance = truth.rolling_resistance;
+    let samples = simulate(&scenario, &truth, &sensors);
+    let run = run_on(Method::Hierarchical, samples, params);
     let mut t = Tally {
         drives: 1,
         ..Tally::default()
     };
-    let steering_start = 1.0;
+    let mut excitation_start = None;
     let mut first_valid = None;
     for (e, s) in run.estimates.iter().zip(&run.samples) {
         let Some(truth) = s.mu_true else { continue };
         t.steps += 1;
+        if s.ax.hypot(s.ay) > EXCITATION_START {
+            excitation_start.get_or_insert(s.t);
+        }
         if e.valid {
             t.valid += 1;
             if (e.mu - truth).abs() > 0.1 * truth {
@@ -185,8 +219,8 @@ fn tally(car: Car, scenario: &Scenario, sensors: &SensorModel, turn: Turn) -> Ta
         t.above_upper += u64::from(truth > e.mu_upper);
         t.width_sum += e.mu_upper - e.mu_lower;
     }
-    if let Some(first) = first_valid {
-        t.time_to_valid.push((first - steering_start).max(0.0));
+    if let (Some(first), Some(start)) = (first_valid, excitation_start) {
+        t.time_to_valid.push((first - start).max(0.0));
     }
     t
 }
@@ -249,6 +283,19 @@ pub fn measure(cars: &[Car], seeds: u64) -> AvailabilityReport {
     }
 }
 
+impl AvailabilityReport {
+    /// The tally of the scenarios whose names `keep` accepts, over every car.
+    pub fn total_of(&self, keep: impl Fn(&str) -> bool) -> Tally {
+        let mut t = Tally::default();
+        for (name, tally) in &self.by_scenario {
+            if keep(name) {
+                t.add(tally);
+            }
+        }
+        t
+    }
+}
+
 impl fmt::Display for AvailabilityReport {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         writeln!(
@@ -288,7 +335,7 @@ impl fmt::Display for AvailabilityReport {
             f,
             "  valid: share of steps; false-val: of the valid steps, more than 10 % off; below, \
              above: truth outside the 5 % bounds (5 % each claimed); width: mean upper − lower; \
-             to valid: mean time from the steering's start to the first valid step"
+             to valid: mean time from the first step above 0.1 g to the first valid step"
         )
     }
 }
