@@ -12,11 +12,12 @@
 
 use std::fmt;
 
-use crate::estimator::Method;
+use crate::estimator::{Estimate, Method};
 use crate::reproduce::{drive, run_on};
 use crate::sim::cars::Car;
 use crate::sim::scenario::{Overrides, Turn};
 use crate::sim::{Scenario, ScenarioKind, SensorModel, simulate};
+use crate::trace::SensorSample;
 
 /// The drives: each scenario kind on a few roads and steers.
 pub fn scenarios() -> Vec<(String, Scenario)> {
@@ -186,6 +187,87 @@ pub struct AvailabilityReport {
 /// time to valid.
 const EXCITATION_START: f64 = 1.0;
 
+impl Tally {
+    /// Counts one step: its estimate against the truth at its time, and whether the car was
+    /// excited by then (the clock of the time to valid starts at the first excited step).
+    fn push(&mut self, e: &Estimate, truth: f64, excited: bool, clock: &mut DriveClock) {
+        self.steps += 1;
+        if excited {
+            clock.excitation_start.get_or_insert(e.t);
+        }
+        if e.valid {
+            self.valid += 1;
+            if (e.mu - truth).abs() > 0.1 * truth {
+                self.false_valid += 1;
+            }
+            clock.first_valid.get_or_insert(e.t);
+        }
+        self.below_lower += u64::from(truth < e.mu_lower);
+        self.above_upper += u64::from(truth > e.mu_upper);
+        self.width_sum += e.mu_upper - e.mu_lower;
+    }
+
+    /// Closes a drive: its time to valid, if it became valid after it was excited.
+    fn finish(&mut self, clock: DriveClock) {
+        self.drives += 1;
+        if let (Some(first), Some(start)) = (clock.first_valid, clock.excitation_start) {
+            self.time_to_valid.push((first - start).max(0.0));
+        }
+    }
+
+    /// A replayed drive against the truth of the simulation that made it (`simulate`'s CSV):
+    /// the truth's clock is moved so that its first row is at `first_frame`, the log's first
+    /// frame (how `simulate` writes the pair), and each estimate is compared with the truth
+    /// row at or before its time.
+    pub fn of_replay(estimates: &[Estimate], truth: &[SensorSample], first_frame: f64) -> Tally {
+        let mut t = Tally::default();
+        let mut clock = DriveClock::default();
+        let Some(first) = truth.first() else {
+            return t;
+        };
+        let offset = first_frame - first.t;
+        let mut row = 0;
+        for e in estimates {
+            while row + 1 < truth.len() && truth[row + 1].t + offset <= e.t {
+                row += 1;
+            }
+            let s = &truth[row];
+            if let Some(mu) = s.mu_true {
+                t.push(e, mu, s.ax.hypot(s.ay) > EXCITATION_START, &mut clock);
+            }
+        }
+        t.finish(clock);
+        t
+    }
+
+    /// One line for a report: availability, false-valid rate, coverage, width, time to valid.
+    pub fn summary_line(&self) -> String {
+        let to_valid = if self.time_to_valid.count() > 0 {
+            format!("{:.2} s", self.time_to_valid.mean())
+        } else {
+            "never".into()
+        };
+        format!(
+            "valid {:.1} % of {} steps, {:.2} % of them more than 10 % off; truth below the \
+             lower bound {:.1} %, above the upper {:.1} % (5 % each claimed); mean width {:.3}; \
+             first valid after excitation: {to_valid}",
+            100.0 * self.availability(),
+            self.steps,
+            100.0 * self.false_valid_rate(),
+            100.0 * self.below_lower_rate(),
+            100.0 * self.above_upper_rate(),
+            self.mean_width(),
+        )
+    }
+}
+
+/// When a drive was first excited and first valid.
+#[derive(Debug, Default, Clone, Copy)]
+struct DriveClock {
+    excitation_start: Option<f64>,
+    first_valid: Option<f64>,
+}
+
 /// One drive's tally.
 fn tally(car: Car, scenario: &Scenario, sensors: &SensorModel, turn: Turn) -> Tally {
     let (scenario, sensors) = drive(scenario, &sensors.with_wheel_speeds(), turn);
@@ -196,32 +278,13 @@ fn tally(car: Car, scenario: &Scenario, sensors: &SensorModel, turn: Turn) -> Ta
     params.vehicle.rolling_resistance = truth.rolling_resistance;
     let samples = simulate(&scenario, &truth, &sensors);
     let run = run_on(Method::Hierarchical, samples, params);
-    let mut t = Tally {
-        drives: 1,
-        ..Tally::default()
-    };
-    let mut excitation_start = None;
-    let mut first_valid = None;
+    let mut t = Tally::default();
+    let mut clock = DriveClock::default();
     for (e, s) in run.estimates.iter().zip(&run.samples) {
         let Some(truth) = s.mu_true else { continue };
-        t.steps += 1;
-        if s.ax.hypot(s.ay) > EXCITATION_START {
-            excitation_start.get_or_insert(s.t);
-        }
-        if e.valid {
-            t.valid += 1;
-            if (e.mu - truth).abs() > 0.1 * truth {
-                t.false_valid += 1;
-            }
-            first_valid.get_or_insert(e.t);
-        }
-        t.below_lower += u64::from(truth < e.mu_lower);
-        t.above_upper += u64::from(truth > e.mu_upper);
-        t.width_sum += e.mu_upper - e.mu_lower;
+        t.push(e, truth, s.ax.hypot(s.ay) > EXCITATION_START, &mut clock);
     }
-    if let (Some(first), Some(start)) = (first_valid, excitation_start) {
-        t.time_to_valid.push((first - start).max(0.0));
-    }
+    t.finish(clock);
     t
 }
 

@@ -169,3 +169,98 @@ fn corrupted_checksums_on_the_real_drive_fault_the_output_and_it_recovers() {
     assert!(first_fault > 0 && status[..first_fault].iter().all(|&s| s != 3.0));
     assert!(status[last_fault + 1..].iter().all(|&s| s != 3.0));
 }
+
+/// `replay --truth --stats`: the replayed drive scored against the simulation's truth, the
+/// same figures the test computes itself from the replay's CSV and the truth on the
+/// `simulate` clock (its candump log starts at 1 700 000 000 s).
+#[test]
+fn replay_stats_score_the_drive_against_its_truth() {
+    let dir = temp_dir();
+    let (log, truth, estimates) = (
+        dir.path().join("right.log"),
+        dir.path().join("right.csv"),
+        dir.path().join("right.estimates.csv"),
+    );
+    simulate_candump(
+        "ramp",
+        10,
+        &[
+            "--steer-deg",
+            "-3",
+            "--mu",
+            "0.4",
+            "--csv",
+            truth.to_str().unwrap(),
+        ],
+        &log,
+    );
+    let summary = replay_json(&[
+        log.to_str().unwrap(),
+        "--config",
+        "examples/frictiond.toml",
+        "--truth",
+        truth.to_str().unwrap(),
+        "--stats",
+        "--csv",
+        estimates.to_str().unwrap(),
+    ]);
+    let scored = &summary["against_truth"];
+    let rows = |path: &std::path::Path| -> Vec<Vec<String>> {
+        let text = std::fs::read_to_string(path).unwrap();
+        text.lines()
+            .skip(1)
+            .map(|l| l.split(',').map(str::to_string).collect())
+            .collect()
+    };
+    let column = |path: &std::path::Path, name: &str| -> usize {
+        let text = std::fs::read_to_string(path).unwrap();
+        let header = text.lines().next().unwrap();
+        header.split(',').position(|c| c == name).unwrap()
+    };
+    let (t_true, mu_true) = (column(&truth, "t"), column(&truth, "mu_true"));
+    let truth_rows: Vec<(f64, f64)> = rows(&truth)
+        .iter()
+        .map(|r| (r[t_true].parse().unwrap(), r[mu_true].parse().unwrap()))
+        .collect();
+    let [t, lower, upper, valid, mu] =
+        ["t", "mu_lower", "mu_upper", "valid", "mu"].map(|c| column(&estimates, c));
+    let (mut steps, mut valid_steps, mut below, mut above, mut off) = (0, 0, 0, 0, 0);
+    for r in rows(&estimates) {
+        let time: f64 = r[t].parse::<f64>().unwrap() - 1_700_000_000.0;
+        let truth = truth_rows
+            .iter()
+            .rev()
+            .find(|(tt, _)| *tt <= time + 1e-6)
+            .map_or(truth_rows[0].1, |p| p.1);
+        let f = |i: usize| r[i].parse::<f64>().unwrap();
+        steps += 1;
+        if r[valid] == "1" || r[valid] == "true" {
+            valid_steps += 1;
+            off += usize::from((f(mu) - truth).abs() > 0.1 * truth);
+        }
+        below += usize::from(truth < f(lower));
+        above += usize::from(truth > f(upper));
+    }
+    let share = |n: usize| n as f64 / steps as f64;
+    let close = |key: &str, want: f64| {
+        let got = scored[key].as_f64().unwrap();
+        assert!(
+            (got - want).abs() <= 1.5 / steps as f64,
+            "{key}: replay says {got}, the test counts {want}"
+        );
+    };
+    close("valid_share", share(valid_steps));
+    close("below_lower_share", share(below));
+    close("above_upper_share", share(above));
+    assert_eq!(
+        scored["false_valid_rate"].as_f64().unwrap(),
+        off as f64 / valid_steps.max(1) as f64
+    );
+    // A right turn at μ 0.4 on the paper's car: valid most of the second half, and right.
+    assert!(share(valid_steps) > 0.5, "{} valid", share(valid_steps));
+    assert_eq!(off, 0);
+    assert!(
+        scored["time_to_valid_s"].as_f64().unwrap() < 3.0,
+        "{scored}"
+    );
+}

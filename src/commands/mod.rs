@@ -78,14 +78,14 @@ pub fn build_gateway(
         .map_err(|e| anyhow::anyhow!("{}: {e}", file.at(&e.key())))
 }
 
-/// `(t, mu_true)` from a `simulate` CSV.
-pub fn read_truth(path: &Path) -> anyhow::Result<Vec<(f64, f64)>> {
+/// The rows of a `simulate` CSV, which must have its `mu_true` column.
+pub fn read_truth(path: &Path) -> anyhow::Result<Vec<frictiond::trace::SensorSample>> {
     let file = File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
     let samples = frictiond::trace::read_samples(path, std::io::BufReader::new(file))?;
-    let truth: Vec<(f64, f64)> = samples
-        .iter()
-        .filter_map(|s| s.mu_true.map(|m| (s.t, m)))
-        .collect();
-    anyhow::ensure!(!truth.is_empty(), "{}: no mu_true column", path.display());
-    Ok(truth)
+    anyhow::ensure!(
+        samples.iter().any(|s| s.mu_true.is_some()),
+        "{}: no mu_true column (the truth is a `frictiond simulate` CSV)",
+        path.display()
+    );
+    Ok(samples)
 }

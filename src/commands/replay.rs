@@ -48,9 +48,17 @@ pub struct Args {
     /// beside each log, or under --out.
     #[arg(long, value_name = "PATH")]
     plot: Option<Option<PathBuf>>,
-    /// A CSV with t and mu_true columns (from `simulate`) to draw in the plot (one log only).
+    /// A CSV with t and mu_true columns (from `simulate`, the drive the log was made from):
+    /// drawn in the plot, and compared with by --stats (one log only). Its first row is taken
+    /// to be at the log's first frame, as `simulate --csv --candump` writes the pair.
     #[arg(long)]
     truth: Option<PathBuf>,
+    /// With --truth: print how the estimate did against it: the share of steps valid, the
+    /// false-valid rate (valid and more than 10 % off), how often the truth was below the
+    /// lower and above the upper bound, the bounds' mean width, and the time to the first
+    /// valid step after the first above 0.1 g.
+    #[arg(long, requires = "truth")]
+    stats: bool,
     /// Play each log this many times in a row, each after the last (a soak).
     #[arg(long = "loop", default_value_t = 1)]
     loops: u32,
@@ -169,6 +177,8 @@ fn rss_kib() -> Option<u64> {
 struct LogResult {
     summary: ReplaySummary,
     rss: Vec<u64>,
+    /// With --stats: how the estimate did against --truth.
+    against_truth: Option<frictiond::availability::Tally>,
 }
 
 pub fn run(a: &Args) -> anyhow::Result<()> {
@@ -260,6 +270,16 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
             if several {
                 o["log"] = log.display().to_string().into();
             }
+            if let Some(t) = &r.against_truth {
+                o["against_truth"] = serde_json::json!({
+                    "valid_share": t.availability(),
+                    "false_valid_rate": t.false_valid_rate(),
+                    "below_lower_share": t.below_lower_rate(),
+                    "above_upper_share": t.above_upper_rate(),
+                    "mean_bounds_width": t.mean_width(),
+                    "time_to_valid_s": (t.time_to_valid.count() > 0).then(|| t.time_to_valid.mean()),
+                });
+            }
             o
         };
         let out = if several {
@@ -302,7 +322,12 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
     let mut failed = 0;
     for (log, r) in a.logs.iter().zip(&results) {
         match r {
-            Ok(r) => report(&format!("{}{loops}", log.display()), log, &r.summary),
+            Ok(r) => {
+                report(&format!("{}{loops}", log.display()), log, &r.summary);
+                if let Some(t) = &r.against_truth {
+                    eprintln!("frictiond: against the truth: {}", t.summary_line());
+                }
+            }
             Err(e) if !several => anyhow::bail!("{e:#}"),
             Err(e) => {
                 failed += 1;
@@ -406,7 +431,7 @@ fn replay_log(
             .as_ref()
             .map(|p| super::create(p).map(|w| (w, out_iface.to_string())))
             .transpose()?,
-        plot: outputs.plot.as_ref().map(|_| Vec::new()),
+        plot: (outputs.plot.is_some() || a.stats).then(Vec::new),
         progress,
         lines_shown: 0,
     };
@@ -478,13 +503,32 @@ fn replay_log(
     if let Some((w, _)) = files.candump.as_mut() {
         w.flush()?;
     }
+    let truth = a.truth.as_deref().map(super::read_truth).transpose()?;
+    let first_frame = summary.first_time.unwrap_or(0.0);
+    let against_truth =
+        match (a.stats, &truth, &files.plot) {
+            (true, Some(truth), Some(estimates)) => Some(
+                frictiond::availability::Tally::of_replay(estimates, truth, first_frame),
+            ),
+            _ => None,
+        };
     if let (Some(path), Some(estimates)) = (&outputs.plot, &files.plot) {
-        let truth = a.truth.as_deref().map(super::read_truth).transpose()?;
+        // The truth on the log's clock.
+        let truth: Option<Vec<(f64, f64)>> = truth.as_ref().map(|rows| {
+            let offset = first_frame - rows.first().map_or(0.0, |r| r.t);
+            (rows.iter())
+                .filter_map(|r| r.mu_true.map(|mu| (r.t + offset, mu)))
+                .collect()
+        });
         let svg = frictiond::plot::mu_over_time(estimates, truth.as_deref());
         std::fs::write(path, svg).with_context(|| format!("cannot write {}", path.display()))?;
     }
     debug_assert!(summary.counts.add_up());
-    Ok(LogResult { summary, rss })
+    Ok(LogResult {
+        summary,
+        rss,
+        against_truth,
+    })
 }
 
 /// The sum of several logs' summaries (their first rejections dropped: each log lists its own).
