@@ -21,16 +21,13 @@ fn manoeuvre(name: &str) -> bool {
 
 #[test]
 fn the_bounds_cover_the_truth_as_they_claim_and_are_informative() {
-    let all = &REPORT.total;
+    let t = &REPORT.total_of(manoeuvre);
     let normal = REPORT.total_of(|name| !manoeuvre(name));
     eprintln!(
-        "all scenarios: below {:.3}, above {:.3}; the normal drive alone: below {:.3}, above {:.3}",
-        all.below_lower_rate(),
-        all.above_upper_rate(),
-        normal.below_lower_rate(),
-        normal.above_upper_rate()
+        "the manoeuvres: {}\nthe normal drive: {}",
+        t.summary_line(),
+        normal.summary_line()
     );
-    let t = &REPORT.total_of(manoeuvre);
     assert!(t.drives >= 200, "{} drives", t.drives);
     assert!(
         t.below_lower_rate() <= 0.07,
