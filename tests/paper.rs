@@ -95,13 +95,13 @@ fn mirror_images_agree_on_every_car() {
                 car.mu_steps.left.get(method),
                 car.mu_steps.right.get(method),
             );
-            // The paper's method on mu-steps: within 4 points, not 2. Validity now asks for a
+            // The paper's method on mu-steps: within 3 points, not 2. Validity now asks for a
             // small deviation, so it starts when the estimate has settled after each step, and
-            // turning right the estimate settles later after the 0.3 → 0.6 step (the rear
-            // slides; the asymmetric tire, p_Ey3), 0.4 s on the paper's car: 3.7 points of a
-            // 12 s drive, 2.2 on the SUV. The MHE's stays within 2. An open target.
+            // turning right the estimate settles later after the steps onto 0.3 and 0.6 (the
+            // rear slides; the asymmetric tire, p_Ey3): 2.8 points of a 12 s drive on the
+            // paper's car, 2.0 on the SUV. The MHE's stays within 2. An open target.
             let share_bound = if method == Method::Hierarchical {
-                0.04
+                0.03
             } else {
                 0.02
             };
