@@ -278,10 +278,11 @@ impl AxleFriction {
                 // long as the transient) puts the sample past the peak, where μ reads F/D: so
                 // the μ at the smaller slip angle, not a derivative, says what it costs.
                 let slip_error = t.slip_bias.hypot(s.slip_transient);
+                let smaller_slip = shrunk(s.slip_angle, slip_error);
                 let smaller = s.terms.solve_mu(
-                    shrunk(s.slip_angle, slip_error),
+                    smaller_slip,
                     s.force,
-                    sol.mu,
+                    sol.start_at_slip_moved_by(smaller_slip - s.slip_angle),
                     t.mu_min,
                     t.mu_max,
                 );

@@ -114,7 +114,9 @@ fn weight_shape(b: f64, c: f64, e: f64, x: f64) -> f64 {
 impl CombinedLongitudinal {
     /// `G_xα`: the share of its pure-slip force a tire keeps at slip angle `alpha`.
     fn weight(&self, kappa: f64, alpha: f64) -> f64 {
-        let b = self.r_bx1 * (self.r_bx2 * kappa).atan().cos();
+        // cos(atan x) = 1/√(1 + x²), without two transcendental calls.
+        let x = self.r_bx2 * kappa;
+        let b = self.r_bx1 / (1.0 + x * x).sqrt();
         let g = weight_shape(b, self.c, self.e, alpha + self.shift)
             / weight_shape(b, self.c, self.e, self.shift);
         if g.is_finite() {

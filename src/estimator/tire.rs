@@ -194,7 +194,9 @@ impl CombinedLateral {
     /// takes it is 1 to within 1e-4, which is why a friction ellipse (a sliding tire's limit)
     /// overstates what traction costs in side force.
     pub fn weight(&self, kappa: f64, alpha: f64) -> f64 {
-        let b = self.r_by1 * (self.r_by2 * (alpha - self.r_by3)).atan().cos();
+        // cos(atan x) = 1/√(1 + x²): the same value without two transcendental calls.
+        let x = self.r_by2 * (alpha - self.r_by3);
+        let b = self.r_by1 / (1.0 + x * x).sqrt();
         let shape = |x: f64| {
             let bx = b * x;
             (self.c * (bx - self.e * (bx - bx.atan())).atan()).cos()
@@ -212,6 +214,8 @@ pub struct ForcePoint {
     pub dfy_dalpha: f64,
     /// `∂F_y/∂μ`, N per unit μ.
     pub dfy_dmu: f64,
+    /// `∂²F_y/∂μ²`: the curvature that lets the inverse take Halley's steps.
+    pub d2fy_dmu2: f64,
 }
 
 impl TireParams {
@@ -307,8 +311,9 @@ impl LoadTerms {
         self.combined
     }
 
-    /// `sin[C arctan{Bα − E(Bα − arctan Bα)}]` and its derivative with respect to `Bα`.
-    fn shape(&self, b_alpha: f64, alpha_y: f64) -> (f64, f64) {
+    /// `sin[C arctan{Bα − E(Bα − arctan Bα)}]` and its first and second derivatives with
+    /// respect to `Bα`.
+    fn shape(&self, b_alpha: f64, alpha_y: f64) -> (f64, f64, f64) {
         let e = if alpha_y >= 0.0 {
             self.ey_pos
         } else {
@@ -317,10 +322,15 @@ impl LoadTerms {
         .min(1.0);
         let atan_ba = b_alpha.atan();
         let inner = b_alpha - e * (b_alpha - atan_ba);
-        let d_inner = 1.0 - e + e / (1.0 + b_alpha * b_alpha);
+        let ba2 = 1.0 / (1.0 + b_alpha * b_alpha);
+        let d_inner = 1.0 - e + e * ba2;
+        let d2_inner = -2.0 * e * b_alpha * ba2 * ba2;
+        let in2 = 1.0 / (1.0 + inner * inner);
         let phase = self.c * inner.atan();
-        let d_phase = self.c * d_inner / (1.0 + inner * inner);
-        (phase.sin(), phase.cos() * d_phase)
+        let d_phase = self.c * d_inner * in2;
+        let d2_phase = self.c * (d2_inner - 2.0 * inner * d_inner * d_inner * in2) * in2;
+        let (sin, cos) = phase.sin_cos();
+        (sin, cos * d_phase, cos * d2_phase - sin * d_phase * d_phase)
     }
 
     /// Eq. 3 with its partial derivatives. A friction of zero (or a zero load) gives zero force.
@@ -332,16 +342,20 @@ impl LoadTerms {
                 fy: self.svy_per_mu * mu,
                 dfy_dalpha: 0.0,
                 dfy_dmu: self.svy_per_mu,
+                d2fy_dmu2: 0.0,
             };
         }
         let by = self.ky / (self.c * dy);
         let u = by * alpha_y;
-        let (s, ds_du) = self.shape(u, alpha_y);
-        // F = μ·(μ_y0 D0)·g(B0 α/μ) + μ·S_Vy/μ, with B = B0/μ, so ∂u/∂μ = −u/μ.
+        let (s, ds_du, d2s_du2) = self.shape(u, alpha_y);
+        // F = μ·(μ_y0 D0)·g(B0 α/μ) + μ·S_Vy/μ, with B = B0/μ, so ∂u/∂μ = −u/μ: then
+        // ∂(g − u g')/∂μ = u² g''/μ.
+        let peak_per_mu = self.mu_y0 * self.d0;
         ForcePoint {
             fy: dy * s + self.svy_per_mu * mu,
             dfy_dalpha: dy * ds_du * by,
-            dfy_dmu: self.mu_y0 * self.d0 * (s - u * ds_du) + self.svy_per_mu,
+            dfy_dmu: peak_per_mu * (s - u * ds_du) + self.svy_per_mu,
+            d2fy_dmu2: peak_per_mu * u * u * d2s_du2 / mu,
         }
     }
 
@@ -354,7 +368,7 @@ impl LoadTerms {
         }
         let alpha_y = alpha + self.shy;
         let by = self.ky / (self.c * dy_prev);
-        let (s, _) = self.shape(by * alpha_y, alpha_y);
+        let (s, _, _) = self.shape(by * alpha_y, alpha_y);
         let denom = s * self.d0 * self.mu_y0;
         let mu = (fy - self.svy_per_mu * mu_prev) / denom;
         (denom.abs() > f64::EPSILON * self.d0.max(1.0) && mu.is_finite()).then_some(mu)
@@ -431,6 +445,7 @@ impl AxleTerms {
             fy: g_inner * a.fy + g_outer * b.fy,
             dfy_dalpha: g_inner * a.dfy_dalpha + g_outer * b.dfy_dalpha,
             dfy_dmu: g_inner * a.dfy_dmu + g_outer * b.dfy_dmu,
+            d2fy_dmu2: g_inner * a.d2fy_dmu2 + g_outer * b.d2fy_dmu2,
         }
     }
 
@@ -514,8 +529,11 @@ impl AxleTerms {
         }
     }
 
-    /// Newton's method on `F(α, μ) = fy`, kept inside a bracket `[lo, hi]` that every
-    /// evaluation narrows, falling back to bisection when a step would leave it.
+    /// Newton's method on `F(α, μ) = fy` (Halley's where the curvature allows), kept inside a
+    /// bracket `[lo, hi]` that every evaluation narrows, falling back to bisection when a step
+    /// would leave it. The MF's curvature in μ costs a few products on top of the force and
+    /// its slope, no transcendental call; its evaluations (two `atan` and a `sincos` a tire)
+    /// are what the inverse costs, and from a start a few hundredths off this takes three.
     /// `increasing(point)` says whether the force grows with μ there; `force(μ)` is the
     /// axle's force at the sample's slip.
     fn newton(
@@ -530,6 +548,8 @@ impl AxleTerms {
         let (mut a, mut b) = (lo, hi);
         let mut mu = start;
         let mut point = force(mu);
+        // The size of the last Newton step (infinite after a bisection).
+        let mut last_step = f64::INFINITY;
         for _ in 0..80 {
             let r = point.fy - fy;
             let dr = point.dfy_dmu;
@@ -541,18 +561,34 @@ impl AxleTerms {
             } else {
                 a = mu;
             }
-            let newton = mu - r / dr;
-            let next = if dr != 0.0 && newton > a && newton < b {
-                newton
+            // Halley's step where the curvature is known and moderate (it converges
+            // cubically: one evaluation fewer from a typical start), else Newton's.
+            let newton_step = r / dr;
+            let halley = 1.0 - 0.5 * newton_step * point.d2fy_dmu2 / dr;
+            let newton = if halley.is_finite() && halley > 0.5 {
+                mu - newton_step / halley
             } else {
-                0.5 * (a + b)
+                mu - newton_step
             };
-            let done = (next - mu).abs() < tolerance || b - a < tolerance;
+            let is_newton = dr != 0.0 && newton > a && newton < b;
+            let next = if is_newton { newton } else { 0.5 * (a + b) };
+            let step = (next - mu).abs();
+            // Two Newton (or Halley) steps in a row bound the convergence: the error left
+            // after this one is at most about step³ / last_step² (quadratic; Halley's cubic
+            // is faster). Once that is five orders below the tolerance, the evaluation at
+            // `next` is the last one needed: this saves the evaluation that would only
+            // confirm a step far below the tolerance.
+            let settled = is_newton
+                && last_step.is_finite()
+                && step < 0.25 * last_step
+                && step * step * step < 1e-5 * tolerance * last_step * last_step;
+            let done = step < tolerance || b - a < tolerance || settled;
             mu = next;
             point = force(mu);
             if done {
                 break;
             }
+            last_step = if is_newton { step } else { f64::INFINITY };
         }
         (mu, point)
     }
@@ -593,6 +629,17 @@ pub struct MuSolution {
     pub point: ForcePoint,
     /// False when no μ in the bracket reproduces the force.
     pub bracketed: bool,
+}
+
+impl MuSolution {
+    /// The μ that reproduces the same force at a slip angle moved by `d_alpha`, to first
+    /// order (`dμ/dα = −(∂F/∂α)/(∂F/∂μ)` along the solution): a start for
+    /// [`AxleTerms::solve_mu`] at the nearby slip that saves it a Newton step. Falls back to
+    /// this μ where the slope says nothing.
+    pub fn start_at_slip_moved_by(&self, d_alpha: f64) -> f64 {
+        let moved = self.mu - self.point.dfy_dalpha / self.point.dfy_dmu * d_alpha;
+        if moved.is_finite() { moved } else { self.mu }
+    }
 }
 
 /// Axle force with both tires at half the axle load (no lateral load transfer).
@@ -648,9 +695,14 @@ mod tests {
             let h = 1e-6;
             let da = (t.force(a + h, mu).fy - t.force(a - h, mu).fy) / (2.0 * h);
             let dm = (t.force(a, mu + h).fy - t.force(a, mu - h).fy) / (2.0 * h);
+            let dmm = (t.force(a, mu + h).dfy_dmu - t.force(a, mu - h).dfy_dmu) / (2.0 * h);
             assert!(
                 (p.dfy_dalpha - da).abs() < 1e-4 * da.abs().max(1.0),
                 "{p:?} {da}"
+            );
+            assert!(
+                (p.d2fy_dmu2 - dmm).abs() < 1e-4 * dmm.abs().max(1.0),
+                "{p:?} {dmm}"
             );
             assert!(
                 (p.dfy_dmu - dm).abs() < 1e-4 * dm.abs().max(1.0),
