@@ -486,8 +486,8 @@ impl AxleTerms {
     /// a fixed-point iteration across time steps ([`LoadTerms::itm_eq29`]). It contracts by
     /// `u g'(u)/g(u)` per step: 1 in the linear range (no progress at all) and more than 1 in
     /// magnitude on the steep fall past the peak of the default curve (it diverges there). A
-    /// bracketed Newton iteration on the same equation converges in a few evaluations wherever
-    /// the force depends on μ. When no μ in the bracket reproduces the force, the nearest end
+    /// bracketed Newton (Halley) iteration on the same equation converges in about three
+    /// evaluations from the last estimate wherever the force depends on μ. When no μ in the bracket reproduces the force, the nearest end
     /// is returned with `bracketed = false`.
     pub fn solve_mu(&self, alpha: f64, fy: f64, mu_start: f64, lo: f64, hi: f64) -> MuSolution {
         let start = if mu_start.is_finite() {
