@@ -36,7 +36,7 @@
 
 use super::axles::Axles;
 use super::friction::{FrictionTuning, Observability};
-use super::tire::{LoadTerms, TireParams};
+use super::tire::TireParams;
 use super::vehicle::{GRAVITY, VehicleParams};
 use super::{EstimatorParams, Measurement};
 
@@ -129,7 +129,6 @@ impl CombinedLongitudinal {
 
 impl LongitudinalTire {
     fn new(p: &TireParams, fz: f64) -> Self {
-        let terms: LoadTerms = p.load_terms(fz);
         let fz = fz.max(0.0);
         let fz0 = p.fz0 * p.lambda_fz0;
         let dfz = (fz - fz0) / fz0;
@@ -138,7 +137,7 @@ impl LongitudinalTire {
             mu_x0: p.p_dx1 + p.p_dx2 * dfz,
             fz,
             e: (p.p_ex1 + p.p_ex2 * dfz + p.p_ex3 * dfz * dfz).min(1.0),
-            kx: terms.slip_stiffness(),
+            kx: p.slip_stiffness(fz),
             g: CombinedLongitudinal {
                 r_bx1: p.r_bx1,
                 r_bx2: p.r_bx2,

@@ -271,7 +271,7 @@ impl TireParams {
             svy_per_mu,
             ey_pos: ey_base * (1.0 - ey_sign_term),
             ey_neg: ey_base * (1.0 + ey_sign_term),
-            kx: fz * (self.p_kx1 + self.p_kx2 * dfz) * (self.p_kx3 * dfz).exp(),
+            kx: self.slip_stiffness(fz),
             combined: CombinedLateral {
                 r_by1: self.r_by1,
                 r_by2: self.r_by2,
@@ -281,6 +281,16 @@ impl TireParams {
                 shift: self.r_hy1 + self.r_hy2 * dfz,
             },
         }
+    }
+
+    /// Longitudinal slip stiffness `K_x` (N per unit slip) of one tire at load `fz` (N,
+    /// clamped to be non-negative): what [`LoadTerms::slip_stiffness`] holds, without the
+    /// lateral terms.
+    pub fn slip_stiffness(&self, fz: f64) -> f64 {
+        let fz = fz.max(0.0);
+        let fz0 = self.fz0 * self.lambda_fz0;
+        let dfz = (fz - fz0) / fz0;
+        fz * (self.p_kx1 + self.p_kx2 * dfz) * (self.p_kx3 * dfz).exp()
     }
 
     /// Lateral force (N) of one tire at slip angle `alpha` (rad), friction `mu` and load `fz`.
