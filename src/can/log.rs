@@ -192,7 +192,18 @@ pub fn parse_line_into<'a>(
             (parse_time(&line[1..close])?, close + 1)
         }
     };
-    let mut fields = Fields(&line[after_time..]);
+    let rest = &line[after_time..];
+    // The common line has one space before each field and nothing after the frame: then the
+    // frame is the rest of the line, not searched for its end, and a frame that
+    // `quick_frame` reads has no whitespace in it (so no third field either). Anything else
+    // is split into its fields below.
+    if let Some((interface, frame_text)) = single_spaced(rest)
+        && quick_frame(frame_text, frame)
+    {
+        check_interface(interface)?;
+        return Ok(Some((time, interface)));
+    }
+    let mut fields = Fields(rest);
     let interface = fields.next().ok_or(LogError::NoInterface)?;
     let frame_text = fields.next().ok_or(LogError::NoFrame)?;
     match fields.next() {
@@ -205,11 +216,27 @@ pub fn parse_line_into<'a>(
     if !quick_frame(frame_text, frame) {
         *frame = parse_frame_bytes(frame_text)?;
     }
-    // Checked here, handed on as bytes: comparing names needs no `str`.
+    check_interface(interface)?;
+    Ok(Some((time, interface)))
+}
+
+/// ` IFACE FRAME` with single spaces and no whitespace in `IFACE`: the interface and the
+/// rest of the line. None for any other spacing.
+#[inline(always)]
+fn single_spaced(rest: &[u8]) -> Option<(&[u8], &[u8])> {
+    let body = rest.strip_prefix(b" ")?;
+    let end = body.iter().position(|b| b.is_ascii_whitespace())?;
+    let frame_text = body[end..].strip_prefix(b" ")?;
+    (end > 0 && !frame_text.is_empty()).then(|| (&body[..end], frame_text))
+}
+
+/// Checked here, handed on as bytes: comparing names needs no `str`.
+#[inline(always)]
+fn check_interface(interface: &[u8]) -> Result<(), LogError> {
     if !interface.is_ascii() {
         std::str::from_utf8(interface).map_err(|_| LogError::InterfaceNotUtf8)?;
     }
-    Ok(Some((time, interface)))
+    Ok(())
 }
 
 trait TrimNewlines {
