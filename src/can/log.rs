@@ -9,7 +9,11 @@
 //! and reported, not decoded). Lines that do not start with `(` are not frames; `canplayer`
 //! skips them, and so does this reader, but it says so.
 //!
-//! Parsing allocates nothing per line. Writing takes the timestamp as whole microseconds, as
+//! Parsing allocates nothing per line. The common line (`candump -l`'s: one space before each
+//! field, a 3- or 8-digit ID, whole data bytes) is read in one pass without splitting it into
+//! fields; any other line goes through the field splitter and the full frame parser, which
+//! the fast path is tested and fuzzed against, so both accept and reject the same lines.
+//! Writing takes the timestamp as whole microseconds, as
 //! can-utils and socketcan's writer keep it, so a time is never rounded into the next second's
 //! fraction.
 
