@@ -36,7 +36,7 @@
 
 use super::axles::Axles;
 use super::friction::{FrictionTuning, Observability};
-use super::tire::{LoadTerms, TireParams};
+use super::tire::TireParams;
 use super::vehicle::{GRAVITY, VehicleParams};
 use super::{EstimatorParams, Measurement};
 
@@ -114,7 +114,9 @@ fn weight_shape(b: f64, c: f64, e: f64, x: f64) -> f64 {
 impl CombinedLongitudinal {
     /// `G_xα`: the share of its pure-slip force a tire keeps at slip angle `alpha`.
     fn weight(&self, kappa: f64, alpha: f64) -> f64 {
-        let b = self.r_bx1 * (self.r_bx2 * kappa).atan().cos();
+        // cos(atan x) = 1/√(1 + x²), without two transcendental calls.
+        let x = self.r_bx2 * kappa;
+        let b = self.r_bx1 / (1.0 + x * x).sqrt();
         let g = weight_shape(b, self.c, self.e, alpha + self.shift)
             / weight_shape(b, self.c, self.e, self.shift);
         if g.is_finite() {
@@ -127,7 +129,6 @@ impl CombinedLongitudinal {
 
 impl LongitudinalTire {
     fn new(p: &TireParams, fz: f64) -> Self {
-        let terms: LoadTerms = p.load_terms(fz);
         let fz = fz.max(0.0);
         let fz0 = p.fz0 * p.lambda_fz0;
         let dfz = (fz - fz0) / fz0;
@@ -136,7 +137,7 @@ impl LongitudinalTire {
             mu_x0: p.p_dx1 + p.p_dx2 * dfz,
             fz,
             e: (p.p_ex1 + p.p_ex2 * dfz + p.p_ex3 * dfz * dfz).min(1.0),
-            kx: terms.slip_stiffness(),
+            kx: p.slip_stiffness(fz),
             g: CombinedLongitudinal {
                 r_bx1: p.r_bx1,
                 r_bx2: p.r_bx2,
