@@ -1,12 +1,14 @@
 //! The command line at its edges: negative option values, a reader that goes away, and errors
 //! that name the file and line.
 
+mod support;
+
 use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 
 fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_frictiond"))
+    support::frictiond()
 }
 
 fn stderr(o: &Output) -> String {

@@ -27,9 +27,20 @@ pub fn temp_dir() -> TempDir {
         .expect("cannot create a temporary directory")
 }
 
-/// The frictiond binary under test.
+/// The frictiond binary under test. With `FRICTIOND_TEST_RUNNER` set (scripts/test's arm64
+/// phase: `qemu-aarch64 -L /usr/aarch64-linux-gnu`), through that command, as cargo runs the
+/// test binary itself: a cross-built frictiond cannot be exec'd directly without binfmt_misc.
 pub fn frictiond() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_frictiond"))
+    let binary = env!("CARGO_BIN_EXE_frictiond");
+    match std::env::var("FRICTIOND_TEST_RUNNER") {
+        Ok(runner) if !runner.trim().is_empty() => {
+            let mut words = runner.split_whitespace();
+            let mut command = Command::new(words.next().unwrap());
+            command.args(words).arg(binary);
+            command
+        }
+        _ => Command::new(binary),
+    }
 }
 
 /// `frictiond simulate --scenario SCENARIO --duration SECONDS --candump LOG` (plus `extra`).
