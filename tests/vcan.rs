@@ -1271,3 +1271,285 @@ fn the_vw_example_on_vcan_rejects_and_counts_spoiled_checksums_and_qualifiers() 
         "{checked}"
     );
 }
+
+// ---- The Debian package: dpkg -i, the unit under systemd on the bus, dpkg --purge. ----
+
+/// The amd64 package scripts/test builds before the VM (`cargo deb`), or `FRICTIOND_DEB`.
+fn package_path() -> std::path::PathBuf {
+    let path = std::env::var_os("FRICTIOND_DEB")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| {
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(format!(
+                "target/debian/frictiond_{}-1_amd64.deb",
+                env!("CARGO_PKG_VERSION")
+            ))
+        });
+    assert!(
+        path.is_file(),
+        "{} is missing: build it with `cargo deb` (scripts/test does)",
+        path.display()
+    );
+    path
+}
+
+/// What a mount point is mounted as, from the last line of /proc/self/mountinfo for it.
+fn filesystem_type_at(mount_point: &str) -> Option<String> {
+    let mountinfo = std::fs::read_to_string("/proc/self/mountinfo").unwrap();
+    mountinfo.lines().rev().find_map(|l| {
+        let (before, after) = l.split_once(" - ")?;
+        let point = before.split_whitespace().nth(4)?;
+        let fstype = after.split_whitespace().next()?;
+        (point == mount_point).then(|| fstype.to_string())
+    })
+}
+
+/// dpkg writes to /etc, /usr and /var. The VM (virtme-ng) sees the host's root read-only with
+/// a copy-on-write overlay in its own memory on each of them, so a dpkg -i there leaves the
+/// host's disk alone: checked here, before anything is installed. Anywhere else this refuses,
+/// unless told that installing on this machine is meant (a throw-away box).
+fn require_throwaway_root() {
+    if std::env::var_os("FRICTIOND_PACKAGE_TEST_ON_THIS_MACHINE").is_some() {
+        return;
+    }
+    for dir in ["/etc", "/usr", "/var"] {
+        let fstype = filesystem_type_at(dir);
+        assert!(
+            matches!(fstype.as_deref(), Some("overlay" | "tmpfs")),
+            "{dir} is {fstype:?}, not a copy-on-write overlay: this test would install the \
+             package on this machine for good. scripts/test runs it in the VM, where it is \
+             (scripts/test --vm); on a box meant for it, set FRICTIOND_PACKAGE_TEST_ON_THIS_MACHINE=1"
+        );
+    }
+}
+
+/// Runs a command with root's full PATH (dpkg needs ldconfig and start-stop-daemon); returns
+/// its status, stdout and stderr.
+fn run_admin(program: &str, args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(program)
+        .args(args)
+        .env(
+            "PATH",
+            "/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin",
+        )
+        .env("DEBIAN_FRONTEND", "noninteractive")
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run {program}: {e}"));
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).trim().to_string(),
+        String::from_utf8_lossy(&out.stderr).trim().to_string(),
+    )
+}
+
+/// Every path under `root`, symlinks not followed.
+fn tree(root: &std::path::Path, into: &mut std::collections::BTreeSet<std::path::PathBuf>) {
+    let Ok(entries) = std::fs::read_dir(root) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let path = entry.path();
+        let is_dir = entry.file_type().map(|t| t.is_dir()).unwrap_or(false);
+        into.insert(path.clone());
+        if is_dir {
+            tree(&path, into);
+        }
+    }
+}
+
+/// What a package could leave behind outside its own files: every path under /etc and
+/// /var/lib, and the user and group databases. dpkg's own database (/var/lib/dpkg) and systemd's
+/// state (/var/lib/systemd) change as they run whatever is installed, so only their entries
+/// that name frictiond count (deb-systemd-helper's records, dpkg's info/frictiond.*), and
+/// /var/lib/private itself is systemd's.
+#[derive(Debug, PartialEq)]
+struct SystemSnapshot {
+    paths: std::collections::BTreeSet<std::path::PathBuf>,
+    users: String,
+    groups: String,
+}
+
+impl SystemSnapshot {
+    fn take() -> Self {
+        let mut all = std::collections::BTreeSet::new();
+        tree(std::path::Path::new("/etc"), &mut all);
+        tree(std::path::Path::new("/var/lib"), &mut all);
+        let paths = all
+            .into_iter()
+            .filter(|p| {
+                let churning = p.starts_with("/var/lib/dpkg") || p.starts_with("/var/lib/systemd");
+                // systemd's parent of every DynamicUser= state directory, made at the first
+                // one's start and kept (its frictiond/ inside counts).
+                let systemds = p == std::path::Path::new("/var/lib/private");
+                !systemds && (!churning || p.to_string_lossy().contains("frictiond"))
+            })
+            .collect();
+        SystemSnapshot {
+            paths,
+            users: std::fs::read_to_string("/etc/passwd").unwrap(),
+            groups: std::fs::read_to_string("/etc/group").unwrap(),
+        }
+    }
+}
+
+/// A vcan interface named can0, the bus the shipped unit and config are bound to, so the
+/// package runs exactly as installed. Removed on drop, with the package if a test left it.
+struct PackageBench;
+
+impl PackageBench {
+    fn up() -> Self {
+        ip_link(&["add", "dev", "can0", "type", "vcan"]);
+        ip_link(&["set", "up", "can0"]);
+        PackageBench
+    }
+}
+
+impl Drop for PackageBench {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            let _ = run_admin("dpkg", &["--purge", "frictiond"]);
+        }
+        let _ = Command::new("ip").args(["link", "del", "can0"]).status();
+    }
+}
+
+#[test]
+fn the_debian_package_installs_runs_under_systemd_on_the_bus_and_purges_clean() {
+    require_tool("systemctl");
+    require_tool("dpkg");
+    let package = package_path();
+    require_throwaway_root();
+    let (installed, ..) = run_admin("dpkg-query", &["-W", "frictiond"]);
+    assert!(
+        !installed,
+        "frictiond is installed already: nothing to test a clean install on"
+    );
+
+    let dir = temp_dir();
+    let drive = dir.path().join("drive.log");
+    simulate_candump("ramp", 8, &[], &drive);
+    let (ok, listing, err) = run_admin("dpkg-deb", &["-c", package.to_str().unwrap()]);
+    assert!(ok, "dpkg-deb -c: {err}");
+    // `drwxr-xr-x 0/0 0 2026-12-14 00:00 ./usr/bin/`: the path is the last word.
+    let shipped: Vec<std::path::PathBuf> = listing
+        .lines()
+        .filter_map(|l| l.split_whitespace().last())
+        .map(|p| std::path::PathBuf::from(p.trim_start_matches('.').trim_end_matches('/')))
+        .filter(|p| p.as_os_str().len() > 1)
+        .collect();
+    assert!(
+        shipped
+            .iter()
+            .any(|p| p == std::path::Path::new("/usr/bin/frictiond"))
+    );
+    let new_paths: Vec<_> = shipped.iter().filter(|p| !p.exists()).cloned().collect();
+    let before = SystemSnapshot::take();
+    let _bench = PackageBench::up();
+
+    let clock = std::time::Instant::now();
+    let (ok, out, err) = run_admin("dpkg", &["-i", package.to_str().unwrap()]);
+    assert!(ok, "dpkg -i: {out}\n{err}");
+    let install_took = clock.elapsed();
+    let (_, conffiles, _) = run_admin("dpkg-query", &["-W", "-f=${Conffiles}", "frictiond"]);
+    for conffile in [
+        "/etc/frictiond/frictiond.toml",
+        "/etc/frictiond/frictiond.dbc",
+    ] {
+        assert!(conffiles.contains(conffile), "conffiles: {conffiles}");
+    }
+    // Installed, not enabled, not started: the box's config comes first.
+    let (_, enabled, _) = run_admin("systemctl", &["is-enabled", "frictiond"]);
+    assert_eq!(enabled, "disabled");
+    let (_, active, _) = run_admin("systemctl", &["is-active", "frictiond"]);
+    assert_eq!(active, "inactive");
+    // The shipped config works with the installed DBC, as the installed binary reads it.
+    let (ok, out, err) = run_admin(
+        "/usr/bin/frictiond",
+        &["check", "--config", "/etc/frictiond/frictiond.toml"],
+    );
+    assert!(ok, "frictiond check: {out}\n{err}");
+
+    // BindsTo= can0's device unit: wait until udev has told systemd about the interface.
+    let device = "sys-subsystem-net-devices-can0.device";
+    let started = std::time::Instant::now();
+    while run_admin("systemctl", &["is-active", device]).1 != "active" {
+        assert!(
+            started.elapsed() < Duration::from_secs(30),
+            "{device} never became active"
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    // As the README says: enable --now (Type=notify: back once the daemon is ready).
+    let (ok, out, err) = run_admin("systemctl", &["enable", "--now", "frictiond"]);
+    assert!(ok, "systemctl enable --now frictiond: {out}\n{err}");
+    let show = |property: &str| {
+        run_admin(
+            "systemctl",
+            &["show", "--property", property, "--value", "frictiond"],
+        )
+        .1
+    };
+    assert_eq!(show("ActiveState"), "active");
+    let pid = show("MainPID");
+    assert_ne!(proc_status(&pid, "Uid"), "0", "a dynamic user, not root");
+
+    require_tool("candump");
+    let mut dump = Process::spawn(
+        Command::new("candump")
+            .args(["-L", "can0,3A0:7FF"])
+            .stdout(Stdio::piped()),
+    );
+    std::thread::sleep(SPAWN_SETTLE);
+    assert!(canplayer(&["can0=vcan0"], &drive).success());
+    std::thread::sleep(Duration::from_millis(500));
+    dump.terminate(TIMEOUT);
+    let capture = dir.path().join("capture.log");
+    std::fs::write(&capture, dump.stdout_text()).unwrap();
+    let checked = check_frames(&capture);
+    let frames = checked["frames"].as_array().unwrap();
+    assert!(frames.len() >= 40, "8 s at 10 Hz: {checked}");
+    assert_eq!(checked["crc_bad"], 0, "CRC errors");
+    assert_eq!(checked["counter_bad"], 0, "counter jumps");
+    // The inputs arrived: the status line counts them (sd_notify STATUS=, once a second).
+    let status = show("StatusText");
+    let frames_in: u64 = status
+        .split("frames in ")
+        .nth(1)
+        .and_then(|s| s.split(|c: char| !c.is_ascii_digit()).next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no input count in the status line {status:?}"));
+    assert!(frames_in > 1000, "{status}");
+    let valid = frames.iter().filter(|f| f["VALID"] == 1.0).count();
+    eprintln!(
+        "package: {} output frames ({valid} valid); status {status:?}",
+        frames.len()
+    );
+
+    let clock = std::time::Instant::now();
+    let (ok, out, err) = run_admin("dpkg", &["--purge", "frictiond"]);
+    assert!(ok, "dpkg --purge: {out}\n{err}");
+    eprintln!(
+        "package: dpkg -i took {:.1} s, dpkg --purge {:.1} s",
+        install_took.as_secs_f64(),
+        clock.elapsed().as_secs_f64()
+    );
+    assert_eq!(show("LoadState"), "not-found", "the unit is gone");
+    assert!(
+        !std::path::Path::new(&format!("/proc/{pid}")).exists(),
+        "the daemon (PID {pid}) still runs"
+    );
+    let left: Vec<_> = new_paths.iter().filter(|p| p.exists()).collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
+    let after = SystemSnapshot::take();
+    let added: Vec<_> = after.paths.difference(&before.paths).collect();
+    let removed: Vec<_> = before.paths.difference(&after.paths).collect();
+    assert!(
+        added.is_empty(),
+        "left behind in /etc or /var/lib: {added:?}"
+    );
+    assert!(
+        removed.is_empty(),
+        "removed what was there before: {removed:?}"
+    );
+    assert_eq!(after.users, before.users, "/etc/passwd changed");
+    assert_eq!(after.groups, before.groups, "/etc/group changed");
+}
