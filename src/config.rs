@@ -458,6 +458,37 @@ pub struct OutputConfig {
     pub bounds_message: Option<String>,
     /// Override of its CAN ID; its E2E data ID is its CAN ID.
     pub bounds_id: Option<u32>,
+    /// Step the estimator on each frame of this input's message, at the frame's time, and
+    /// send the output right after the step (at most one per `period_ms`), instead of on the
+    /// fixed `estimator.rate_hz` tick. None: the fixed tick.
+    pub step_on: Option<StepOn>,
+}
+
+/// `[output] step_on` (and `run --step-on`): the input whose message triggers a step. Wheel
+/// speeds are not offered: the estimator steps without them, so their message stopping would
+/// stop the estimator while every input it needs is fresh.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+#[value(rename_all = "snake_case")]
+pub enum StepOn {
+    Speed,
+    SteeringWheelAngle,
+    YawRate,
+    LateralAcceleration,
+    LongitudinalAcceleration,
+}
+
+impl StepOn {
+    /// Its name in the config and on the command line.
+    pub fn config_name(self) -> &'static str {
+        match self {
+            StepOn::Speed => "speed",
+            StepOn::SteeringWheelAngle => "steering_wheel_angle",
+            StepOn::YawRate => "yaw_rate",
+            StepOn::LateralAcceleration => "lateral_acceleration",
+            StepOn::LongitudinalAcceleration => "longitudinal_acceleration",
+        }
+    }
 }
 
 impl Default for OutputConfig {
@@ -470,6 +501,7 @@ impl Default for OutputConfig {
             data_id: None,
             bounds_message: None,
             bounds_id: None,
+            step_on: None,
         }
     }
 }

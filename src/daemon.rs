@@ -5,12 +5,19 @@
 //! next event and hands it to a method, so a test can build a daemon, drive it with frames and
 //! stop it, all in its own process (the shape of mini-redis's `server::run`):
 //!
-//! - a frame: [`Daemon::on_frame`] gives it to the pipeline with its arrival time on the
-//!   monotonic clock. The socket has kernel receive filters for exactly the input IDs (and
-//!   error frames), so the loop never sees the rest of the bus;
+//! - frames: one wake-up reads every frame queued (`socket.rs`: kernel filters for exactly
+//!   the input IDs and error frames, the kernel's receive timestamps, batches into a kept
+//!   buffer), and [`Daemon::on_frame`] gives each to the pipeline at the time the kernel
+//!   received it, on the daemon's monotonic clock;
 //! - a tick at the pipeline's step period: [`Daemon::on_tick`] advances the pipeline even when
 //!   no frame comes, so the output goes out on time with status "input stale" when the inputs
 //!   stop, and pings the systemd watchdog, so a loop that stops ticking is restarted;
+//! - with `[output] step_on` (`run --step-on`) the estimator steps on each frame of the
+//!   trigger message instead, at its kernel time, and the output that is due goes out right
+//!   after that step, before the next frame is read. The tick then comes every half output
+//!   period, for the watchdog and for the trigger stopping: the output then goes on once a
+//!   period saying "input stale", the status line says "no trigger frame", and it is logged
+//!   once per episode;
 //! - a failing socket (interface down, removed): [`Daemon::reopen`] closes it and opens it
 //!   again with backoff. A full transmit queue (ENOBUFS) drops that frame. Neither is fatal:
 //!   each is counted and logged once per episode, not per frame;
@@ -34,9 +41,11 @@
 use std::future::Future;
 use std::time::{Duration, Instant};
 
-use socketcan::tokio::CanSocket;
-use socketcan::{CanFilter, CanFrame, EmbeddedFrame, Frame, SocketOptions, StandardId};
+use socketcan::{CanFrame, EmbeddedFrame, Frame, StandardId};
 use tracing::{info, warn};
+
+mod socket;
+use socket::{BusSocket, Received, Stamps};
 
 use crate::calibration_store::{self, LearntFor, LearntKeys, StoredCalibration};
 use crate::gateway::pipeline::{FrameOutcome, OutputFrame, Pipeline, Status};
@@ -111,7 +120,9 @@ pub struct Daemon {
     iface: String,
     pipeline: Pipeline,
     /// None until the first [`Daemon::reopen`], and while a failed socket is reopened.
-    socket: Option<CanSocket>,
+    socket: Option<BusSocket>,
+    /// The frames of one wake-up; kept so a read allocates nothing.
+    batch: Vec<Received>,
     /// Time zero of the pipeline's clock.
     started: Instant,
     counters: Counters,
@@ -123,6 +134,8 @@ pub struct Daemon {
     bus_errors: Episode,
     /// Output frames that cannot be built.
     unbuildable: Episode,
+    /// No trigger frame (`[output] step_on`): outputs go out without a step.
+    trigger_silent: Episode,
     rejected_logged: u64,
     /// The systemd watchdog's interval, when it is on.
     watchdog: Option<Duration>,
@@ -141,7 +154,7 @@ pub struct Daemon {
 
 /// What the loop waits for.
 enum Event {
-    Read(std::io::Result<CanFrame>),
+    Read(std::io::Result<()>),
     Tick,
     Shutdown,
 }
@@ -155,12 +168,14 @@ impl Daemon {
             iface: iface.to_string(),
             pipeline,
             socket: None,
+            batch: Vec::with_capacity(socket::BATCH),
             started: now,
             counters: Counters::default(),
             down: Episode::default(),
             send_failing: Episode::default(),
             bus_errors: Episode::default(),
             unbuildable: Episode::default(),
+            trigger_silent: Episode::default(),
             rejected_logged: 0,
             watchdog: sd_notify::watchdog_enabled(),
             last_ping: now,
@@ -233,6 +248,13 @@ impl Daemon {
         self.started.elapsed().as_secs_f64()
     }
 
+    /// `instant` on the pipeline's clock.
+    fn clock(&self, instant: Instant) -> f64 {
+        instant
+            .saturating_duration_since(self.started)
+            .as_secs_f64()
+    }
+
     /// Runs until `shutdown` completes; returns the counters, also logged as "stopped".
     pub async fn run(mut self, shutdown: impl Future) -> Counters {
         tokio::pin!(shutdown);
@@ -246,6 +268,7 @@ impl Daemon {
                 iface = %self.iface,
                 inputs = ?self.pipeline.input_ids().iter().map(|(id, _)| format!("0x{id:X}")).collect::<Vec<_>>(),
                 output = format!("0x{:03X}", self.pipeline.output_id()),
+                step_on = self.pipeline.trigger_message().map_or("the tick".to_string(), |m| m.to_string()),
                 "running"
             );
             let _ = sd_notify::notify(&[sd_notify::NotifyState::Ready]);
@@ -259,14 +282,14 @@ impl Daemon {
 
     /// The loop, from an open socket until `shutdown` completes.
     async fn serve(&mut self, mut shutdown: std::pin::Pin<&mut impl Future>) {
-        let period = Duration::from_secs_f64(self.pipeline.step_period());
+        let period = Duration::from_secs_f64(self.pipeline.tick_period());
         let mut tick = tokio::time::interval(period);
         tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         loop {
             let event = match &self.socket {
                 Some(socket) => tokio::select! {
                     _ = &mut shutdown => Event::Shutdown,
-                    read = socket.read_frame() => Event::Read(read),
+                    read = socket.read_batch(&mut self.batch) => Event::Read(read),
                     _ = tick.tick() => Event::Tick,
                 },
                 // Not reached from `run`, which opens the socket first; without one, open it.
@@ -277,7 +300,7 @@ impl Daemon {
             };
             match event {
                 Event::Shutdown => return,
-                Event::Read(Ok(frame)) => self.on_frame(frame),
+                Event::Read(Ok(())) => self.on_batch(),
                 Event::Read(Err(e)) => {
                     if self.down.hit() {
                         warn!(iface = %self.iface, error = %e, "reading the interface failed; reopening with backoff");
@@ -294,8 +317,25 @@ impl Daemon {
         }
     }
 
+    /// The frames of one wake-up, each at its kernel receive time.
+    fn on_batch(&mut self) {
+        let stamps = Stamps::now();
+        let batch = std::mem::take(&mut self.batch);
+        for r in &batch {
+            let t = self.clock(stamps.arrival(r.stamp));
+            self.on_frame_at(r.frame, t);
+        }
+        self.batch = batch;
+    }
+
     /// One frame read from the socket, at the current time.
     pub fn on_frame(&mut self, frame: CanFrame) {
+        self.on_frame_at(frame, self.now());
+    }
+
+    /// One frame that arrived at `t` on the pipeline's clock. With `[output] step_on`, a
+    /// trigger frame steps the estimator and its output goes out at once.
+    fn on_frame_at(&mut self, frame: CanFrame, t: f64) {
         self.counters.received += 1;
         if let Some(failures) = self.down.clear() {
             info!(iface = %self.iface, failures, "the interface works again");
@@ -317,12 +357,16 @@ impl Daemon {
         if self.bus_errors.clear().is_some() {
             info!(iface = %self.iface, "no more error frames");
         }
-        let t = self.now();
         match self
             .pipeline
             .on_frame(t, f.raw_id(), f.is_extended(), f.data())
         {
-            FrameOutcome::Decoded => self.counters.decoded += 1,
+            FrameOutcome::Decoded => {
+                self.counters.decoded += 1;
+                if self.pipeline.trigger_message().is_some() {
+                    self.advance(t);
+                }
+            }
             FrameOutcome::Unmapped => self.counters.unmapped += 1,
             FrameOutcome::Rejected(why) => {
                 self.counters.rejected += 1;
@@ -340,23 +384,7 @@ impl Daemon {
     /// Advances the pipeline to the current time, sends the output frames that are due and
     /// pings the systemd watchdog.
     pub fn on_tick(&mut self) {
-        let mut due = std::mem::take(&mut self.due);
-        due.clear();
-        self.pipeline.advance(self.now(), &mut due);
-        for o in &due {
-            self.send(o);
-        }
-        if let Some(o) = due.last() {
-            self.status = Some(o.status);
-        }
-        if let (Some(uplink), Some(last)) = (self.uplink.as_mut(), due.last()) {
-            let wall = std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map_or(0.0, |d| d.as_secs_f64());
-            let estimate = self.pipeline.last_estimate();
-            uplink.offer(last.time, wall, last.status, estimate);
-        }
-        self.due = due;
+        self.advance(self.now());
         if self
             .calibration
             .as_ref()
@@ -373,6 +401,48 @@ impl Daemon {
         }
     }
 
+    /// Advances the pipeline to `t` and sends the output frames that are due.
+    fn advance(&mut self, t: f64) {
+        let mut due = std::mem::take(&mut self.due);
+        due.clear();
+        self.pipeline.advance(t, &mut due);
+        if !due.is_empty() {
+            self.note_trigger();
+        }
+        for o in &due {
+            self.send(o);
+        }
+        if let Some(o) = due.last() {
+            self.status = Some(o.status);
+        }
+        if let (Some(uplink), Some(last)) = (self.uplink.as_mut(), due.last()) {
+            let wall = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0.0, |d| d.as_secs_f64());
+            let estimate = self.pipeline.last_estimate();
+            uplink.offer(last.time, wall, last.status, estimate);
+        }
+        self.due = due;
+    }
+
+    /// After an output: logs the trigger message stopping (once, at the first output without
+    /// a step) and coming back, with the count of outputs without a step.
+    fn note_trigger(&mut self) {
+        let Some(message) = self.pipeline.trigger_message() else {
+            return;
+        };
+        if self.pipeline.trigger_late() {
+            if self.trigger_silent.hit() {
+                warn!(
+                    trigger = %message,
+                    "no trigger frame (output.step_on) for half an output period: the estimator does not step, the output says input stale"
+                );
+            }
+        } else if let Some(outputs) = self.trigger_silent.clear() {
+            info!(trigger = %message, outputs, "trigger frames again: stepping on them");
+        }
+    }
+
     /// The status line systemd shows: `μ 0.52, valid | frames in 1234, out 56 | rejected 0`,
     /// with the reason when μ is not valid and the rejections by input and by check.
     pub fn status_line(&self) -> String {
@@ -384,6 +454,9 @@ impl Daemon {
             None => "starting",
             Some(Status::Ok) => "valid",
             Some(Status::NotExcited) => "not valid: not excited",
+            Some(Status::InputStale) if self.pipeline.trigger_late() => {
+                "not valid: input stale (no trigger frame)"
+            }
             Some(Status::InputStale) => "not valid: input stale",
             Some(Status::Fault) => "not valid: input fault",
         };
@@ -455,7 +528,7 @@ impl Daemon {
             return;
         };
         let written = match &self.socket {
-            Some(socket) => socket.try_write_frame(frame),
+            Some(socket) => socket.try_write(&frame),
             None => Err(std::io::ErrorKind::NotConnected.into()),
         };
         match written {
@@ -484,7 +557,7 @@ impl Daemon {
         let mut delay = REOPEN_FIRST_DELAY;
         let mut logged = false;
         loop {
-            match open(&self.iface, &self.pipeline) {
+            match BusSocket::open(&self.iface, &self.pipeline.input_ids()) {
                 Ok(s) => {
                     self.socket = Some(s);
                     return;
@@ -500,32 +573,6 @@ impl Daemon {
             delay = (delay * 2).min(REOPEN_MAX_DELAY);
         }
     }
-}
-
-/// A socket on `iface` that passes the pipeline's input IDs and error frames.
-fn open(iface: &str, pipeline: &Pipeline) -> std::io::Result<CanSocket> {
-    let socket = CanSocket::open(iface)?;
-    let mut filters: Vec<CanFilter> = pipeline
-        .input_ids()
-        .iter()
-        .map(|&(id, extended)| {
-            if extended {
-                CanFilter::new(
-                    id | libc::CAN_EFF_FLAG,
-                    libc::CAN_EFF_MASK | libc::CAN_EFF_FLAG,
-                )
-            } else {
-                // The EFF flag in the mask, so a standard filter does not pass extended IDs.
-                CanFilter::new(id, libc::CAN_SFF_MASK | libc::CAN_EFF_FLAG)
-            }
-        })
-        .collect();
-    if filters.is_empty() {
-        filters.push(CanFilter::new(0, 0));
-    }
-    socket.set_filters(&filters)?;
-    socket.set_error_filter_accept_all()?;
-    Ok(socket)
 }
 
 /// The CAN frame of an output frame; None if its ID is not a standard ID or its length is

@@ -33,6 +33,10 @@ pub struct RunArgs {
     /// systemd's StateDirectory= sets; without either, nothing is learnt or kept).
     #[arg(long)]
     pub state_dir: Option<PathBuf>,
+    /// Step the estimator on each frame of this input's message and send the output right
+    /// after the step, instead of on the fixed tick (overrides the config's output.step_on).
+    #[arg(long, value_name = "INPUT")]
+    pub step_on: Option<frictiond::config::StepOn>,
 }
 
 /// The config file, or the paper's defaults.

@@ -34,6 +34,9 @@ pub fn run(a: &super::RunArgs) -> anyhow::Result<()> {
     }
     let file = ConfigFile::load(config_path)?;
     let mut config = file.config.clone();
+    if let Some(step_on) = a.step_on {
+        config.output.step_on = Some(step_on);
+    }
     // The state directory: systemd may give several, colon-separated; the first is ours.
     let state_dir = a.state_dir.clone().or_else(|| {
         let dirs = std::env::var_os("STATE_DIRECTORY")?;

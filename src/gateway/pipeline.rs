@@ -7,6 +7,10 @@
 //!   held values, while all required inputs are fresh (younger than their timeout).
 //! - The output frame is due every `output.period_ms`; it carries the last estimate with its
 //!   status (ok, not excited, input stale, fault), an alive counter and a CRC.
+//! - With `[output] step_on` the estimator steps instead on each frame of one input's message,
+//!   at that frame's time, so the estimator's dt is the time between trigger frames; the
+//!   output goes right after a step, at most one a period on average (see
+//!   [`Pipeline::advance`]), and says "input stale" when the trigger stops.
 //! - A frame of a mapped message that cannot be used (wrong length, failed check, implausible
 //!   value) is [`FrameOutcome::Rejected`] with a `Copy` [`RejectReason`]: its text is made only
 //!   when someone prints it, so a flood of bad frames costs no allocation.
@@ -18,12 +22,24 @@ use std::fmt;
 use std::ops::{Index, IndexMut};
 
 use crate::can::dbc::{Database, IdText, MessageDef, SignalDef};
-use crate::config::{Combine, Config, InputSignal, Unit};
+use crate::config::{Combine, Config, InputSignal, StepOn, Unit};
 use crate::estimator::calibration::{Calibration, CalibrationTuning, Calibrator};
 use crate::estimator::{self, Estimate, EstimatorParams, FrictionEstimator, Measurement};
 
 use super::e2e::frame_crc;
 use super::integrity::{CheckError, Integrity, IntegrityFault};
+
+impl From<StepOn> for Quantity {
+    fn from(s: StepOn) -> Quantity {
+        match s {
+            StepOn::Speed => Quantity::Speed,
+            StepOn::SteeringWheelAngle => Quantity::Steer,
+            StepOn::YawRate => Quantity::YawRate,
+            StepOn::LateralAcceleration => Quantity::LateralAcceleration,
+            StepOn::LongitudinalAcceleration => Quantity::LongitudinalAcceleration,
+        }
+    }
+}
 
 /// A quantity the estimator takes from the bus.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -238,6 +254,8 @@ pub enum PipelineError {
     },
     #[error("output bounds id {} must be a standard ID", IdText(*.0, false))]
     BoundsIdNotStandard(u32),
+    #[error("output.step_on: inputs.{} is not configured", .0.config_name())]
+    StepOnNotConfigured(Quantity),
 }
 
 impl PipelineError {
@@ -273,6 +291,7 @@ impl PipelineError {
                 "output.bounds_message".into()
             }
             PipelineError::BoundsIdNotStandard(_) => "output.bounds_id".into(),
+            PipelineError::StepOnNotConfigured(_) => "output.step_on".into(),
         }
     }
 }
@@ -409,6 +428,21 @@ pub struct Pipeline {
     next_output: Option<f64>,
     counter: u8,
     stale: bool,
+    /// `[output] step_on`: steps come from this message's frames instead of the tick.
+    trigger: Option<Trigger>,
+}
+
+/// Stepping on a trigger message (`[output] step_on`).
+#[derive(Debug, Clone, Copy)]
+struct Trigger {
+    /// Its index in the DBC.
+    message: usize,
+    /// The time of a trigger frame not stepped on yet.
+    pending: Option<f64>,
+    /// The time of the last trigger frame stepped on.
+    last: Option<f64>,
+    /// The output went out without a step: no trigger frame came for half an output period.
+    late: bool,
 }
 
 /// One output frame.
@@ -526,7 +560,22 @@ impl Pipeline {
             signals,
             bounds,
         };
+        let trigger = match out.step_on {
+            None => None,
+            Some(step_on) => {
+                let quantity = Quantity::from(step_on);
+                let input = (inputs.iter().find(|r| r.quantity == quantity))
+                    .ok_or(PipelineError::StepOnNotConfigured(quantity))?;
+                Some(Trigger {
+                    message: input.message,
+                    pending: None,
+                    last: None,
+                    late: false,
+                })
+            }
+        };
         Ok(Pipeline {
+            trigger,
             estimator: estimator::build(config.estimator.method, config.estimator_params()),
             calibrator: None,
             step_period: 1.0 / config.estimator.rate_hz,
@@ -571,6 +620,16 @@ impl Pipeline {
     /// Seconds between estimator steps (1 / `estimator.rate_hz`).
     pub fn step_period(&self) -> f64 {
         self.step_period
+    }
+
+    /// How often the caller should call [`Pipeline::advance`] without a frame: every step
+    /// period, or with `[output] step_on` (steps come with frames) every half output period,
+    /// so that an output without a trigger goes out at most a period late.
+    pub fn tick_period(&self) -> f64 {
+        match self.trigger {
+            None => self.step_period,
+            Some(_) => self.output.period / 2.0,
+        }
     }
 
     /// Frames rejected by counter and checksum checks so far.
@@ -662,6 +721,9 @@ impl Pipeline {
                 time: Some(time),
             };
         }
+        if let Some(t) = self.trigger.as_mut().filter(|t| t.message == index) {
+            t.pending = Some(time);
+        }
         FrameOutcome::Decoded
     }
 
@@ -691,27 +753,13 @@ impl Pipeline {
     /// frames that are due (at most a few, if time jumped) to `out`. Returns true when the
     /// estimator stepped, so that [`Pipeline::last_estimate`] is new.
     pub fn advance(&mut self, time: f64, out: &mut Vec<OutputFrame>) -> bool {
+        if self.trigger.is_some() {
+            return self.advance_on_trigger(time, out);
+        }
         let mut stepped = false;
         let next = *self.next_step.get_or_insert(time);
         if time >= next {
-            self.stale = !self.fresh(time);
-            if !self.stale {
-                let h = &self.held;
-                let m = Measurement {
-                    t: time,
-                    speed: h[Quantity::Speed].value,
-                    steer: h[Quantity::Steer].value,
-                    yaw_rate: h[Quantity::YawRate].value,
-                    ay: h[Quantity::LateralAcceleration].value,
-                    ax: h[Quantity::LongitudinalAcceleration].value,
-                    wheel_speeds: self.wheel_speeds(time),
-                };
-                self.last = Some(self.estimator.step(&m));
-                if let Some(c) = &mut self.calibrator {
-                    c.observe(&m);
-                }
-                stepped = true;
-            }
+            stepped = self.step(time);
             // Catch up without a burst of steps after a gap: the next step is one period on.
             let mut n = next + self.step_period;
             if n <= time {
@@ -729,6 +777,86 @@ impl Pipeline {
             self.next_output = Some(n);
         }
         stepped
+    }
+
+    /// [`Pipeline::advance`] with `[output] step_on`: a step at the time of the trigger frame
+    /// that came since the last call, if one did, and the output right after it when it is
+    /// due. It is due from half a trigger interval before its time (half a period at most),
+    /// so a trigger at the output's own rate sends after every step in spite of jitter, and a
+    /// faster one is decimated to one output a period, each after the first step that is
+    /// due. Without a trigger frame for half a period past its time,
+    /// the output goes out without a step, saying "input stale" ([`Pipeline::trigger_late`]),
+    /// and then once a period until a trigger frame comes.
+    fn advance_on_trigger(&mut self, time: f64, out: &mut Vec<OutputFrame>) -> bool {
+        let half = self.output.period / 2.0;
+        let Some(trigger) = self.trigger.as_mut() else {
+            return false;
+        };
+        let pending = trigger.pending.take();
+        let due = *self.next_output.get_or_insert(pending.unwrap_or(time));
+        let mut early = 0.0;
+        let (stepped, time) = match pending {
+            Some(t) => {
+                trigger.late = false;
+                if let Some(last) = trigger.last.replace(t) {
+                    early = ((t - last) / 2.0).clamp(0.0, half);
+                }
+                (self.step(t), t)
+            }
+            None if time >= due + half => {
+                trigger.late = true;
+                self.stale = true;
+                self.output_frames(time, out);
+                // One a period while no trigger comes; the first step after one comes sends.
+                self.next_output = Some(time + half);
+                return false;
+            }
+            None => return false,
+        };
+        if time >= due - early {
+            self.output_frames(time, out);
+            let mut n = due + self.output.period;
+            if n - early <= time {
+                n = time + self.output.period;
+            }
+            self.next_output = Some(n);
+        }
+        stepped
+    }
+
+    /// With `[output] step_on`: the last output went out without a step, as no trigger frame
+    /// came (see [`Pipeline::advance`]); false again after the next trigger frame.
+    pub fn trigger_late(&self) -> bool {
+        self.trigger.is_some_and(|t| t.late)
+    }
+
+    /// The trigger message of `[output] step_on`, if set.
+    pub fn trigger_message(&self) -> Option<&MessageDef> {
+        self.trigger.map(|t| self.db.message(t.message))
+    }
+
+    /// One estimator step at `time` with the held values, when they are fresh; returns true
+    /// when it stepped.
+    fn step(&mut self, time: f64) -> bool {
+        self.stale = !self.fresh(time);
+        if self.stale {
+            return false;
+        }
+        let h = &self.held;
+        let m = Measurement {
+            t: time,
+            speed: h[Quantity::Speed].value,
+            steer: h[Quantity::Steer].value,
+            yaw_rate: h[Quantity::YawRate].value,
+            ay: h[Quantity::LateralAcceleration].value,
+            ax: h[Quantity::LongitudinalAcceleration].value,
+            wheel_speeds: self.wheel_speeds(time),
+        };
+        self.last = Some(self.estimator.step(&m));
+        if let Some(c) = &mut self.calibrator {
+            c.observe(&m);
+        }
+        true
     }
 
     /// Starts learning the calibration from every step's measurement (from now on).
@@ -1016,6 +1144,128 @@ mod tests {
         assert!(!p.advance(0.015, &mut out), "the next step is 10 ms on");
         assert!(p.advance(0.020, &mut out));
         assert_eq!(p.step_period(), 0.01);
+    }
+
+    /// The example with `[output] step_on = "yaw_rate"` (VEHICLE_DYNAMICS, 0x101) and `period`.
+    fn triggered(period_ms: u64) -> Pipeline {
+        let text = include_str!("../../examples/frictiond.toml").replace(
+            "period_ms = 100",
+            &format!("period_ms = {period_ms}\nstep_on = \"yaw_rate\""),
+        );
+        let config = Config::parse(&text).unwrap();
+        Pipeline::new(&config, crate::gateway::project_database().clone(), None).unwrap()
+    }
+
+    /// Sends the example's four inputs at `t`, VEHICLE_DYNAMICS last.
+    fn inputs_at(p: &mut Pipeline, t: f64) {
+        for id in [0x102, 0x103, 0x104, 0x101] {
+            assert_eq!(p.on_frame(t, id, false, &[0; 8]), FrameOutcome::Decoded);
+        }
+    }
+
+    #[test]
+    fn with_step_on_each_trigger_frame_steps_at_its_own_time_and_sends_right_after() {
+        let mut p = triggered(10);
+        assert_eq!(p.tick_period(), 0.005);
+        let mut out = Vec::new();
+        // Triggers 10 ms apart with ±1 ms of jitter: an output after every one.
+        for (k, jitter) in [0.0, 0.001, -0.001, 0.0009, -0.0009, 0.0]
+            .iter()
+            .enumerate()
+        {
+            let t = 1.0 + k as f64 * 0.010 + jitter;
+            inputs_at(&mut p, t);
+            out.clear();
+            assert!(p.advance(t, &mut out), "trigger {k} steps");
+            assert_eq!(p.last_estimate().map(|e| e.t), Some(t), "at its time");
+            let sent: Vec<_> = out.iter().map(|o| (o.id, o.time)).collect();
+            assert_eq!(sent, [(0x3A0, t), (0x3A1, t)], "trigger {k}");
+            // A non-trigger frame, or a call without a frame, does not step.
+            assert_eq!(p.on_frame(t, 0x102, false, &[0; 8]), FrameOutcome::Decoded);
+            assert!(!p.advance(t + 0.002, &mut out));
+            assert_eq!(out.len(), 2);
+        }
+    }
+
+    #[test]
+    fn with_step_on_a_faster_trigger_is_decimated_to_the_output_period() {
+        let mut p = triggered(100);
+        let mut out = Vec::new();
+        let mut steps = 0;
+        // 2 s of triggers at 100 Hz.
+        for k in 0..200 {
+            let t = k as f64 * 0.010;
+            inputs_at(&mut p, t);
+            steps += usize::from(p.advance(t, &mut out));
+        }
+        assert_eq!(steps, 200, "a step on every trigger");
+        let times: Vec<f64> = (out.iter().filter(|o| o.id == 0x3A0))
+            .map(|o| o.time)
+            .collect();
+        assert_eq!(times.len(), 20, "{times:?}");
+        for pair in times.windows(2) {
+            assert!((pair[1] - pair[0] - 0.100).abs() < 1e-9, "{times:?}");
+        }
+    }
+
+    #[test]
+    fn with_step_on_a_trigger_that_stops_leaves_outputs_saying_stale_once_a_period() {
+        let mut p = triggered(100);
+        let mut out = Vec::new();
+        inputs_at(&mut p, 1.0);
+        assert!(p.advance(1.0, &mut out));
+        assert!(!p.trigger_late());
+        out.clear();
+        // The daemon's tick every 50 ms; the other inputs go on, VEHICLE_DYNAMICS does not.
+        let tick = 0.050;
+        for k in 1..=10 {
+            let t = 1.0 + k as f64 * tick;
+            assert_eq!(p.on_frame(t, 0x102, false, &[0; 8]), FrameOutcome::Decoded);
+            assert!(!p.advance(t, &mut out), "no step without a trigger");
+        }
+        let times: Vec<f64> = (out.iter().filter(|o| o.id == 0x3A0))
+            .map(|o| o.time)
+            .collect();
+        // From half a period late (the first tick from 1.15 s on), then once a period, on the
+        // first tick at or after it (a boundary may fall either side in floating point).
+        let near = |t: f64, lo: f64| t >= lo - 1e-9 && t <= lo + tick + 1e-9;
+        assert!(
+            times.len() >= 3
+                && near(times[0], 1.15)
+                && times.windows(2).all(|w| near(w[1] - w[0], 0.100)),
+            "{times:?}"
+        );
+        assert!(out.iter().all(|o| o.status == Status::InputStale));
+        assert!(p.trigger_late());
+        // The trigger comes back: a step, and its output, at once.
+        out.clear();
+        inputs_at(&mut p, 1.52);
+        assert!(p.advance(1.52, &mut out));
+        assert!(!p.trigger_late());
+        assert_eq!(out.first().map(|o| o.time), Some(1.52));
+    }
+
+    #[test]
+    fn step_on_an_input_that_is_not_configured_names_the_key() {
+        let text = include_str!("../../examples/frictiond.toml")
+            .replace("period_ms = 100", "step_on = \"longitudinal_acceleration\"")
+            .replace("[inputs.longitudinal_acceleration]", "[inputs.unused]");
+        let text = text.replace("[inputs.unused]\nmessage = \"VEHICLE_DYNAMICS\"\nsignals = [\"LONG_ACCEL\"]\nunit = \"m/s^2\"\ntimeout_ms = 50\n", "");
+        let config = Config::parse(&text).unwrap();
+        let e = Pipeline::new(&config, crate::gateway::project_database().clone(), None)
+            .err()
+            .unwrap();
+        assert_eq!(e.key(), "output.step_on");
+        assert_eq!(
+            e.to_string(),
+            "output.step_on: inputs.longitudinal_acceleration is not configured"
+        );
+        let e = Config::parse("[output]\nstep_on = \"wheel_speed_front\"\n").unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("unknown variant `wheel_speed_front`"),
+            "{e}"
+        );
     }
 
     #[test]
