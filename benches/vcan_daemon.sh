@@ -1,8 +1,10 @@
 #!/bin/sh
 # The daemon on vcan: CPU and memory at a 100 Hz input rate, and the latency from an input
 # frame to the FRICTION_ESTIMATE that first uses it, beside cangw's forwarding time, all
-# measured in one run on one machine. Needs vcan, can-gw and can-utils: run it through
-# scripts/bench-vcan (which boots the VM where the kernel has no CAN), or as root natively.
+# measured in one run on one machine: the daemon on the fixed tick, then stepping on the
+# yaw-rate message (`run --step-on yaw_rate`), then cangw. Needs vcan, can-gw and can-utils:
+# run it through scripts/bench-vcan (which boots the VM where the kernel has no CAN), or as
+# root natively.
 set -eu
 BIN=${BIN:-target/release/frictiond}
 SECONDS_OF_DRIVE=${SECONDS_OF_DRIVE:-30}
@@ -15,22 +17,32 @@ modprobe can-gw 2>/dev/null || true
 # A drive at 100 Hz: VEHICLE_DYNAMICS, STEERING, WHEEL_SPEEDS every 10 ms, VEHICLE_SPEED 20 ms.
 $BIN simulate --scenario sine --duration "$SECONDS_OF_DRIVE" --candump "$T/drive.log" 2>/dev/null
 
-$BIN run --config examples/frictiond.toml --interface vcan0 2> "$T/daemon.err" &
-PID=$!
-sleep 1
-candump -L vcan0 > "$T/capture.log" &
-DUMP=$!
-sleep 0.5
-ticks() { awk '{print $14 + $15}' "/proc/$PID/stat"; }
-start_ticks=$(ticks)
-start_ns=$(date +%s%N)
-canplayer -I "$T/drive.log"
-end_ticks=$(ticks)
-end_ns=$(date +%s%N)
-hwm=$(awk '/VmHWM/ {print $2}' "/proc/$PID/status")
-rss=$(awk '/VmRSS/ {print $2}' "/proc/$PID/status")
-kill -TERM $PID; wait $PID || true
-kill -TERM $DUMP; wait $DUMP || true
+# One run of the daemon over the drive: measure LABEL BINARY [RUN ARGS]. Writes
+# $T/LABEL.capture (candump -L of the bus) and a line of $T/stats (CPU ticks, wall ns, RSS).
+measure() {
+  label=$1; bin=$2; shift 2
+  $bin run --config examples/frictiond.toml --interface vcan0 "$@" 2> "$T/$label.err" &
+  PID=$!
+  sleep 1
+  candump -L vcan0 > "$T/$label.capture" &
+  DUMP=$!
+  sleep 0.5
+  ticks() { awk '{print $14 + $15}' "/proc/$PID/stat"; }
+  start_ticks=$(ticks)
+  start_ns=$(date +%s%N)
+  canplayer -I "$T/drive.log"
+  end_ticks=$(ticks)
+  end_ns=$(date +%s%N)
+  hwm=$(awk '/VmHWM/ {print $2}' "/proc/$PID/status")
+  rss=$(awk '/VmRSS/ {print $2}' "/proc/$PID/status")
+  kill -TERM $PID; wait $PID || true
+  kill -TERM $DUMP; wait $DUMP || true
+  echo "$label $start_ticks $end_ticks $start_ns $end_ns $hwm $rss" >> "$T/stats"
+}
+# BEFORE=path/to/an/older/frictiond adds its fixed-tick run, for a before/after in one boot.
+if [ -n "${BEFORE:-}" ]; then measure before "$BEFORE"; fi
+measure tick "$BIN"
+measure trigger "$BIN" --step-on yaw_rate
 hz=$(getconf CLK_TCK)
 
 # cangw forwarding of the same traffic, vcan0 -> vcan1, timed by candump on both.
@@ -51,11 +63,9 @@ replay_start=$(date +%s%N)
 $BIN replay ../shared/data/logs/comma2k19_rav4_seg40.log --config examples/toyota-rav4.toml 2>/dev/null
 replay_ms=$(( ($(date +%s%N) - replay_start) / 1000000 ))
 
-/usr/bin/python3 - "$T" "$start_ticks" "$end_ticks" "$start_ns" "$end_ns" "$hz" "$hwm" "$rss" "$replay_ms" <<'PY'
-import statistics, sys
-t, t0, t1, n0, n1, hz, hwm, rss, replay_ms = sys.argv[1:]
-wall = (int(n1) - int(n0)) / 1e9
-cpu = (int(t1) - int(t0)) / int(hz)
+/usr/bin/python3 - "$T" "$hz" "$replay_ms" <<'PY'
+import sys
+t, hz, replay_ms = sys.argv[1:]
 def frames(path):
     out = []
     for line in open(path):
@@ -63,23 +73,31 @@ def frames(path):
         if len(p) >= 3:
             out.append((float(p[0].strip("()")), p[2].split("#")[0], p[2]))
     return out
-cap = frames(f"{t}/capture.log")
-inputs = [x for x in cap if x[1] in ("101", "102", "104")]
-outputs = [x for x in cap if x[1] == "3A0"]
-# Latency: each output frame against the newest input frame before it (the one its step used,
-# or newer). Every output is periodic, so this is an upper bound of the use of that input.
-lat, j = [], 0
-for (ts, _, _) in outputs:
-    while j + 1 < len(inputs) and inputs[j + 1][0] <= ts:
-        j += 1
-    if inputs and inputs[j][0] <= ts:
-        lat.append(ts - inputs[j][0])
+q = lambda v, p: sorted(v)[int(p * (len(v) - 1))] * 1e6 if v else float("nan")
+# The frames the daemon's kernel filter passes (every message examples/frictiond.toml maps).
+received_ids = ("101", "102", "103", "104")
+for line in open(f"{t}/stats"):
+    label, t0, t1, n0, n1, hwm, rss = line.split()
+    wall = (int(n1) - int(n0)) / 1e9
+    cpu = (int(t1) - int(t0)) / int(hz)
+    cap = frames(f"{t}/{label}.capture")
+    received = [x for x in cap if x[1] in received_ids]
+    inputs = [x for x in cap if x[1] in ("101", "102", "104")]
+    outputs = [x for x in cap if x[1] == "3A0"]
+    # Latency: each output frame against the newest input frame before it (the one its step
+    # used, or newer); with the fixed tick an upper bound of the use of that input.
+    lat, j = [], 0
+    for (ts, _, _) in outputs:
+        while j + 1 < len(inputs) and inputs[j + 1][0] <= ts:
+            j += 1
+        if inputs and inputs[j][0] <= ts:
+            lat.append(ts - inputs[j][0])
+    per_frame = 1e6 * cpu / len(received) if received else float("nan")
+    print(f"{label}: {len(received)} frames received over {wall:.1f} s ({len(received)/wall:.0f}/s), {len(outputs)} FRICTION_ESTIMATE")
+    print(f"{label}: daemon CPU {cpu:.2f} s = {100*cpu/wall:.2f} % of a core, {per_frame:.0f} us a frame received; RSS {int(rss)/1024:.1f} MiB, peak {int(hwm)/1024:.1f} MiB")
+    print(f"{label}: newest input -> FRICTION_ESTIMATE: median {q(lat,0.5):.0f} us, p99 {q(lat,0.99):.0f} us over {len(lat)} output frames")
 gin = {x[2]: x[0] for x in frames(f"{t}/gw_in.log")}
 gw = [ts - gin[f] for (ts, _, f) in frames(f"{t}/gw_out.log") if f in gin]
-q = lambda v, p: sorted(v)[int(p * (len(v) - 1))] * 1e6 if v else float("nan")
-print(f"input frames during the run: {len(inputs)} over {wall:.1f} s ({len(inputs)/wall:.0f} frames/s)")
-print(f"daemon CPU: {cpu:.2f} s over {wall:.1f} s = {100*cpu/wall:.2f} % of a core; RSS {int(rss)/1024:.1f} MiB, peak {int(hwm)/1024:.1f} MiB")
-print(f"input -> FRICTION_ESTIMATE latency: median {q(lat,0.5):.0f} us, p99 {q(lat,0.99):.0f} us over {len(lat)} output frames")
-print(f"cangw forwarding vcan0 -> vcan1:    median {q(gw,0.5):.0f} us, p99 {q(gw,0.99):.0f} us over {len(gw)} frames")
+print(f"cangw forwarding vcan0 -> vcan1: median {q(gw,0.5):.0f} us, p99 {q(gw,0.99):.0f} us over {len(gw)} frames")
 print(f"offline replay of the RAV4 log here: {replay_ms} ms")
 PY

@@ -101,6 +101,9 @@ const REOPEN_MAX_DELAY: Duration = Duration::from_secs(2);
 const STATUS_EVERY: Duration = Duration::from_secs(1);
 /// How often the counters are logged.
 const COUNTERS_LOGGED_EVERY: Duration = Duration::from_secs(60);
+/// How often the tick reads the wall clock beside the monotonic one, for the kernel's
+/// stamps: the two drift apart by NTP's slew, at most 0.5 ms a second.
+const STAMPS_RENEWED_EVERY: Duration = Duration::from_millis(100);
 
 /// How often a converged calibration is saved while the daemon runs.
 pub const CALIBRATION_SAVE_PERIOD: Duration = Duration::from_secs(300);
@@ -123,6 +126,8 @@ pub struct Daemon {
     socket: Option<BusSocket>,
     /// The frames of one wake-up; kept so a read allocates nothing.
     batch: Vec<Received>,
+    /// The wall clock against the monotonic one, for the kernel's stamps; renewed by the tick.
+    stamps: Option<Stamps>,
     /// Time zero of the pipeline's clock.
     started: Instant,
     counters: Counters,
@@ -169,6 +174,7 @@ impl Daemon {
             pipeline,
             socket: None,
             batch: Vec::with_capacity(socket::BATCH),
+            stamps: None,
             started: now,
             counters: Counters::default(),
             down: Episode::default(),
@@ -317,12 +323,14 @@ impl Daemon {
         }
     }
 
-    /// The frames of one wake-up, each at its kernel receive time.
+    /// The frames of one wake-up, each at its kernel receive time: one clock reading a batch
+    /// (under emulation a reading costs more than decoding a frame).
     fn on_batch(&mut self) {
-        let stamps = Stamps::now();
+        let now = Instant::now();
+        let stamps = *self.stamps.get_or_insert_with(|| Stamps::at(now));
         let batch = std::mem::take(&mut self.batch);
         for r in &batch {
-            let t = self.clock(stamps.arrival(r.stamp));
+            let t = self.clock(stamps.arrival(now, r.stamp));
             self.on_frame_at(r.frame, t);
         }
         self.batch = batch;
@@ -384,20 +392,26 @@ impl Daemon {
     /// Advances the pipeline to the current time, sends the output frames that are due and
     /// pings the systemd watchdog.
     pub fn on_tick(&mut self) {
-        self.advance(self.now());
+        // One clock reading for the whole tick.
+        let now = Instant::now();
+        self.advance(self.clock(now));
         if self
-            .calibration
-            .as_ref()
-            .is_some_and(|k| k.last_save.elapsed() >= CALIBRATION_SAVE_PERIOD)
+            .stamps
+            .is_none_or(|s| s.is_older_than(now, STAMPS_RENEWED_EVERY))
+        {
+            self.stamps = Some(Stamps::at(now));
+        }
+        if (self.calibration.as_ref())
+            .is_some_and(|k| now.saturating_duration_since(k.last_save) >= CALIBRATION_SAVE_PERIOD)
         {
             self.save_calibration();
         }
-        self.report();
+        self.report(now);
         if let Some(interval) = self.watchdog
-            && self.last_ping.elapsed() >= interval / 2
+            && now.saturating_duration_since(self.last_ping) >= interval / 2
         {
             let _ = sd_notify::notify(&[sd_notify::NotifyState::Watchdog]);
-            self.last_ping = Instant::now();
+            self.last_ping = now;
         }
     }
 
@@ -489,16 +503,16 @@ impl Daemon {
     }
 
     /// Sends the status line once a second and logs the counters once a minute.
-    fn report(&mut self) {
+    fn report(&mut self, now: Instant) {
         if self
             .status_sent
-            .is_none_or(|sent| sent.elapsed() >= STATUS_EVERY)
+            .is_none_or(|sent| now.saturating_duration_since(sent) >= STATUS_EVERY)
         {
             let line = self.status_line();
             let _ = sd_notify::notify(&[sd_notify::NotifyState::Status(&line)]);
-            self.status_sent = Some(Instant::now());
+            self.status_sent = Some(now);
         }
-        if self.counters_logged.elapsed() >= COUNTERS_LOGGED_EVERY {
+        if now.saturating_duration_since(self.counters_logged) >= COUNTERS_LOGGED_EVERY {
             let rejections: Vec<_> = self
                 .pipeline
                 .input_rejections()
@@ -511,7 +525,7 @@ impl Daemon {
                 status = self.status_line(),
                 "counters"
             );
-            self.counters_logged = Instant::now();
+            self.counters_logged = now;
         }
     }
 

@@ -1271,3 +1271,163 @@ fn the_vw_example_on_vcan_rejects_and_counts_spoiled_checksums_and_qualifiers() 
         "{checked}"
     );
 }
+
+// ---- `[output] step_on` (`run --step-on`): the estimator steps on a trigger message ----
+
+/// What one run of the daemon over input cycles gave: the trigger frames (VEHICLE_DYNAMICS)
+/// and the FRICTION_ESTIMATE frames candump saw, by their capture time, and the daemon's log.
+struct Cycles {
+    triggers: Vec<f64>,
+    /// (time, STATUS), as cantools decoded them.
+    outputs: Vec<(f64, f64)>,
+    log: String,
+}
+
+/// The test config with `[output] period_ms = 20`, and the daemon on vcan0 with `args`, fed
+/// `n` cycles of its four input messages 50 ms apart (VEHICLE_DYNAMICS last: the step then
+/// has every input of its cycle), then nothing for 0.5 s.
+fn cycles_through_the_daemon(args: &[&str], n: usize) -> Cycles {
+    let dir = temp_dir();
+    let dbc = concat!(env!("CARGO_MANIFEST_DIR"), "/dbc/frictiond.dbc");
+    let config = dir.path().join("step-on.toml");
+    let text = daemon_config_text(dbc).replace("period_ms = 100", "period_ms = 20");
+    std::fs::write(&config, text).unwrap();
+    require_tool("candump");
+    let mut dump = Process::spawn(
+        Command::new("candump")
+            .args(["-L", &format!("{VCAN},3A0:7FF,101:7FF")])
+            .stdout(Stdio::piped()),
+    );
+    let mut daemon = Process::spawn(
+        frictiond()
+            .arg("run")
+            .arg("--config")
+            .arg(&config)
+            .args(["--interface", VCAN])
+            .args(args)
+            .stderr(Stdio::piped()),
+    );
+    daemon.wait_for_stderr("running", DAEMON_START_TIMEOUT);
+    std::thread::sleep(SPAWN_SETTLE);
+    let socket = open(VCAN);
+    let start = std::time::Instant::now();
+    for k in 0..n {
+        let due = start + Duration::from_millis(50 * k as u64);
+        if let Some(wait) = due.checked_duration_since(std::time::Instant::now()) {
+            std::thread::sleep(wait);
+        }
+        for id in [0x102, 0x103, 0x104, 0x101] {
+            send(&socket, &std_frame(id, &[0; 8]));
+        }
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    let status = daemon.terminate(TIMEOUT);
+    let log = daemon.stderr_text();
+    assert!(status.success(), "{log}");
+    std::thread::sleep(Duration::from_millis(100));
+    dump.terminate(TIMEOUT);
+    let captured = dump.stdout_text();
+    let triggers: Vec<f64> = captured
+        .lines()
+        .filter(|l| l.contains(" 101#"))
+        .filter_map(|l| l[1..l.find(')')?].parse().ok())
+        .collect();
+    assert_eq!(triggers.len(), n, "candump saw every trigger frame");
+    let capture = dir.path().join("capture.log");
+    std::fs::write(&capture, &captured).unwrap();
+    let checked = check_frames(&capture);
+    assert_eq!(checked["crc_bad"], 0, "CRC errors");
+    assert_eq!(checked["counter_bad"], 0, "counter jumps");
+    let outputs = (checked["frames"].as_array().unwrap().iter())
+        .map(|f| (f["t"].as_f64().unwrap(), f["STATUS"].as_f64().unwrap()))
+        .collect();
+    Cycles {
+        triggers,
+        outputs,
+        log,
+    }
+}
+
+const STALE: f64 = 2.0;
+
+#[test]
+fn stepping_on_the_yaw_rate_message_sends_an_output_after_each_trigger_and_the_tick_still_works() {
+    let n = 40;
+    let run = cycles_through_the_daemon(&["--step-on", "yaw_rate"], n);
+    let (first, last) = (run.triggers[0], run.triggers[n - 1]);
+    let during = |t: f64| t >= first && t < last + 0.1;
+    // From a step: each output that is not stale. Each trigger frame has exactly one, after
+    // it and before the next trigger frame, even though the output period (20 ms) would allow
+    // two in a 50 ms cycle.
+    let stepped: Vec<f64> = (run.outputs.iter())
+        .filter(|&&(t, status)| during(t) && status != STALE)
+        .map(|&(t, _)| t)
+        .collect();
+    assert_eq!(stepped.len(), n, "one output a trigger: {stepped:?}");
+    let mut latency = Vec::new();
+    for (k, &t) in stepped.iter().enumerate() {
+        let next = run.triggers.get(k + 1).copied().unwrap_or(last + 0.1);
+        assert!(
+            t >= run.triggers[k] && t < next,
+            "output {k} at {t} is not in its trigger's cycle [{}, {next})",
+            run.triggers[k]
+        );
+        latency.push(t - run.triggers[k]);
+    }
+    latency.sort_by(f64::total_cmp);
+    eprintln!(
+        "step_on: trigger frame -> FRICTION_ESTIMATE median {:.0} us, max {:.0} us over {n}",
+        latency[n / 2] * 1e6,
+        latency[n - 1] * 1e6
+    );
+    // A stale output during the drive only where the test's own sending stalled past the
+    // inputs' timeout (so the daemon was right to say so).
+    for &(t, _) in run
+        .outputs
+        .iter()
+        .filter(|&&(t, s)| during(t) && s == STALE)
+    {
+        let before = run.triggers.iter().rev().find(|&&x| x <= t).unwrap();
+        assert!(
+            t - before > TEST_TIMEOUT_MS as f64 / 1000.0,
+            "a stale output at {t}, {:.0} ms after a trigger frame",
+            (t - before) * 1e3
+        );
+    }
+    // The trigger stops: the output goes on saying "input stale", and the log says why.
+    let after: Vec<f64> = (run.outputs.iter())
+        .filter(|&&(t, s)| t > last && s == STALE)
+        .map(|&(t, _)| t)
+        .collect();
+    assert!(
+        after.len() >= 5,
+        "stale outputs after the trigger stopped: {after:?}"
+    );
+    assert!(
+        run.log.contains("no trigger frame (output.step_on)"),
+        "{}",
+        run.log
+    );
+
+    // The fixed tick (no --step-on): the output keeps its 20 ms period, two or three a cycle,
+    // and the estimator steps on the tick.
+    let run = cycles_through_the_daemon(&[], n);
+    let (first, last) = (run.triggers[0], run.triggers[n - 1]);
+    let during: Vec<&(f64, f64)> = (run.outputs.iter())
+        .filter(|&&(t, _)| t >= first && t <= last)
+        .collect();
+    assert!(
+        during.len() >= 2 * n,
+        "{} outputs over {n} cycles",
+        during.len()
+    );
+    let mut spacing: Vec<f64> = during.windows(2).map(|w| w[1].0 - w[0].0).collect();
+    spacing.sort_by(f64::total_cmp);
+    let median = spacing[spacing.len() / 2];
+    assert!((median - 0.020).abs() <= 0.002, "median spacing {median}");
+    assert!(
+        during.iter().filter(|&&&(_, s)| s != STALE).count() >= n,
+        "outputs from steps: {during:?}"
+    );
+    assert!(!run.log.contains("no trigger frame"), "{}", run.log);
+}

@@ -9,7 +9,7 @@
 //!   then when it reached the host, not when the daemon got round to reading it: a frame that
 //!   waited behind others, or behind a busy loop, keeps its own time, and the estimator's dt
 //!   is the time between frames on the bus. The stamp is on the wall clock; [`Stamps`] moves
-//!   it onto the daemon's monotonic clock by its age, with two clock readings a batch.
+//!   it onto the daemon's monotonic clock by its age, with one clock reading a batch.
 //! - **Batches**: one wake-up reads every frame queued (until `WouldBlock`, at most
 //!   [`BATCH`]) into a buffer the caller keeps, so nothing is allocated per frame and a burst
 //!   costs one wake-up, not one each.
@@ -108,30 +108,39 @@ impl BusSocket {
 /// means the wall clock was set meanwhile, and the frame takes the time it was read.
 const MAX_AGE: Duration = Duration::from_secs(1);
 
-/// Maps the kernel's wall-clock stamps of one batch onto a monotonic clock: each frame's time
-/// is the batch's read time minus the frame's age.
+/// The wall clock read beside the monotonic one, to map the kernel's wall-clock stamps onto
+/// the monotonic clock: a frame's age is the wall time now (from the monotonic time now)
+/// less its stamp, and its time is the monotonic time now less its age. Clock readings are
+/// dear under emulation (the guest's HPET), so a batch reads only the monotonic clock, and
+/// the pair is renewed now and then.
 #[derive(Debug, Clone, Copy)]
 pub struct Stamps {
-    read_mono: Instant,
-    read_wall: SystemTime,
+    mono: Instant,
+    wall: SystemTime,
 }
 
 impl Stamps {
-    /// The clocks now, just after a batch was read.
-    pub fn now() -> Stamps {
+    /// The pair, with the monotonic reading `mono` just taken.
+    pub fn at(mono: Instant) -> Stamps {
         Stamps {
-            read_mono: Instant::now(),
-            read_wall: SystemTime::now(),
+            mono,
+            wall: SystemTime::now(),
         }
     }
 
-    /// The monotonic instant a frame with `stamp` arrived.
-    pub fn arrival(&self, stamp: Option<SystemTime>) -> Instant {
+    pub fn is_older_than(&self, now: Instant, age: Duration) -> bool {
+        now.saturating_duration_since(self.mono) >= age
+    }
+
+    /// The monotonic instant a frame with `stamp` arrived, `now` being the monotonic time it
+    /// was read.
+    pub fn arrival(&self, now: Instant, stamp: Option<SystemTime>) -> Instant {
+        let wall_now = self.wall + now.saturating_duration_since(self.mono);
         let age = stamp
-            .and_then(|s| self.read_wall.duration_since(s).ok())
+            .and_then(|s| wall_now.duration_since(s).ok())
             .filter(|age| *age <= MAX_AGE)
             .unwrap_or(Duration::ZERO);
-        self.read_mono.checked_sub(age).unwrap_or(self.read_mono)
+        now.checked_sub(age).unwrap_or(now)
     }
 }
 
@@ -141,23 +150,26 @@ mod tests {
 
     #[test]
     fn a_stamp_becomes_the_arrival_on_the_monotonic_clock_by_its_age() {
-        let s = Stamps::now();
-        let stamp = s.read_wall - Duration::from_millis(3);
+        let s = Stamps::at(Instant::now());
+        // Read 40 ms after the pair was taken, a frame stamped 3 ms before that.
+        let now = s.mono + Duration::from_millis(40);
+        let stamp = s.wall + Duration::from_millis(37);
         assert_eq!(
-            s.read_mono.duration_since(s.arrival(Some(stamp))),
+            now.duration_since(s.arrival(now, Some(stamp))),
             Duration::from_millis(3)
         );
     }
 
     #[test]
     fn a_stamp_from_the_future_or_too_old_or_missing_takes_the_read_time() {
-        let s = Stamps::now();
+        let s = Stamps::at(Instant::now());
+        let now = s.mono + Duration::from_millis(40);
         for stamp in [
-            Some(s.read_wall + Duration::from_millis(5)),
-            Some(s.read_wall - Duration::from_secs(30)),
+            Some(s.wall + Duration::from_millis(45)),
+            Some(s.wall - Duration::from_secs(30)),
             None,
         ] {
-            assert_eq!(s.arrival(stamp), s.read_mono, "{stamp:?}");
+            assert_eq!(s.arrival(now, stamp), now, "{stamp:?}");
         }
     }
 }

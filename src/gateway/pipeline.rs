@@ -441,7 +441,9 @@ struct Trigger {
     pending: Option<f64>,
     /// The time of the last trigger frame stepped on.
     last: Option<f64>,
-    /// The output went out without a step: no trigger frame came for half an output period.
+    /// Its input's timeout, s: without a trigger frame for this long that input is stale.
+    timeout: f64,
+    /// The output went out without a step, as no trigger frame came for `timeout`.
     late: bool,
 }
 
@@ -570,6 +572,7 @@ impl Pipeline {
                     message: input.message,
                     pending: None,
                     last: None,
+                    timeout: input.timeout,
                     late: false,
                 })
             }
@@ -624,7 +627,7 @@ impl Pipeline {
 
     /// How often the caller should call [`Pipeline::advance`] without a frame: every step
     /// period, or with `[output] step_on` (steps come with frames) every half output period,
-    /// so that an output without a trigger goes out at most a period late.
+    /// so that an output without a trigger goes out at most half a period late.
     pub fn tick_period(&self) -> f64 {
         match self.trigger {
             None => self.step_period,
@@ -784,9 +787,9 @@ impl Pipeline {
     /// due. It is due from half a trigger interval before its time (half a period at most),
     /// so a trigger at the output's own rate sends after every step in spite of jitter, and a
     /// faster one is decimated to one output a period, each after the first step that is
-    /// due. Without a trigger frame for half a period past its time,
-    /// the output goes out without a step, saying "input stale" ([`Pipeline::trigger_late`]),
-    /// and then once a period until a trigger frame comes.
+    /// due; a slower one sends after every step. Without a trigger frame for longer than its
+    /// input's timeout (when no step could be fresh), the output goes on the period without a
+    /// step, saying "input stale" ([`Pipeline::trigger_late`]), until a trigger frame comes.
     fn advance_on_trigger(&mut self, time: f64, out: &mut Vec<OutputFrame>) -> bool {
         let half = self.output.period / 2.0;
         let Some(trigger) = self.trigger.as_mut() else {
@@ -803,12 +806,11 @@ impl Pipeline {
                 }
                 (self.step(t), t)
             }
-            None if time >= due + half => {
+            None if time >= due && trigger.last.is_none_or(|l| time - l > trigger.timeout) => {
                 trigger.late = true;
                 self.stale = true;
                 self.output_frames(time, out);
-                // One a period while no trigger comes; the first step after one comes sends.
-                self.next_output = Some(time + half);
+                self.next_output = Some(time + self.output.period);
                 return false;
             }
             None => return false,
@@ -825,7 +827,8 @@ impl Pipeline {
     }
 
     /// With `[output] step_on`: the last output went out without a step, as no trigger frame
-    /// came (see [`Pipeline::advance`]); false again after the next trigger frame.
+    /// came for its input's timeout (see [`Pipeline::advance`]); false again after the next
+    /// trigger frame.
     pub fn trigger_late(&self) -> bool {
         self.trigger.is_some_and(|t| t.late)
     }
@@ -1188,6 +1191,27 @@ mod tests {
     }
 
     #[test]
+    fn with_step_on_a_slower_trigger_sends_after_each_step_and_nothing_between() {
+        let mut p = triggered(10);
+        let mut out = Vec::new();
+        // Triggers 40 ms apart (within the 50 ms timeout), the daemon's tick every 5 ms.
+        for k in 0..20 {
+            let t = 1.0 + k as f64 * 0.040;
+            inputs_at(&mut p, t);
+            assert!(p.advance(t, &mut out));
+            for tick in 1..8 {
+                assert!(!p.advance(t + tick as f64 * 0.005, &mut out));
+            }
+        }
+        let times: Vec<f64> = (out.iter().filter(|o| o.id == 0x3A0))
+            .map(|o| o.time)
+            .collect();
+        let triggers: Vec<f64> = (0..20).map(|k| 1.0 + k as f64 * 0.040).collect();
+        assert_eq!(times, triggers);
+        assert!(!p.trigger_late());
+    }
+
+    #[test]
     fn with_step_on_a_faster_trigger_is_decimated_to_the_output_period() {
         let mut p = triggered(100);
         let mut out = Vec::new();
@@ -1209,7 +1233,7 @@ mod tests {
     }
 
     #[test]
-    fn with_step_on_a_trigger_that_stops_leaves_outputs_saying_stale_once_a_period() {
+    fn with_step_on_a_trigger_that_stops_leaves_outputs_saying_stale_on_the_period() {
         let mut p = triggered(100);
         let mut out = Vec::new();
         inputs_at(&mut p, 1.0);
@@ -1226,23 +1250,35 @@ mod tests {
         let times: Vec<f64> = (out.iter().filter(|o| o.id == 0x3A0))
             .map(|o| o.time)
             .collect();
-        // From half a period late (the first tick from 1.15 s on), then once a period, on the
-        // first tick at or after it (a boundary may fall either side in floating point).
+        // At the output's time (1.1 s: VEHICLE_DYNAMICS's 50 ms timeout has passed), then once
+        // a period, each on the first tick at or after its time (a boundary may fall either
+        // side in floating point).
         let near = |t: f64, lo: f64| t >= lo - 1e-9 && t <= lo + tick + 1e-9;
         assert!(
-            times.len() >= 3
-                && near(times[0], 1.15)
+            times.len() >= 4
+                && near(times[0], 1.1)
                 && times.windows(2).all(|w| near(w[1] - w[0], 0.100)),
             "{times:?}"
         );
         assert!(out.iter().all(|o| o.status == Status::InputStale));
         assert!(p.trigger_late());
-        // The trigger comes back: a step, and its output, at once.
+        // The trigger comes back at 100 Hz: a step at once, and the output on its period
+        // (within a trigger interval), from a step.
         out.clear();
-        inputs_at(&mut p, 1.52);
-        assert!(p.advance(1.52, &mut out));
-        assert!(!p.trigger_late());
-        assert_eq!(out.first().map(|o| o.time), Some(1.52));
+        let last = times[times.len() - 1];
+        for k in 0..12 {
+            let t = last + 0.0205 + k as f64 * 0.010;
+            inputs_at(&mut p, t);
+            assert!(p.advance(t, &mut out));
+            assert!(!p.trigger_late());
+        }
+        let first = out.first().expect("an output after the trigger came back");
+        assert!(
+            first.time - last <= 0.110 + 1e-9,
+            "{} after {last}",
+            first.time
+        );
+        assert_ne!(first.status, Status::InputStale);
     }
 
     #[test]
