@@ -789,7 +789,8 @@ impl Pipeline {
     /// faster one is decimated to one output a period, each after the first step that is
     /// due; a slower one sends after every step. Without a trigger frame for longer than its
     /// input's timeout (when no step could be fresh), the output goes on the period without a
-    /// step, saying "input stale" ([`Pipeline::trigger_late`]), until a trigger frame comes.
+    /// step, saying "input stale" ([`Pipeline::trigger_late`]), until a trigger frame comes;
+    /// the step on that one sends at once, and the period starts again from it.
     fn advance_on_trigger(&mut self, time: f64, out: &mut Vec<OutputFrame>) -> bool {
         let half = self.output.period / 2.0;
         let Some(trigger) = self.trigger.as_mut() else {
@@ -800,10 +801,12 @@ impl Pipeline {
         let mut early = 0.0;
         let (stepped, time) = match pending {
             Some(t) => {
-                trigger.late = false;
-                if let Some(last) = trigger.last.replace(t) {
-                    early = ((t - last) / 2.0).clamp(0.0, half);
-                }
+                // The first trigger frame, or the first after they stopped, sends at once.
+                let resumed = std::mem::replace(&mut trigger.late, false);
+                early = match trigger.last.replace(t) {
+                    Some(last) if !resumed => ((t - last) / 2.0).clamp(0.0, half),
+                    _ => f64::INFINITY,
+                };
                 (self.step(t), t)
             }
             None if time >= due && trigger.last.is_none_or(|l| time - l > trigger.timeout) => {
@@ -1262,8 +1265,7 @@ mod tests {
         );
         assert!(out.iter().all(|o| o.status == Status::InputStale));
         assert!(p.trigger_late());
-        // The trigger comes back at 100 Hz: a step at once, and the output on its period
-        // (within a trigger interval), from a step.
+        // The trigger comes back at 100 Hz: a step and its output at once, then one a period.
         out.clear();
         let last = times[times.len() - 1];
         for k in 0..12 {
@@ -1272,13 +1274,15 @@ mod tests {
             assert!(p.advance(t, &mut out));
             assert!(!p.trigger_late());
         }
-        let first = out.first().expect("an output after the trigger came back");
+        let times: Vec<f64> = (out.iter().filter(|o| o.id == 0x3A0))
+            .map(|o| o.time)
+            .collect();
+        let back = last + 0.0205;
         assert!(
-            first.time - last <= 0.110 + 1e-9,
-            "{} after {last}",
-            first.time
+            times.len() == 2 && times[0] == back && (times[1] - back - 0.100).abs() < 1e-9,
+            "{times:?}"
         );
-        assert_ne!(first.status, Status::InputStale);
+        assert!(out.iter().all(|o| o.status != Status::InputStale));
     }
 
     #[test]
