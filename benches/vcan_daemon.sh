@@ -7,7 +7,10 @@
 # root natively.
 set -eu
 BIN=${BIN:-target/release/frictiond}
-SECONDS_OF_DRIVE=${SECONDS_OF_DRIVE:-30}
+SECONDS_OF_DRIVE=${SECONDS_OF_DRIVE:-15}
+# The modes take turns, ROUNDS times over, so that a change in the host's load (the VM shares
+# it) falls on each of them alike.
+ROUNDS=${ROUNDS:-2}
 T=$(mktemp -d)
 # Removed however the script ends, a failed step included (set -e).
 trap 'rm -rf "$T"' EXIT
@@ -17,10 +20,11 @@ modprobe can-gw 2>/dev/null || true
 # A drive at 100 Hz: VEHICLE_DYNAMICS, STEERING, WHEEL_SPEEDS every 10 ms, VEHICLE_SPEED 20 ms.
 $BIN simulate --scenario sine --duration "$SECONDS_OF_DRIVE" --candump "$T/drive.log" 2>/dev/null
 
-# One run of the daemon over the drive: measure LABEL BINARY [RUN ARGS]. Writes
-# $T/LABEL.capture (candump -L of the bus) and a line of $T/stats (CPU ticks, wall ns, RSS).
+# One run of the daemon over the drive: measure LABEL ROUND BINARY [RUN ARGS]. Writes
+# $T/LABEL.ROUND.capture (candump -L of the bus) and a line of $T/stats (CPU ticks, wall ns,
+# RSS).
 measure() {
-  label=$1; bin=$2; shift 2
+  label=$1; round=$2; bin=$3; shift 3
   $bin run --config examples/frictiond.toml --interface vcan0 "$@" 2> "$T/$label.err" &
   PID=$!
   sleep 1
@@ -37,12 +41,17 @@ measure() {
   rss=$(awk '/VmRSS/ {print $2}' "/proc/$PID/status")
   kill -TERM $PID; wait $PID || true
   kill -TERM $DUMP; wait $DUMP || true
-  echo "$label $start_ticks $end_ticks $start_ns $end_ns $hwm $rss" >> "$T/stats"
+  mv "$T/$label.capture" "$T/$label.$round.capture"
+  echo "$label $round $start_ticks $end_ticks $start_ns $end_ns $hwm $rss" >> "$T/stats"
 }
 # BEFORE=path/to/an/older/frictiond adds its fixed-tick run, for a before/after in one boot.
-if [ -n "${BEFORE:-}" ]; then measure before "$BEFORE"; fi
-measure tick "$BIN"
-measure trigger "$BIN" --step-on yaw_rate
+round=1
+while [ "$round" -le "$ROUNDS" ]; do
+  if [ -n "${BEFORE:-}" ]; then measure before "$round" "$BEFORE"; fi
+  measure tick "$round" "$BIN"
+  measure trigger "$round" "$BIN" --step-on yaw_rate
+  round=$((round + 1))
+done
 hz=$(getconf CLK_TCK)
 
 # cangw forwarding of the same traffic, vcan0 -> vcan1, timed by candump on both.
@@ -77,13 +86,16 @@ q = lambda v, p: sorted(v)[int(p * (len(v) - 1))] * 1e6 if v else float("nan")
 # The frames the daemon's kernel filter passes (every message examples/frictiond.toml maps).
 received_ids = ("101", "102", "103", "104")
 for line in open(f"{t}/stats"):
-    label, t0, t1, n0, n1, hwm, rss = line.split()
+    label, rnd, t0, t1, n0, n1, hwm, rss = line.split()
+    label = f"{label} (round {rnd})"
     wall = (int(n1) - int(n0)) / 1e9
     cpu = (int(t1) - int(t0)) / int(hz)
-    cap = frames(f"{t}/{label}.capture")
+    cap = frames(f"{t}/{line.split()[0]}.{rnd}.capture")
     received = [x for x in cap if x[1] in received_ids]
     inputs = [x for x in cap if x[1] in ("101", "102", "104")]
-    outputs = [x for x in cap if x[1] == "3A0"]
+    # Only the outputs while the drive plays: before and after it the inputs are stale.
+    first, last = inputs[0][0], inputs[-1][0]
+    outputs = [x for x in cap if x[1] == "3A0" and first <= x[0] <= last]
     # Latency: each output frame against the newest input frame before it (the one its step
     # used, or newer); with the fixed tick an upper bound of the use of that input.
     lat, j = [], 0
