@@ -798,26 +798,22 @@ impl Pipeline {
         };
         let pending = trigger.pending.take();
         let due = *self.next_output.get_or_insert(pending.unwrap_or(time));
-        let mut early = 0.0;
-        let (stepped, time) = match pending {
-            Some(t) => {
-                // The first trigger frame, or the first after they stopped, sends at once.
-                let resumed = std::mem::replace(&mut trigger.late, false);
-                early = match trigger.last.replace(t) {
-                    Some(last) if !resumed => ((t - last) / 2.0).clamp(0.0, half),
-                    _ => f64::INFINITY,
-                };
-                (self.step(t), t)
-            }
-            None if time >= due && trigger.last.is_none_or(|l| time - l > trigger.timeout) => {
+        let Some(t) = pending else {
+            if time >= due && trigger.last.is_none_or(|l| time - l > trigger.timeout) {
                 trigger.late = true;
                 self.stale = true;
                 self.output_frames(time, out);
                 self.next_output = Some(time + self.output.period);
-                return false;
             }
-            None => return false,
+            return false;
         };
+        // The first trigger frame, or the first after they stopped, sends at once.
+        let resumed = std::mem::replace(&mut trigger.late, false);
+        let early = match trigger.last.replace(t) {
+            Some(last) if !resumed => ((t - last) / 2.0).clamp(0.0, half),
+            _ => f64::INFINITY,
+        };
+        let (stepped, time) = (self.step(t), t);
         if time >= due - early {
             self.output_frames(time, out);
             let mut n = due + self.output.period;
