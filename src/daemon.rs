@@ -15,9 +15,9 @@
 //! - with `[output] step_on` (`run --step-on`) the estimator steps on each frame of the
 //!   trigger message instead, at its kernel time, and the output that is due goes out right
 //!   after that step, before the next frame is read. The tick then comes every half output
-//!   period, for the watchdog and for the trigger stopping: the output then goes on once a
-//!   period saying "input stale", the status line says "no trigger frame", and it is logged
-//!   once per episode;
+//!   period, for the watchdog and for the trigger stopping (none for longer than its input's
+//!   timeout): the output then goes on once a period saying "input stale", the status line
+//!   says "no trigger frame", and it is logged once per episode;
 //! - a failing socket (interface down, removed): [`Daemon::reopen`] closes it and opens it
 //!   again with backoff. A full transmit queue (ENOBUFS) drops that frame. Neither is fatal:
 //!   each is counted and logged once per episode, not per frame;

@@ -1380,13 +1380,12 @@ fn stepping_on_the_yaw_rate_message_sends_an_output_after_each_trigger_and_the_t
         latency[n / 2] * 1e6,
         latency[n - 1] * 1e6
     );
-    // A stale output during the drive only where the test's own sending stalled past the
-    // inputs' timeout (so the daemon was right to say so).
-    for &(t, _) in run
-        .outputs
-        .iter()
-        .filter(|&&(t, s)| during(t) && s == STALE)
-    {
+    // After the first step's output, a stale output only where the test's own sending stalled
+    // past the inputs' timeout (so the daemon was right to say so). Before it one may follow
+    // the first trigger frame: the tick that found no trigger yet can run before the daemon
+    // reads the frame.
+    let after_first_step = |t: f64| t > stepped[0] && t < last + 0.1;
+    for &(t, _) in (run.outputs.iter()).filter(|&&(t, s)| after_first_step(t) && s == STALE) {
         let before = run.triggers.iter().rev().find(|&&x| x <= t).unwrap();
         assert!(
             t - before > TEST_TIMEOUT_MS as f64 / 1000.0,
