@@ -978,7 +978,10 @@ fn wall_clock() -> f64 {
 fn under_systemd_a_sigkilled_daemon_is_restarted_with_a_fresh_counter_and_no_stale_valid_mu() {
     let dir = temp_dir();
     let drive = dir.path().join("systemd-drive.log");
-    simulate_candump("ramp", 14, &[], &drive);
+    // 18 s: valid from about 4 s into the drive, killed at 8 s of wall time (canplayer
+    // starts late under a loaded emulation: at 6 s the drive was once not valid yet), and
+    // time left after the restart to become valid again.
+    simulate_candump("ramp", 18, &[], &drive);
     let _unit = BenchUnit::install();
     // Type=notify: this returns once the daemon has told systemd it is ready.
     systemctl(&["start", BENCH_UNIT]);
@@ -998,7 +1001,7 @@ fn under_systemd_a_sigkilled_daemon_is_restarted_with_a_fresh_counter_and_no_sta
     let (frames, _) = outputs_while(true, || {
         let player = std::thread::spawn(move || canplayer(&[], &drive));
         // Converged and valid by then (see the stale-inputs test); then a crash.
-        std::thread::sleep(Duration::from_secs(6));
+        std::thread::sleep(Duration::from_secs(8));
         systemctl(&["kill", "--signal=KILL", "--kill-who=main", BENCH_UNIT]);
         // systemd has sent the signal when systemctl returns (under emulation that takes a
         // while, and the old process goes on sending until then).
