@@ -106,7 +106,7 @@ pub struct Tally {
     pub below_lower: u64,
     pub above_upper: u64,
     pub width_sum: f64,
-    /// Seconds from the start of the steering to the first valid step, per drive that
+    /// Seconds from the first step above 0.1 g to the first valid step, per drive that
     /// became valid.
     pub time_to_valid: Durations,
 }

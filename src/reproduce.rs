@@ -352,10 +352,10 @@ pub const TRUE_MU_RAMP: f64 = 0.4;
 
 /// `scenario` turning the way `turn` says, with the sensors it meets (see the module doc).
 pub fn drive(scenario: &Scenario, sensors: &SensorModel, turn: Turn) -> (Scenario, SensorModel) {
-    match (scenario.kind, turn) {
-        (ScenarioKind::Straight, Turn::Right) => (scenario.clone(), sensors.mirrored()),
-        (_, Turn::Left) => (scenario.clone(), sensors.clone()),
-        (_, Turn::Right) => (
+    match turn {
+        Turn::Left => (scenario.clone(), sensors.clone()),
+        Turn::Right if scenario.kind.is_straight_line() => (scenario.clone(), sensors.mirrored()),
+        Turn::Right => (
             scenario.turning(turn),
             sensors.with_mirrored_lateral_noise(),
         ),

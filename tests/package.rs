@@ -92,21 +92,19 @@ fn the_installed_config_is_the_example_on_can0_with_its_dbc_beside_it() {
     let etc = temp_dir();
     std::fs::copy("debian/frictiond.toml", etc.path().join("frictiond.toml")).unwrap();
     std::fs::copy("dbc/frictiond.dbc", etc.path().join("frictiond.dbc")).unwrap();
-    let o = frictiond()
-        .arg("check")
-        .arg("--config")
-        .arg(etc.path().join("frictiond.toml"))
-        .output()
-        .unwrap();
+    let check = || {
+        frictiond()
+            .arg("check")
+            .arg("--config")
+            .arg(etc.path().join("frictiond.toml"))
+            .output()
+            .unwrap()
+    };
+    let o = check();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     // Without the DBC beside it, it says which file is missing (so the check above used it).
     std::fs::remove_file(etc.path().join("frictiond.dbc")).unwrap();
-    let o = frictiond()
-        .arg("check")
-        .arg("--config")
-        .arg(etc.path().join("frictiond.toml"))
-        .output()
-        .unwrap();
+    let o = check();
     assert!(!o.status.success());
     assert!(
         String::from_utf8_lossy(&o.stderr).contains("frictiond.dbc"),

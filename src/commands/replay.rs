@@ -94,7 +94,8 @@ struct Outputs {
 struct Files<'p> {
     csv: Option<csv::Writer<BufWriter<File>>>,
     candump: Option<(BufWriter<File>, String)>,
-    plot: Option<Vec<Estimate>>,
+    /// The estimates, kept for the plot or the --stats.
+    kept: Option<Vec<Estimate>>,
     progress: &'p Progress,
     /// The lines of this log already added to the progress.
     lines_shown: u64,
@@ -105,7 +106,7 @@ impl ReplaySink for Files<'_> {
         if let Some(w) = self.csv.as_mut() {
             w.serialize(EstimateRow::from(e)).map_err(csv_io)?;
         }
-        if let Some(p) = self.plot.as_mut() {
+        if let Some(p) = self.kept.as_mut() {
             p.push(*e);
         }
         Ok(())
@@ -431,7 +432,7 @@ fn replay_log(
             .as_ref()
             .map(|p| super::create(p).map(|w| (w, out_iface.to_string())))
             .transpose()?,
-        plot: (outputs.plot.is_some() || a.stats).then(Vec::new),
+        kept: (outputs.plot.is_some() || a.stats).then(Vec::new),
         progress,
         lines_shown: 0,
     };
@@ -506,13 +507,13 @@ fn replay_log(
     let truth = a.truth.as_deref().map(super::read_truth).transpose()?;
     let first_frame = summary.first_time.unwrap_or(0.0);
     let against_truth =
-        match (a.stats, &truth, &files.plot) {
+        match (a.stats, &truth, &files.kept) {
             (true, Some(truth), Some(estimates)) => Some(
                 frictiond::availability::Tally::of_replay(estimates, truth, first_frame),
             ),
             _ => None,
         };
-    if let (Some(path), Some(estimates)) = (&outputs.plot, &files.plot) {
+    if let (Some(path), Some(estimates)) = (&outputs.plot, &files.kept) {
         // The truth on the log's clock.
         let truth: Option<Vec<(f64, f64)>> = truth.as_ref().map(|rows| {
             let offset = first_frame - rows.first().map_or(0.0, |r| r.t);

@@ -145,6 +145,20 @@ pub enum ScenarioKind {
     NormalDrive,
 }
 
+impl ScenarioKind {
+    /// The drives that do not steer: their mirror image is the same drive with the lateral
+    /// sensors' biases negated, not a turn the other way.
+    pub fn is_straight_line(self) -> bool {
+        matches!(
+            self,
+            ScenarioKind::Straight
+                | ScenarioKind::Brake
+                | ScenarioKind::Accelerate
+                | ScenarioKind::Abs
+        )
+    }
+}
+
 impl fmt::Display for ScenarioKind {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(match self {
