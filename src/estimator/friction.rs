@@ -280,12 +280,14 @@ impl AxleFriction {
                 // the μ at the smaller slip angle, not a derivative, says what it costs.
                 let slip_error = t.slip_bias.hypot(s.slip_transient);
                 let smaller_slip = shrunk(s.slip_angle, slip_error);
-                let smaller = s.terms.solve_mu(
+                // It sizes an error, so a thousandth of μ is close enough.
+                let smaller = s.terms.solve_mu_within(
                     smaller_slip,
                     s.force,
                     sol.start_at_slip_moved_by(smaller_slip - s.slip_angle),
                     t.mu_min,
                     t.mu_max,
+                    1e-3,
                 );
                 let slip_part = if smaller.bracketed {
                     smaller.mu - sol.mu

@@ -218,6 +218,18 @@ pub struct ForcePoint {
     pub d2fy_dmu2: f64,
 }
 
+impl ForcePoint {
+    /// The point `d` further along μ at the same slip, by the Taylor expansion in μ; `∂F/∂α`
+    /// is kept (its change is first order in `d`, and `d` is tiny where this is used).
+    fn moved_in_mu(self, d: f64) -> ForcePoint {
+        ForcePoint {
+            fy: self.fy + d * (self.dfy_dmu + 0.5 * d * self.d2fy_dmu2),
+            dfy_dmu: self.dfy_dmu + d * self.d2fy_dmu2,
+            ..self
+        }
+    }
+}
+
 impl TireParams {
     /// The tire of a car whose tire coefficients nobody has: Table 4's curve shape (the MF
     /// 5.2 coefficients of a passenger-car tire), rated at the car's own nominal wheel load
@@ -500,6 +512,21 @@ impl AxleTerms {
     /// evaluations from the last estimate wherever the force depends on μ. When no μ in the bracket reproduces the force, the nearest end
     /// is returned with `bracketed = false`.
     pub fn solve_mu(&self, alpha: f64, fy: f64, mu_start: f64, lo: f64, hi: f64) -> MuSolution {
+        // 1e-7 is four orders below the noise of one sample's μ.
+        self.solve_mu_within(alpha, fy, mu_start, lo, hi, 1e-7)
+    }
+
+    /// [`AxleTerms::solve_mu`] to `tolerance` in μ: a looser one saves an evaluation or two
+    /// where the result only sizes an error (the cost of a slip bias, `AxleFriction::step`).
+    pub fn solve_mu_within(
+        &self,
+        alpha: f64,
+        fy: f64,
+        mu_start: f64,
+        lo: f64,
+        hi: f64,
+        tolerance: f64,
+    ) -> MuSolution {
         let start = if mu_start.is_finite() {
             mu_start.clamp(lo, hi)
         } else {
@@ -509,9 +536,10 @@ impl AxleTerms {
         let force = |mu: f64| axle.force(mu);
         // Fast path: the force grows in magnitude with μ at a fixed slip, so the local slope
         // tells which side the root is on. From the last estimate two or three evaluations
-        // are the usual cost. 1e-7 is four orders below the noise of one sample's μ.
-        let (mu, point) = Self::newton(&force, fy, start, lo, hi, 1e-7, |p| p.dfy_dmu > 0.0);
-        if (point.fy - fy).abs() <= 1e-6 * fy.abs().max(1.0) {
+        // are the usual cost. The residual test accepts what the tolerance allows.
+        let (mu, point) = Self::newton(&force, fy, start, lo, hi, tolerance, |p| p.dfy_dmu > 0.0);
+        let allowed = (1e-6 * fy.abs().max(1.0)).max(0.5 * tolerance * point.dfy_dmu.abs());
+        if (point.fy - fy).abs() <= allowed {
             return MuSolution {
                 mu,
                 point,
@@ -531,7 +559,9 @@ impl AxleTerms {
             };
         }
         let increasing = rb > ra;
-        let (mu, point) = Self::newton(&force, fy, start, lo, hi, 1e-10, |_| increasing);
+        let (mu, point) = Self::newton(&force, fy, start, lo, hi, tolerance.min(1e-10), |_| {
+            increasing
+        });
         MuSolution {
             mu,
             point,
@@ -593,6 +623,13 @@ impl AxleTerms {
                 && step < 0.25 * last_step
                 && step * step * step < 1e-5 * tolerance * last_step * last_step;
             let done = step < tolerance || b - a < tolerance || settled;
+            if is_newton && (settled || step < tolerance) {
+                // A step this far below the tolerance: the curve's Taylor expansion about
+                // `mu` gives the point at `next` to about step³, an evaluation saved.
+                point = point.moved_in_mu(next - mu);
+                mu = next;
+                break;
+            }
             mu = next;
             point = force(mu);
             if done {
