@@ -84,7 +84,45 @@ pub struct MessageDef {
 #[derive(Debug, Clone, Default)]
 pub struct Database {
     messages: Vec<MessageDef>,
-    by_id: HashMap<(u32, bool), usize>,
+    by_id: IdIndex,
+}
+
+/// Message indices by ID: a table for the standard IDs, so that a frame's message is found by
+/// indexing (a SipHash of the ID cost more than the rest of an unmapped frame's handling),
+/// and a map for the extended ones.
+#[derive(Debug, Clone, Default)]
+struct IdIndex {
+    /// Indexed by standard ID; [`IdIndex::NONE`] where no message has it.
+    standard: Vec<u32>,
+    extended: HashMap<u32, usize>,
+}
+
+impl IdIndex {
+    const NONE: u32 = u32::MAX;
+
+    #[inline]
+    fn get(&self, id: u32, extended: bool) -> Option<usize> {
+        if extended {
+            return self.extended.get(&id).copied();
+        }
+        match self.standard.get(id as usize) {
+            Some(&i) if i != Self::NONE => Some(i as usize),
+            _ => None,
+        }
+    }
+
+    fn insert(&mut self, id: u32, extended: bool, index: usize) {
+        if extended {
+            self.extended.insert(id, index);
+        } else {
+            // A standard ID is at most 0x7FF (the parse checks), so the table is 8 KiB.
+            let slot = id as usize;
+            if self.standard.len() <= slot {
+                self.standard.resize((slot + 1).max(0x800), Self::NONE);
+            }
+            self.standard[slot] = u32::try_from(index).expect("fewer than 2^32 messages");
+        }
+    }
 }
 
 /// A DBC file that cannot be used: the file, and why.
@@ -242,7 +280,7 @@ impl Database {
                     size: m.size,
                 });
             }
-            if let Some(&first) = db.by_id.get(&(id, extended)) {
+            if let Some(first) = db.by_id.get(id, extended) {
                 return Err(DbcParseError::DuplicateId {
                     at: at(),
                     first: db.messages[first].name.clone(),
@@ -309,7 +347,7 @@ impl Database {
                 Some(long) => (long.to_string(), Some(m.name.clone())),
                 None => (m.name.clone(), None),
             };
-            db.by_id.insert((id, extended), db.messages.len());
+            db.by_id.insert(id, extended, db.messages.len());
             db.messages.push(MessageDef {
                 name,
                 id,
@@ -338,11 +376,11 @@ impl Database {
     }
 
     pub fn message_by_id(&self, id: u32, extended: bool) -> Option<&MessageDef> {
-        self.by_id.get(&(id, extended)).map(|&i| &self.messages[i])
+        self.by_id.get(id, extended).map(|i| &self.messages[i])
     }
 
     pub fn message_index(&self, id: u32, extended: bool) -> Option<usize> {
-        self.by_id.get(&(id, extended)).copied()
+        self.by_id.get(id, extended)
     }
 
     /// The message of this name, long or short.
@@ -538,27 +576,76 @@ fn bit(data: &[u8], index: u32) -> u64 {
 
 impl SignalDef {
     /// The raw integer, or None if the payload is too short for the signal.
+    #[inline]
     pub fn raw(&self, data: &[u8]) -> Option<u64> {
+        if !self.fits(data.len()) {
+            return None;
+        }
+        if data.len() > 8 {
+            return Some(self.raw_bits(data));
+        }
+        // A classic payload is one u64: the signal is a shift and a mask of it (a bit at a
+        // time cost as much as the rest of a decoded frame's handling).
+        Some(self.word_bits(load_word(data)))
+    }
+
+    /// Whether the signal lies within `len` bytes.
+    #[inline]
+    fn fits(&self, len: usize) -> bool {
+        let end = if self.little_endian {
+            self.start_bit + self.size
+        } else {
+            self.msb() + self.size
+        };
+        end.div_ceil(8) as usize <= len
+    }
+
+    /// The big-endian linear index of the signal's most significant bit (Motorola order).
+    #[inline]
+    fn msb(&self) -> u32 {
+        8 * (self.start_bit / 8) + 7 - self.start_bit % 8
+    }
+
+    /// The signal's bits of a payload of up to 8 bytes read as [`load_word`] reads it: byte 0
+    /// lowest for Intel order, highest (swapped) for Motorola order. The signal fits.
+    #[inline]
+    fn word_bits(&self, word: u64) -> u64 {
+        let shifted = if self.little_endian {
+            word.wrapping_shr(self.start_bit)
+        } else {
+            // The signal's last bit is linear index msb + size - 1, bit 64 - (msb + size).
+            word.swap_bytes()
+                .wrapping_shr(64 - (self.msb() + self.size))
+        };
+        shifted & self.mask()
+    }
+
+    /// `size` ones (all of them for 64 bits or more; none for 0).
+    #[inline]
+    fn mask(&self) -> u64 {
+        match self.size {
+            0 => 0,
+            s if s >= 64 => u64::MAX,
+            s => (1 << s) - 1,
+        }
+    }
+
+    /// [`SignalDef::raw`] a bit at a time, for CAN FD payloads (and the tests' reference).
+    fn raw_bits(&self, data: &[u8]) -> u64 {
         let mut value = 0u64;
         if self.little_endian {
-            if (self.start_bit + self.size).div_ceil(8) as usize > data.len() {
-                return None;
-            }
             for i in 0..self.size {
                 value |= bit(data, self.start_bit + i) << i;
             }
         } else {
-            let msb = 8 * (self.start_bit / 8) + 7 - self.start_bit % 8;
-            if (msb + self.size).div_ceil(8) as usize > data.len() {
-                return None;
-            }
+            let msb = self.msb();
             for i in 0..self.size {
                 let j = msb + i; // big-endian linear index
                 let index = 8 * (j / 8) + 7 - j % 8;
                 value = (value << 1) | bit(data, index);
             }
         }
-        Some(value)
+        value
     }
 
     /// The physical value, or None if the payload is too short.
@@ -629,12 +716,35 @@ impl SignalDef {
     }
 
     pub fn write_raw(&self, raw: u64, data: &mut [u8]) -> Result<(), EncodeError> {
-        if self.raw(data).is_none() {
+        if !self.fits(data.len()) {
             return Err(EncodeError::PayloadTooShort {
                 signal: self.name.clone(),
                 len: data.len(),
             });
         }
+        if data.len() <= 8 {
+            // As `raw`: the payload as one u64, the signal's bits replaced in it.
+            let mask = self.mask();
+            let (bits, field) = if self.little_endian {
+                let shift = self.start_bit;
+                ((raw & mask).wrapping_shl(shift), mask.wrapping_shl(shift))
+            } else {
+                let shift = 64 - (self.msb() + self.size);
+                (
+                    (raw & mask).wrapping_shl(shift).swap_bytes(),
+                    mask.wrapping_shl(shift).swap_bytes(),
+                )
+            };
+            let word = (load_word(data) & !field) | bits;
+            store_word(word, data);
+            return Ok(());
+        }
+        self.write_bits(raw, data);
+        Ok(())
+    }
+
+    /// [`SignalDef::write_raw`] a bit at a time, for CAN FD payloads (and the tests' reference).
+    fn write_bits(&self, raw: u64, data: &mut [u8]) {
         let mut set = |index: u32, on: bool| {
             let (byte, b) = ((index / 8) as usize, index % 8);
             if on {
@@ -648,7 +758,7 @@ impl SignalDef {
                 set(self.start_bit + i, (raw >> i) & 1 == 1);
             }
         } else {
-            let msb = 8 * (self.start_bit / 8) + 7 - self.start_bit % 8;
+            let msb = self.msb();
             for i in 0..self.size {
                 let j = msb + i;
                 set(
@@ -657,8 +767,27 @@ impl SignalDef {
                 );
             }
         }
-        Ok(())
     }
+}
+
+/// Up to 8 payload bytes as a u64, byte 0 lowest, missing bytes 0.
+#[inline]
+fn load_word(data: &[u8]) -> u64 {
+    if let Ok(bytes) = <[u8; 8]>::try_from(data) {
+        return u64::from_le_bytes(bytes);
+    }
+    (data.iter().rev()).fold(0, |word, &b| (word << 8) | u64::from(b))
+}
+
+/// The inverse of [`load_word`] for `data.len()` (at most 8) bytes.
+#[inline]
+fn store_word(word: u64, data: &mut [u8]) {
+    let bytes = word.to_le_bytes();
+    if let Ok(whole) = <&mut [u8; 8]>::try_from(&mut *data) {
+        *whole = bytes;
+        return;
+    }
+    data.copy_from_slice(&bytes[..data.len()]);
 }
 
 impl MessageDef {
@@ -804,5 +933,73 @@ mod tests {
         // -30 raw in 12 bits = 0xFE2: byte0 low nibble 0xF, byte1 0xE2.
         assert_eq!(&data[..2], &[0x0F, 0xE2]);
         assert_eq!(s.decode(&data), Some(-45.0));
+    }
+
+    /// The word-at-a-time reads and writes against the bit-at-a-time ones they replaced, for
+    /// every start, size and byte order on payloads of 0 to 8 bytes (and past the end).
+    #[test]
+    fn word_reads_and_writes_are_the_bit_loops() {
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let mut random = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let mut checked = 0;
+        for little_endian in [true, false] {
+            for start_bit in 0..72 {
+                for size in 0..=64 {
+                    let s = SignalDef {
+                        name: "S".into(),
+                        start_bit,
+                        size,
+                        little_endian,
+                        kind: RawKind::Unsigned,
+                        factor: 1.0,
+                        offset: 0.0,
+                        min: 0.0,
+                        max: 0.0,
+                        unit: String::new(),
+                        comment: None,
+                        multiplexed_by: None,
+                        is_multiplexor: false,
+                        mux: None,
+                        short_name: None,
+                    };
+                    for len in 0..=8 {
+                        let data = random().to_le_bytes();
+                        let data = &data[..len];
+                        let expected = s.fits(len).then(|| s.raw_bits(data));
+                        assert_eq!(s.raw(data), expected, "{s:?} on {data:02X?}");
+                        let raw = random();
+                        let mut written = data.to_vec();
+                        let result = s.write_raw(raw, &mut written);
+                        assert_eq!(result.is_ok(), s.fits(len));
+                        if result.is_ok() {
+                            let mut reference = data.to_vec();
+                            s.write_bits(raw, &mut reference);
+                            assert_eq!(written, reference, "{s:?} {raw:X} on {data:02X?}");
+                            checked += 1;
+                        } else {
+                            assert_eq!(written, data, "a failed write leaves the payload");
+                        }
+                    }
+                }
+            }
+        }
+        assert!(checked > 10_000, "{checked}");
+    }
+
+    #[test]
+    fn messages_are_found_by_id() {
+        let d = db("BO_ 2047 A: 8 ECU\nBO_ 5 B: 8 ECU\nBO_ 2147483653 C: 8 ECU\n").unwrap();
+        assert_eq!(d.message_index(0x7FF, false), Some(0));
+        assert_eq!(d.message_index(5, false), Some(1));
+        assert_eq!(d.message_index(5, true), Some(2));
+        assert_eq!(d.message_by_id(5, true).map(|m| m.name.as_str()), Some("C"));
+        for (id, extended) in [(6, false), (0x800, false), (u32::MAX, false), (6, true)] {
+            assert_eq!(d.message_index(id, extended), None, "{id:X} {extended}");
+        }
     }
 }

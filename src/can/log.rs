@@ -371,12 +371,20 @@ fn quick_frame(text: &[u8], frame: &mut LogFrame) -> bool {
     if !payload.len().is_multiple_of(2) || payload.len() > 16 {
         return false;
     }
-    for (byte, pair) in frame.data.iter_mut().zip(payload.chunks_exact(2)) {
-        let (hi, lo) = (HEX[usize::from(pair[0])], HEX[usize::from(pair[1])]);
-        if hi | lo > 0xF {
+    if let Ok(chars) = <&[u8; 16]>::try_from(payload) {
+        let (first, second) = text_words(chars);
+        if not_hex(first) | not_hex(second) != 0 {
             return false;
         }
-        *byte = (hi << 4) | lo;
+        store_payload(hex_pairs(first) | (hex_pairs(second) << 32), frame);
+    } else {
+        for (byte, pair) in frame.data.iter_mut().zip(payload.chunks_exact(2)) {
+            let (hi, lo) = (HEX[usize::from(pair[0])], HEX[usize::from(pair[1])]);
+            if hi | lo > 0xF {
+                return false;
+            }
+            *byte = (hi << 4) | lo;
+        }
     }
     frame.id = id;
     frame.extended = extended;
@@ -385,6 +393,214 @@ fn quick_frame(text: &[u8], frame: &mut LogFrame) -> bool {
     frame.len = payload.len() / 2;
     frame.dlc = frame.len as u8;
     true
+}
+
+/// The common line at the start of `buf`, its end found on the way: `(SECONDS.FRACTION)
+/// IFACE ID#DATA` and a `\n`, one space before each field, an ASCII interface name of up to
+/// 7 bytes, a 3- or 8-digit ID and up to 8 whole data bytes. Gives the line's length without
+/// its `\n`, its time and interface, and the frame in `frame`, only for a line that
+/// [`parse_line_into`] reads the same way (its one-pass path); None for anything else,
+/// including a line whose end is not in `buf` or that is too close to the end of `buf` for
+/// the word reads: then find the line's end and call [`parse_line_into`].
+///
+/// The data is checked (whole hex bytes) whatever the ID, but decoded into `frame` only for
+/// an ID in `decode`; for any other `frame`'s data is zeros of the data's length, as a
+/// reader that skips the frame has no use for its bytes.
+///
+/// The point is that a replay need not search for each line's end before parsing it: the
+/// end is where the data's hex digits stop, which checking them finds anyway (the search
+/// cost about 80 instructions a line).
+#[inline]
+pub fn parse_common_line<'a>(
+    buf: &'a [u8],
+    frame: &mut LogFrame,
+    decode: &IdSet,
+) -> Option<(usize, f64, &'a [u8])> {
+    const ONES: u64 = 0x0101_0101_0101_0101;
+    if buf.first() != Some(&b'(') {
+        return None;
+    }
+    let (time, after_time) = match candump_time(buf) {
+        Some(time) => (time, CANDUMP_TIME_LEN),
+        None => quick_time(buf)?,
+    };
+    if buf.get(after_time) != Some(&b' ') {
+        return None;
+    }
+    let name_start = after_time + 1;
+    let name_word = u64::from_le_bytes(*buf.get(name_start..name_start + 8)?.first_chunk()?);
+    // A byte at or below ' ' (whitespace, controls) or above 0x7F ends the name here: the
+    // name is ASCII without whitespace when the byte that ends it is the one space.
+    let ends_name = (!((name_word & (0x7F * ONES)) + 0x5F * ONES) | name_word) & (0x80 * ONES);
+    let name_len = (ends_name.trailing_zeros() / 8) as usize;
+    if name_len == 0 || name_len == 8 || buf[name_start + name_len] != b' ' {
+        return None;
+    }
+    let interface = &buf[name_start..name_start + name_len];
+    let id_start = name_start + name_len + 1;
+    let (extended, id_len) = match (buf.get(id_start + 3), buf.get(id_start + 8)) {
+        (Some(b'#'), _) => (false, 3),
+        (_, Some(b'#')) => (true, 8),
+        _ => return None,
+    };
+    // The ID's digits as one word (the 8 bytes are there: the data's 17 are read below).
+    let id_word = u64::from_le_bytes(*buf.get(id_start..id_start + 8)?.first_chunk()?);
+    let id = if extended {
+        if not_hex(id_word) != 0 {
+            return None;
+        }
+        (hex_pairs(id_word) as u32).swap_bytes()
+    } else {
+        // A '0' before the three digits makes two whole bytes of them.
+        let digits = (id_word << 8) | u64::from(b'0');
+        if not_hex(digits) & 0xFFFF_FFFF != 0 {
+            return None;
+        }
+        u32::from((hex_pairs(digits) as u16).swap_bytes())
+    };
+    if id > if extended { 0x1FFF_FFFF } else { 0x7FF } {
+        return None;
+    }
+    // Sixteen bytes from the data on, and the one after: the data ends at the first byte
+    // that is not a hex digit, which must be the line's `\n`, after whole bytes.
+    let data_start = id_start + id_len + 1;
+    let window: &[u8; 17] = buf.get(data_start..data_start + 17)?.try_into().ok()?;
+    let (first, second) = text_words(window.first_chunk()?);
+    let (bad_first, bad_second) = (not_hex(first), not_hex(second));
+    let digits: u32 = if bad_first != 0 {
+        bad_first.trailing_zeros() / 8
+    } else if bad_second != 0 {
+        8 + bad_second.trailing_zeros() / 8
+    } else {
+        16
+    };
+    let digits = digits as usize;
+    if window[digits] != b'\n' || !digits.is_multiple_of(2) {
+        return None;
+    }
+    let len = digits / 2;
+    let bytes = if !decode.contains(id, extended) {
+        0
+    } else if len == 8 {
+        hex_pairs(first) | (hex_pairs(second) << 32)
+    } else {
+        // The bytes past the data are of the next line: zeros instead.
+        (hex_pairs(first) | (hex_pairs(second) << 32)) & ((1 << (8 * len)) - 1)
+    };
+    store_payload(bytes, frame);
+    frame.id = id;
+    frame.extended = extended;
+    frame.kind = FrameKind::Data;
+    frame.fd_flags = 0;
+    frame.len = len;
+    frame.dlc = len as u8;
+    Some((data_start + digits, time, interface))
+}
+
+/// A set of CAN IDs (the frames whose data a reader wants): a bit per standard ID, a short
+/// list of extended ones.
+#[derive(Debug, Clone, Default)]
+pub struct IdSet {
+    standard: [u64; 32],
+    extended: Vec<u32>,
+}
+
+impl IdSet {
+    /// The set of these (id, extended) pairs; standard IDs above 0x7FF are left out (no
+    /// frame has one).
+    pub fn new(ids: impl IntoIterator<Item = (u32, bool)>) -> Self {
+        let mut set = IdSet::default();
+        for (id, extended) in ids {
+            if extended {
+                set.extended.push(id);
+            } else if id <= 0x7FF {
+                set.standard[id as usize / 64] |= 1 << (id % 64);
+            }
+        }
+        set
+    }
+
+    #[inline(always)]
+    pub fn contains(&self, id: u32, extended: bool) -> bool {
+        if extended {
+            self.extended.contains(&id)
+        } else {
+            let word = self.standard.get(id as usize / 64).copied().unwrap_or(0);
+            word & (1 << (id % 64)) != 0
+        }
+    }
+}
+
+/// The length of `(SECONDS.MICROS)` as `candump -l` writes it: ten digits, six digits.
+const CANDUMP_TIME_LEN: usize = 19;
+
+/// The timestamp `candump -l` writes, `(DDDDDDDDDD.DDDDDD)`, at the start of `buf`: its 16
+/// digits as two words of eight, checked and read each in a few steps. None for any other
+/// (or a mantissa above 2^53), which [`quick_time`] then reads; the same value as it gives.
+#[inline(always)]
+fn candump_time(buf: &[u8]) -> Option<f64> {
+    const ONES: u64 = 0x0101_0101_0101_0101;
+    let text: &[u8; CANDUMP_TIME_LEN] = buf.get(..CANDUMP_TIME_LEN)?.try_into().ok()?;
+    if text[11] != b'.' || text[18] != b')' {
+        return None;
+    }
+    let word = |at: usize| u64::from_le_bytes(*text[at..].first_chunk().unwrap_or(&[0; 8]));
+    // The seconds' first eight digits; then their last two and the six of the fraction
+    // (bytes 9-10, then 12-17: the second read shifted past the '.').
+    let high = word(1) ^ (0x30 * ONES);
+    let low = ((word(9) & 0xFFFF) | ((word(11) >> 8) << 16)) ^ (0x30 * ONES);
+    // Each byte is a digit when it is 0..=9 now: +0x76 on the low 7 bits (no carry out of
+    // a byte) sets the top bit of anything above; the top bit itself is not ASCII.
+    let not_digit = |v: u64| (((v & (0x7F * ONES)) + 0x76 * ONES) | v) & (0x80 * ONES);
+    if not_digit(high) | not_digit(low) != 0 {
+        return None;
+    }
+    let mantissa = eight_digits(high) * 100_000_000 + eight_digits(low);
+    (mantissa <= 1 << 53).then(|| mantissa as f64 / EXACT_POWERS_OF_TEN[6])
+}
+
+/// Sixteen bytes of text as two words, the first byte lowest in each.
+#[inline(always)]
+fn text_words(chars: &[u8; 16]) -> (u64, u64) {
+    let (first, second) = chars.split_at(8);
+    let word = |half: &[u8]| u64::from_le_bytes(half.try_into().unwrap_or([0; 8]));
+    (word(first), word(second))
+}
+
+/// For each byte of `text` (eight bytes, the first lowest), 0x80 where it is not a hex digit
+/// (SWAR: the data's sixteen digits take a few steps, not sixteen table lookups).
+#[inline(always)]
+fn not_hex(text: u64) -> u64 {
+    const ONES: u64 = 0x0101_0101_0101_0101;
+    // On the low 7 bits no sum below carries into the next byte; the top bit (not ASCII)
+    // is added at the end. A digit is 0..=9 after XOR with '0' (+0x76 sets the top bit of
+    // anything above 9); a letter a-f or A-F is 1..=6 once folded to lower case and XORed
+    // with 0x60 (+0x7F sets the top bit of anything from 1, +0x79 of anything from 7).
+    let low = text & (0x7F * ONES);
+    let not_digit = (low ^ (0x30 * ONES)) + 0x76 * ONES;
+    let letter = (low | (0x20 * ONES)) ^ (0x60 * ONES);
+    let not_letter = !(letter + 0x7F * ONES) | (letter + 0x79 * ONES);
+    (text | (not_digit & not_letter)) & (0x80 * ONES)
+}
+
+/// The four bytes that eight hex digits (checked by [`not_hex`]) spell, the first pair in
+/// the lowest byte.
+#[inline(always)]
+fn hex_pairs(text: u64) -> u64 {
+    const ONES: u64 = 0x0101_0101_0101_0101;
+    // A digit's value is its low nibble; a letter's (bit 6 set) its low nibble plus 9.
+    let nibbles = (text & (0x0F * ONES)) + ((text >> 6) & ONES) * 9;
+    let pairs = ((nibbles << 4) | (nibbles >> 8)) & 0x00FF_00FF_00FF_00FF;
+    let pairs = (pairs | (pairs >> 8)) & 0x0000_FFFF_0000_FFFF;
+    (pairs | (pairs >> 16)) & 0xFFFF_FFFF
+}
+
+/// Eight payload bytes, the first lowest, into the frame's data.
+#[inline(always)]
+fn store_payload(bytes: u64, frame: &mut LogFrame) {
+    if let Some(first) = frame.data.first_chunk_mut::<8>() {
+        *first = bytes.to_le_bytes();
+    }
 }
 
 /// Powers of ten that an `f64` holds exactly.
@@ -974,6 +1190,182 @@ mod tests {
         for line in text.lines() {
             assert_eq!(parse_line(line), reference::parse_line(line), "{line:?}");
         }
+    }
+
+    /// The word-at-a-time hex reader against the table, for every byte in every place.
+    #[test]
+    fn the_word_hex_reader_is_the_table() {
+        for b in 0..=255u8 {
+            for at in 0..8 {
+                let mut chars = *b"09afAF5c";
+                chars[at] = b;
+                let word = u64::from_le_bytes(chars);
+                let bad = not_hex(word);
+                for (k, &c) in chars.iter().enumerate() {
+                    let flagged = (bad >> (8 * k)) & 0xFF;
+                    let expected = if HEX[usize::from(c)] == NOT_HEX {
+                        0x80
+                    } else {
+                        0
+                    };
+                    assert_eq!(flagged, expected, "{chars:?} at {k}");
+                }
+                if bad == 0 {
+                    let pairs: Vec<u8> = chars
+                        .chunks(2)
+                        .map(|p| (HEX[usize::from(p[0])] << 4) | HEX[usize::from(p[1])])
+                        .collect();
+                    assert_eq!(hex_pairs(word).to_le_bytes()[..4], pairs[..], "{chars:?}");
+                    assert_eq!(hex_pairs(word) >> 32, 0);
+                }
+            }
+        }
+    }
+
+    /// `parse_common_line` on `line` with `next` after its `\n`: when it reads the line, it
+    /// finds its end and reads what `parse_line_into` reads. Whether it did.
+    fn common_line_agrees(line: &[u8], next: &[u8]) -> bool {
+        let buf = [line, b"\n", next].concat();
+        // Not decoded first: the line read, its data zeros.
+        let mut skipped = LogFrame::EMPTY;
+        skipped.data = [0xAA; 64];
+        let Some((len, time, interface)) = parse_common_line(&buf, &mut skipped, &IdSet::new([]))
+        else {
+            return false;
+        };
+        assert_eq!(skipped.data[..8], [0; 8]);
+        let mut fast = LogFrame::EMPTY;
+        let decode = IdSet::new([(skipped.id, skipped.extended)]);
+        let head = parse_common_line(&buf, &mut fast, &decode);
+        assert_eq!(head, Some((len, time, interface)));
+        assert_eq!(
+            skipped,
+            LogFrame {
+                data: skipped.data,
+                ..fast
+            }
+        );
+        assert_eq!(&skipped.data[..fast.len], vec![0; fast.len]);
+        let mut reference = LogFrame::EMPTY;
+        let head = parse_line_into(line, &mut reference);
+        assert_eq!(
+            head,
+            Ok(Some((time, interface))),
+            "{:?}",
+            String::from_utf8_lossy(line)
+        );
+        assert_eq!(fast, reference, "{:?}", String::from_utf8_lossy(line));
+        assert!(
+            fast.data[fast.len..].iter().all(|&b| b == 0),
+            "zeros past the data"
+        );
+        true
+    }
+
+    /// The line reader that finds the line's end itself, against `parse_line_into` on the
+    /// line cut at its `\n`: on the pieces of the test above, each followed by several next
+    /// lines (or by too little for its word reads), and on the real log's lines with bytes
+    /// changed at random.
+    #[test]
+    fn the_common_line_is_read_as_parse_line_into_reads_it() {
+        let times = [
+            "(0000046408.584930)",
+            "(9007199254.740993)",
+            "(9999999999.999999)",
+            "(0000046408.5849x0)",
+            "(000004/408.584930)",
+            "(0000046408,584930)",
+            "(0000046408.584930]",
+            "(000004640.8584930)",
+            "(1.5)",
+            "(1.2",
+            "(12345678901234567890.1)",
+        ];
+        let gaps = ["", " ", "  ", "\t"];
+        let ifaces = ["can0", "vcan1", "é", "", "can0123", "can01234", "a\x01b"];
+        let frames = [
+            "0B4#000000001D0B7A5E",
+            "0b4#00",
+            "7FF#",
+            "800#00",
+            "1FFFFFFF#01",
+            "20000080#00",
+            "12345678#0102030405060708",
+            "123#010203040506070809",
+            "123#0",
+            "123#0G",
+            "123#0g",
+            "123#11.22",
+            "123#1122334455667788_C",
+            "123##1",
+            "123#R",
+            "12#00",
+            "1234#00",
+            "12345678",
+            "123#4567#00",
+            "123#+1",
+            "0B4#000000001D0B7A5",
+            "0B4#@0`0Gfgf:0/0\x7F0",
+        ];
+        let tails = ["", " R", " X", "\r"];
+        let nexts: [&[u8]; 4] = [
+            b"(1.0) can0 123#0011223344556677",
+            b"",
+            b"0123456789ABCDEF",
+            b"\n",
+        ];
+        let (mut n, mut read) = (0, 0);
+        for t in times {
+            for g in gaps {
+                for i in ifaces {
+                    for f in frames {
+                        for tail in tails {
+                            let line = format!("{t}{g}{i} {f}{tail}");
+                            for next in nexts {
+                                read += usize::from(common_line_agrees(line.as_bytes(), next));
+                                n += 1;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        assert!(n > 10_000 && read > 100, "{read} of {n}");
+        let text = include_str!("../../tests/data/comma2k19_rav4_head.log");
+        let lines: Vec<&[u8]> = text.lines().map(str::as_bytes).collect();
+        for pair in lines.windows(2) {
+            if pair[0].starts_with(b"(") {
+                assert!(common_line_agrees(pair[0], pair[1]), "{:?}", pair[0]);
+            }
+        }
+        let mut state = 0x2545_F491_4F6C_DD1Du64;
+        let mut random = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let bytes = b"0123456789abcdefABCDEFgG#.() \t\r\n_R\x80\xFF:@`/";
+        let (mut mangled, mut read) = (0, 0);
+        for _ in 0..20 {
+            for pair in lines.windows(2) {
+                let mut line = pair[0].to_vec();
+                for _ in 0..=random() % 2 {
+                    let at = (random() % line.len() as u64) as usize;
+                    let b = bytes[(random() % bytes.len() as u64) as usize];
+                    match random() % 3 {
+                        0 => line[at] = b,
+                        1 => line.insert(at, b),
+                        _ => drop(line.remove(at)),
+                    }
+                }
+                // A line with a `\n` in it is two lines: the first is the one to compare.
+                let cut = line.iter().position(|&b| b == b'\n').unwrap_or(line.len());
+                read += usize::from(common_line_agrees(&line[..cut], pair[1]));
+                mangled += 1;
+            }
+        }
+        assert!(read > mangled / 10 && read < mangled, "{read} of {mangled}");
     }
 
     #[test]

@@ -7,7 +7,7 @@
 
 use std::io::{self, BufRead};
 
-use crate::can::log::{FrameKind, LogCounts, LogFrame, parse_line_into};
+use crate::can::log::{FrameKind, IdSet, LogCounts, LogFrame, parse_common_line, parse_line_into};
 use crate::estimator::Estimate;
 
 use super::pipeline::{FrameOutcome, OutputFrame, Pipeline};
@@ -76,7 +76,8 @@ pub fn replay(
     summary: &mut ReplaySummary,
 ) -> io::Result<()> {
     let mut replayer = Replayer {
-        inputs: InputIds::of(pipeline),
+        // For a lookup cheaper than the DBC's.
+        inputs: IdSet::new(pipeline.input_ids()),
         pipeline,
         interface,
         time_offset,
@@ -108,12 +109,26 @@ pub fn replay(
         }
         let lines = &buf[start..];
         start = 0;
-        for end in memchr::memchr_iter(b'\n', lines) {
-            replayer.line(&lines[start..end])?;
-            start = end + 1;
+        while start < lines.len() {
+            let rest = &lines[start..];
+            // The common line is parsed with its end found on the way; any other is cut at
+            // its `\n` first. A line whose end is not in this fill waits for the next. Only
+            // the data of an input message is decoded.
+            if let Some((len, time, interface)) =
+                parse_common_line(rest, &mut replayer.frame, &replayer.inputs)
+            {
+                replayer.count_line();
+                replayer.frame_line(time, interface)?;
+                start += len + 1;
+                continue;
+            }
+            let Some(end) = memchr::memchr(b'\n', rest) else {
+                break;
+            };
+            replayer.line(&rest[..end])?;
+            start += end + 1;
         }
-        let buf = lines;
-        split_line.extend_from_slice(&buf[start..]);
+        split_line.extend_from_slice(&lines[start..]);
         log.consume(filled);
     }
     if !split_line.is_empty() {
@@ -124,43 +139,17 @@ pub fn replay(
     Ok(())
 }
 
-/// The input IDs of a pipeline, for a lookup cheaper than the DBC's map: a bit per standard
-/// ID, a short list of extended ones.
-struct InputIds {
-    standard: [u64; 32],
-    extended: Vec<u32>,
-}
-
-impl InputIds {
-    fn of(pipeline: &Pipeline) -> Self {
-        let mut ids = InputIds {
-            standard: [0; 32],
-            extended: Vec::new(),
-        };
-        for (id, extended) in pipeline.input_ids() {
-            if extended {
-                ids.extended.push(id);
-            } else {
-                ids.standard[id as usize / 64] |= 1 << (id % 64);
-            }
-        }
-        ids
-    }
-
-    fn contains(&self, id: u32, extended: bool) -> bool {
-        if extended {
-            self.extended.contains(&id)
-        } else {
-            // A standard ID is below 0x800 (the parser checks).
-            self.standard[(id as usize / 64) % 32] & (1 << (id % 64)) != 0
-        }
-    }
+/// Whether a line's interface name is not `wanted`. A byte loop: the names are short, and
+/// memcmp's call costs more than comparing.
+#[inline]
+fn other_interface(wanted: &str, interface: &[u8]) -> bool {
+    wanted.len() != interface.len() || wanted.bytes().zip(interface).any(|(w, i)| w != *i)
 }
 
 /// The state of one replay between lines.
 struct Replayer<'a, 'i> {
     pipeline: &'a mut Pipeline,
-    inputs: InputIds,
+    inputs: IdSet,
     interface: Option<&'i str>,
     time_offset: f64,
     sink: &'a mut dyn ReplaySink,
@@ -174,32 +163,45 @@ struct Replayer<'a, 'i> {
 }
 
 impl Replayer<'_, '_> {
+    /// Counts a line (and shows the progress now and then).
+    #[inline]
+    fn count_line(&mut self) {
+        let counts = &mut self.summary.counts;
+        counts.lines += 1;
+        if counts.lines.is_multiple_of(PROGRESS_EVERY) {
+            self.sink.progress(counts.lines);
+        }
+    }
+
     /// One line, without its `\n`.
     fn line(&mut self, line: &[u8]) -> io::Result<()> {
-        let summary = &mut *self.summary;
-        let counts = &mut summary.counts;
-        counts.lines += 1;
-        let n = counts.lines;
-        if n.is_multiple_of(PROGRESS_EVERY) {
-            self.sink.progress(n);
-        }
-        let frame = &mut self.frame;
-        let (time, interface) = match parse_line_into(line, frame) {
+        self.count_line();
+        let counts = &mut self.summary.counts;
+        let (time, interface) = match parse_line_into(line, &mut self.frame) {
             Ok(Some(head)) => head,
             Ok(None) => {
                 counts.ignored += 1;
                 return Ok(());
             }
             Err(e) => {
-                counts.reject(n, e);
+                counts.reject(counts.lines, e);
                 return Ok(());
             }
         };
-        // A byte loop: the names are short, and memcmp's call costs more than comparing.
-        let other_interface = |wanted: &str| {
-            wanted.len() != interface.len() || wanted.bytes().zip(interface).any(|(w, i)| w != *i)
-        };
-        if self.interface.is_some_and(other_interface)
+        self.frame_line(time, interface)
+    }
+
+    /// The line just counted, a frame line read into `self.frame` with its time (as
+    /// written) and interface.
+    #[inline]
+    fn frame_line(&mut self, time: f64, interface: &[u8]) -> io::Result<()> {
+        let summary = &mut *self.summary;
+        let counts = &mut summary.counts;
+        let n = counts.lines;
+        let frame = &self.frame;
+        if self
+            .interface
+            .is_some_and(|w| other_interface(w, interface))
             || !matches!(frame.kind, FrameKind::Data | FrameKind::Fd)
         {
             counts.ignored += 1;
@@ -212,7 +214,7 @@ impl Replayer<'_, '_> {
         }
         self.last_time = time;
         summary.first_time.get_or_insert(time);
-        let f = &*frame;
+        let f = frame;
         if self.inputs.contains(f.id, f.extended) {
             match self.pipeline.on_frame(time, f.id, f.extended, f.data()) {
                 FrameOutcome::Decoded => counts.decoded += 1,
