@@ -11,14 +11,16 @@ use std::fs::File;
 use std::io::{self, BufReader, BufWriter, IsTerminal, Write};
 use std::num::NonZeroUsize;
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 
 use indicatif::{ProgressBar, ProgressStyle};
 
 use anyhow::Context;
 use frictiond::can::log::{micros, write_frame};
+use frictiond::config::Config;
 use frictiond::estimator::Estimate;
-use frictiond::gateway::pipeline::OutputFrame;
+use frictiond::gateway::pipeline::{OutputFrame, Pipeline};
 use frictiond::gateway::replay::{ReplaySink, ReplaySummary, replay};
 use frictiond::trace::EstimateRow;
 
@@ -193,8 +195,11 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         !(several && a.uplink),
         "--uplink goes with one log only (one vehicle, one queue)"
     );
-    // The config is checked once here, before any job starts; each job builds its own pipeline.
-    let (config, _) = super::load_gateway(&a.config)?;
+    // The config is checked once here, before any job starts; the pipeline built for that is
+    // the first job's, and each other job builds its own (parsing the DBCs costs as much as
+    // replaying a hundred thousand lines).
+    let (config, checked) = super::load_gateway(&a.config)?;
+    let unused = Mutex::new(Some(checked));
     let outputs = a
         .logs
         .iter()
@@ -238,6 +243,7 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
                             iface.as_deref(),
                             &out_iface,
                             &progress,
+                            (&config, &unused),
                         );
                         done.push((i, r));
                     }
@@ -419,8 +425,12 @@ fn replay_log(
     iface: Option<&str>,
     out_iface: &str,
     progress: &Progress,
+    (config, unused): (&Config, &Mutex<Option<Pipeline>>),
 ) -> anyhow::Result<LogResult> {
-    let (config, mut pipeline) = super::load_gateway(&a.config)?;
+    let mut pipeline = match unused.lock().ok().and_then(|mut p| p.take()) {
+        Some(pipeline) => pipeline,
+        None => super::load_gateway(&a.config)?.1,
+    };
     let mut files = Files {
         csv: outputs
             .csv

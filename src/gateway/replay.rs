@@ -83,6 +83,7 @@ pub fn replay(
         time_offset,
         sink,
         last_time: summary.last_time.unwrap_or(f64::NEG_INFINITY),
+        lines_to_progress: PROGRESS_EVERY - summary.counts.lines % PROGRESS_EVERY,
         summary,
         due: Vec::new(),
         frame: LogFrame::EMPTY,
@@ -160,6 +161,9 @@ struct Replayer<'a, 'i> {
     frame: LogFrame,
     /// The top of μ's range: an upper bound there says nothing yet.
     mu_top: f64,
+    /// Lines until the next multiple of [`PROGRESS_EVERY`] (a countdown is cheaper than a
+    /// remainder a line).
+    lines_to_progress: u64,
 }
 
 impl Replayer<'_, '_> {
@@ -168,8 +172,10 @@ impl Replayer<'_, '_> {
     fn count_line(&mut self) {
         let counts = &mut self.summary.counts;
         counts.lines += 1;
-        if counts.lines.is_multiple_of(PROGRESS_EVERY) {
+        self.lines_to_progress -= 1;
+        if self.lines_to_progress == 0 {
             self.sink.progress(counts.lines);
+            self.lines_to_progress = PROGRESS_EVERY;
         }
     }
 
