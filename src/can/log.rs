@@ -13,6 +13,9 @@
 //! field, a 3- or 8-digit ID, whole data bytes) is read in one pass without splitting it into
 //! fields; any other line goes through the field splitter and the full frame parser, which
 //! the fast path is tested and fuzzed against, so both accept and reject the same lines.
+//! [`parse_common_line`] reads such a line straight from a reader's buffer, finding its end
+//! on the way, with the timestamp, ID and data read eight bytes at a time; it is tested
+//! against [`parse_line_into`] on the line cut at its end.
 //! Writing takes the timestamp as whole microseconds, as
 //! can-utils and socketcan's writer keep it, so a time is never rounded into the next second's
 //! fraction.

@@ -63,10 +63,12 @@ pub struct ReplaySummary {
 /// (to play a log again after itself). Only frames from `interface` are used (None: any).
 /// Counts go into `summary`, which may carry on from an earlier replay.
 ///
-/// Lines are cut out of the reader's buffer and parsed in place (no `String` per line; a
-/// line split across two fills is copied once); frames of IDs the pipeline does not map are
-/// counted and skipped before the pipeline sees them, though their times still advance it, as
-/// the live daemon's ticks would. A larger `BufReader` capacity means fewer reads.
+/// Lines are parsed in place in the reader's buffer (no `String` per line; a line split
+/// across two fills is copied once): the common line with its end found by the parse
+/// ([`parse_common_line`], its data decoded only for an input ID), any other cut at its `\n`
+/// first. Frames of IDs the pipeline does not map are counted and skipped before the pipeline
+/// sees them, though their times still advance it, as the live daemon's ticks would. A larger
+/// `BufReader` capacity means fewer reads.
 pub fn replay(
     pipeline: &mut Pipeline,
     mut log: impl BufRead,
