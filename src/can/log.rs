@@ -446,20 +446,21 @@ pub fn parse_common_line<'a>(
         (_, Some(b'#')) => (true, 8),
         _ => return None,
     };
-    // The ID's digits as one word (the 8 bytes are there: the data's 17 are read below).
-    let id_word = u64::from_le_bytes(*buf.get(id_start..id_start + 8)?.first_chunk()?);
     let id = if extended {
+        // Eight digits as one word.
+        let id_word = u64::from_le_bytes(*buf.get(id_start..id_start + 8)?.first_chunk()?);
         if not_hex(id_word) != 0 {
             return None;
         }
         (hex_pairs(id_word) as u32).swap_bytes()
     } else {
-        // A '0' before the three digits makes two whole bytes of them.
-        let digits = (id_word << 8) | u64::from(b'0');
-        if not_hex(digits) & 0xFFFF_FFFF != 0 {
+        // Three digits by the table: fewer steps than a word's.
+        let digits: &[u8; 3] = buf.get(id_start..id_start + 3)?.try_into().ok()?;
+        let [a, b, c] = digits.map(|d| HEX[usize::from(d)]);
+        if a | b | c > 0xF {
             return None;
         }
-        u32::from((hex_pairs(digits) as u16).swap_bytes())
+        (u32::from(a) << 8) | (u32::from(b) << 4) | u32::from(c)
     };
     if id > if extended { 0x1FFF_FFFF } else { 0x7FF } {
         return None;

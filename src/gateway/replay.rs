@@ -142,11 +142,15 @@ pub fn replay(
     Ok(())
 }
 
-/// Whether a line's interface name is not `wanted`. A byte loop: the names are short, and
+/// Whether a line's interface name is not `wanted`. The last byte first (the names of one
+/// log differ mostly in their number: can0, can1), then a byte loop: the names are short, and
 /// memcmp's call costs more than comparing.
 #[inline]
 fn other_interface(wanted: &str, interface: &[u8]) -> bool {
-    wanted.len() != interface.len() || wanted.bytes().zip(interface).any(|(w, i)| w != *i)
+    let wanted = wanted.as_bytes();
+    wanted.len() != interface.len()
+        || wanted.last() != interface.last()
+        || wanted.iter().zip(interface).any(|(w, i)| w != i)
 }
 
 /// The state of one replay between lines.
