@@ -21,9 +21,7 @@
 //!   the tire model's force, a residual slip-angle bias, and the S-MHE's lag behind a
 //!   changing force (`τ Ḟ`), each turned into μ through `∂F/∂μ`, so that samples near the
 //!   linear range or in a transient are uncertain however many there are;
-//! - the road since the evidence: μ drifts by `μ √(q t)` over a time `t` without a sample, and
-//!   new samples take that drift's variance down by their information as a Kalman filter's
-//!   update would (one sample after a long gap does not make the estimate sure again).
+//! - the road since the last sample: μ drifts by `μ √(q t)` over a time `t` without one.
 //!
 //! The fused μ gets the load-weighted deviation of the axles (their errors share the tire
 //! model, so they are not averaged down), and [`bounds`] turns it into a 5 % lower and a 5 %
@@ -207,11 +205,10 @@ pub struct AxleFriction {
     observability: Observability,
     cusum_up: f64,
     cusum_down: f64,
-    /// Standard deviation of μ at the last sample used (infinite before one), and the
-    /// variance of the road's drift since the evidence (grown while there is no sample,
-    /// taken down by the information of each one).
+    /// Standard deviation of μ at the last sample used (infinite before one), and the time
+    /// since, s.
     evidence_sigma: f64,
-    drift_variance: f64,
+    evidence_age: f64,
     /// The recent samples' error that averaging does not remove (model, slip angle, lag),
     /// as a variance of μ, smoothed over the excitation's time constant.
     correlated_variance: f64,
@@ -225,7 +222,7 @@ impl AxleFriction {
             cusum_up: 0.0,
             cusum_down: 0.0,
             evidence_sigma: f64::INFINITY,
-            drift_variance: 0.0,
+            evidence_age: 0.0,
             correlated_variance: f64::INFINITY,
         }
     }
@@ -235,8 +232,9 @@ impl AxleFriction {
     }
 
     /// Standard deviation of the estimate (see the module doc): infinite before any sample.
-    pub fn sigma(&self) -> f64 {
-        (self.evidence_sigma.powi(2) + self.drift_variance).sqrt()
+    pub fn sigma(&self, t: &FrictionTuning) -> f64 {
+        let drift = t.mu_drift * self.evidence_age * self.mu * self.mu;
+        (self.evidence_sigma.powi(2) + drift).sqrt()
     }
 
     /// Confidence in [0, 1]: the observability, lowered while the change detector is
@@ -299,19 +297,19 @@ impl AxleFriction {
                 let correlated = ((t.mu_model_error * s.force).powi(2) + lag * lag)
                     / sensitivity.powi(2)
                     + slip_part.powi(2);
-                self.settle_evidence(t, correlated, weight, dt);
+                self.settle_evidence(t, correlated, dt);
                 return;
             }
         } else {
             self.observability.advance(t, dt, 0.0);
         }
-        self.drift_variance += t.mu_drift * self.mu * self.mu * dt;
+        self.evidence_age += dt;
     }
 
     /// The deviation just after a sample: the statistics of the mean, and the error its
     /// samples share (`correlated`, this sample's, as a variance of μ), smoothed so that one
     /// lucky sample does not make it small.
-    fn settle_evidence(&mut self, t: &FrictionTuning, correlated: f64, weight: f64, dt: f64) {
+    fn settle_evidence(&mut self, t: &FrictionTuning, correlated: f64, dt: f64) {
         let statistics = 1.0 / self.observability.information.max(f64::MIN_POSITIVE);
         let k = 1.0 - (-dt / t.excitation_smoothing).exp();
         self.correlated_variance = if self.correlated_variance.is_finite() {
@@ -323,13 +321,7 @@ impl AxleFriction {
         if !self.evidence_sigma.is_finite() {
             self.evidence_sigma = f64::INFINITY;
         }
-        // The drift is a random walk that this sample observes, with its noise (`1/weight`)
-        // and the error it shares with its neighbours: the variance after the update is that
-        // of the prior and the sample combined.
-        let sample_variance = 1.0 / weight + correlated;
-        if self.drift_variance > 0.0 && sample_variance.is_finite() {
-            self.drift_variance = 1.0 / (1.0 / self.drift_variance + 1.0 / sample_variance);
-        }
+        self.evidence_age = 0.0;
     }
 
     fn absorb(&mut self, t: &FrictionTuning, sample: f64, weight: f64) {

@@ -136,7 +136,7 @@ impl FrictionEstimator for Hierarchical {
         let longitudinal_sigma = longitudinal.sigma();
         let merge_axle = |axle| {
             let lateral = &self.friction[axle];
-            let sigma = lateral.sigma();
+            let sigma = lateral.sigma(&p.friction);
             let (mu, confidence) = merge(
                 AxleView {
                     mu: lateral.mu(),
