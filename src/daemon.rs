@@ -5,16 +5,18 @@
 //! next event and hands it to a method, so a test can build a daemon, drive it with frames and
 //! stop it, all in its own process (the shape of mini-redis's `server::run`):
 //!
-//! - frames: one wake-up reads every frame queued (`socket.rs`: kernel filters for exactly
-//!   the input IDs and error frames, the kernel's receive timestamps, batches into a kept
-//!   buffer), and [`Daemon::on_frame`] gives each to the pipeline at the time the kernel
-//!   received it, on the daemon's monotonic clock;
+//! - frames (`socket.rs`: kernel filters for exactly the input IDs and error frames, the
+//!   kernel's receive timestamps, batches into a kept buffer): [`Daemon::on_frame`] gives each
+//!   to the pipeline at the time the kernel received it, on the daemon's monotonic clock. On
+//!   the fixed tick they are read at the tick, all that queued since the last: a step can use
+//!   no frame newer than its tick, so a wake-up per frame would buy nothing;
 //! - a tick at the pipeline's step period: [`Daemon::on_tick`] advances the pipeline even when
 //!   no frame comes, so the output goes out on time with status "input stale" when the inputs
 //!   stop, and pings the systemd watchdog, so a loop that stops ticking is restarted;
 //! - with `[output] step_on` (`run --step-on`) the estimator steps on each frame of the
 //!   trigger message instead, at its kernel time, and the output that is due goes out right
-//!   after that step, before the next frame is read. The tick then comes every half output
+//!   after that step, before the next frame is read. The loop wakes on the trigger frames
+//!   only (their own socket); the other inputs are read then, and at the tick. The tick then comes every half output
 //!   period, for the watchdog and for the trigger stopping (none for longer than its input's
 //!   timeout): the output then goes on once a period saying "input stale", the status line
 //!   says "no trigger frame", and it is logged once per episode;
@@ -124,7 +126,7 @@ pub struct Daemon {
     pipeline: Pipeline,
     /// None until the first [`Daemon::reopen`], and while a failed socket is reopened.
     socket: Option<BusSocket>,
-    /// The frames of one wake-up; kept so a read allocates nothing.
+    /// The frames of one read; kept so a read allocates nothing.
     batch: Vec<Received>,
     /// The wall clock against the monotonic one, for the kernel's stamps; renewed by the tick.
     stamps: Option<Stamps>,
@@ -173,7 +175,7 @@ impl Daemon {
             iface: iface.to_string(),
             pipeline,
             socket: None,
-            batch: Vec::with_capacity(socket::BATCH),
+            batch: Vec::with_capacity(2 * socket::BATCH),
             stamps: None,
             started: now,
             counters: Counters::default(),
@@ -306,7 +308,7 @@ impl Daemon {
             };
             match event {
                 Event::Shutdown => return,
-                Event::Read(Ok(())) => self.on_batch(),
+                Event::Read(Ok(())) => self.on_batch(Instant::now()),
                 Event::Read(Err(e)) => {
                     if self.down.hit() {
                         warn!(iface = %self.iface, error = %e, "reading the interface failed; reopening with backoff");
@@ -318,15 +320,34 @@ impl Daemon {
                         _ = self.reopen() => {}
                     }
                 }
-                Event::Tick => self.on_tick(),
+                Event::Tick => {
+                    // One clock reading for the frames queued since the last tick and the tick.
+                    let now = Instant::now();
+                    match self.socket.as_ref().map(|s| s.drain(&mut self.batch)) {
+                        Some(Err(e)) => {
+                            if self.down.hit() {
+                                warn!(iface = %self.iface, error = %e, "reading the interface failed; reopening with backoff");
+                            }
+                            self.counters.reopened += 1;
+                            tokio::select! {
+                                _ = &mut shutdown => return,
+                                _ = self.reopen() => {}
+                            }
+                            continue;
+                        }
+                        Some(Ok(())) => self.on_batch(now),
+                        None => {}
+                    }
+                    self.tick_at(now);
+                }
             }
         }
     }
 
-    /// The frames of one wake-up, each at its kernel receive time: one clock reading a batch
-    /// (under emulation a reading costs more than decoding a frame).
-    fn on_batch(&mut self) {
-        let now = Instant::now();
+    /// The frames of one read, each at its kernel receive time, `now` being when they were
+    /// read: one clock reading a batch (under emulation a reading costs more than decoding a
+    /// frame).
+    fn on_batch(&mut self, now: Instant) {
         let stamps = *self.stamps.get_or_insert_with(|| Stamps::at(now));
         let batch = std::mem::take(&mut self.batch);
         for r in &batch {
@@ -392,8 +413,11 @@ impl Daemon {
     /// Advances the pipeline to the current time, sends the output frames that are due and
     /// pings the systemd watchdog.
     pub fn on_tick(&mut self) {
-        // One clock reading for the whole tick.
-        let now = Instant::now();
+        self.tick_at(Instant::now());
+    }
+
+    /// [`Daemon::on_tick`] at `now`: one clock reading for the whole tick.
+    fn tick_at(&mut self, now: Instant) {
         self.advance(self.clock(now));
         if self
             .stamps
@@ -571,7 +595,8 @@ impl Daemon {
         let mut delay = REOPEN_FIRST_DELAY;
         let mut logged = false;
         loop {
-            match BusSocket::open(&self.iface, &self.pipeline.input_ids()) {
+            let trigger = (self.pipeline.trigger_message()).map(|m| (m.id, m.extended));
+            match BusSocket::open(&self.iface, &self.pipeline.input_ids(), trigger) {
                 Ok(s) => {
                     self.socket = Some(s);
                     return;

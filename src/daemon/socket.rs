@@ -10,9 +10,15 @@
 //!   waited behind others, or behind a busy loop, keeps its own time, and the estimator's dt
 //!   is the time between frames on the bus. The stamp is on the wall clock; [`Stamps`] moves
 //!   it onto the daemon's monotonic clock by its age, with one clock reading a batch.
-//! - **Batches**: one wake-up reads every frame queued (until `WouldBlock`, at most
-//!   [`BATCH`]) into a buffer the caller keeps, so nothing is allocated per frame and a burst
-//!   costs one wake-up, not one each.
+//! - **Reads without a wake-up per frame**: in the fixed-tick mode nothing waits on the socket;
+//!   the tick reads every frame queued ([`BusSocket::drain`]) and the pipeline takes them at
+//!   their kernel times, which is all a step at the tick can use. With `[output] step_on` the
+//!   trigger message has a socket of its own, the only one the loop waits on; the other inputs
+//!   queue on a second socket, read when a trigger frame comes (and at the tick), and the two
+//!   are merged by their stamps. Either way the daemon wakes once a step, not once a frame:
+//!   under emulation a wake-up (epoll, the context switch, tokio's clock readings) costs more
+//!   than decoding the frame. The frames go into a buffer the caller keeps, so nothing is
+//!   allocated per frame.
 //!
 //! socketcan's own tokio socket reads one frame per await and has no non-blocking read with
 //! a timestamp, so this wraps the crate's blocking socket, set non-blocking, in tokio's
@@ -21,11 +27,12 @@
 use std::io;
 use std::time::{Duration, Instant, SystemTime};
 
-use socketcan::{CanFilter, CanFrame, Socket, SocketOptions};
+use socketcan::{CanFilter, CanFrame, CanSocket, Socket, SocketOptions};
 use tokio::io::unix::AsyncFd;
 
-/// The most frames one wake-up reads, so a flood cannot starve the tick.
-pub const BATCH: usize = 64;
+/// The most frames one read takes from each socket, so a flood cannot starve the loop; at
+/// 100 steps a second that is 25,600 input frames a second, more than a 1 Mbit/s bus carries.
+pub const BATCH: usize = 256;
 
 /// A frame as read, with the kernel's receive time on the wall clock (None if the kernel gave
 /// none).
@@ -35,72 +42,154 @@ pub struct Received {
     pub stamp: Option<SystemTime>,
 }
 
-/// The socket on one interface.
+/// The socket (or, with a trigger message, the two sockets) on one interface.
 pub struct BusSocket {
-    fd: AsyncFd<socketcan::CanSocket>,
+    /// The trigger message's frames and error frames: the loop waits on this one. None in the
+    /// fixed-tick mode.
+    trigger: Option<AsyncFd<CanSocket>>,
+    /// Every other input (every input, and the error frames, in the fixed-tick mode), read
+    /// without waiting; the frames are sent on it too.
+    rest: CanSocket,
 }
 
 impl BusSocket {
     /// A socket on `iface` that passes the `(id, extended)` inputs and error frames (every ID
-    /// when `inputs` is empty), with receive timestamps on.
-    pub fn open(iface: &str, inputs: &[(u32, bool)]) -> io::Result<BusSocket> {
-        let socket = socketcan::CanSocket::open(iface)?;
-        let mut filters: Vec<CanFilter> = (inputs.iter())
-            .map(|&(id, extended)| {
-                if extended {
-                    CanFilter::new(
-                        id | libc::CAN_EFF_FLAG,
-                        libc::CAN_EFF_MASK | libc::CAN_EFF_FLAG,
-                    )
-                } else {
-                    // The EFF flag in the mask, so a standard filter does not pass extended IDs.
-                    CanFilter::new(id, libc::CAN_SFF_MASK | libc::CAN_EFF_FLAG)
-                }
-            })
+    /// when `inputs` is empty), with receive timestamps on; with `trigger` (one of `inputs`),
+    /// a second socket for that message and the error frames, which [`BusSocket::read_batch`]
+    /// waits on.
+    pub fn open(
+        iface: &str,
+        inputs: &[(u32, bool)],
+        trigger: Option<(u32, bool)>,
+    ) -> io::Result<BusSocket> {
+        let rest_ids: Vec<_> = (inputs.iter().copied())
+            .filter(|&id| Some(id) != trigger)
             .collect();
-        if filters.is_empty() {
-            filters.push(CanFilter::new(0, 0));
-        }
-        socket.set_filters(&filters)?;
-        socket.set_error_filter_accept_all()?;
-        socket.set_recv_timestamp(true)?;
-        socket.set_nonblocking(true)?;
-        // SAFETY: the socket owns its descriptor (an `OwnedFd`), which stays open and the same
-        // until the `AsyncFd` drops it with the socket.
-        let fd = unsafe { AsyncFd::register(socket)? };
-        Ok(BusSocket { fd })
+        let rest = open_filtered(iface, &rest_ids, trigger.is_none())?;
+        let trigger = match trigger {
+            Some(id) => {
+                let socket = open_filtered(iface, &[id], true)?;
+                // SAFETY: the socket owns its descriptor (an `OwnedFd`), which stays open and
+                // the same until the `AsyncFd` drops it with the socket.
+                Some(unsafe { AsyncFd::register(socket)? })
+            }
+            None => None,
+        };
+        Ok(BusSocket { trigger, rest })
     }
 
-    /// Waits for frames, then reads all that are queued (at most [`BATCH`]) into `batch`,
-    /// which it clears first. A failed read with frames already read returns those; the next
-    /// call reports the error. Cancelled while waiting, it has read nothing.
+    /// Waits for a trigger frame, then reads every frame queued on both sockets (see
+    /// [`BusSocket::drain`]). Without a trigger message it never completes: the tick drains.
+    /// Cancelled while waiting, it has read nothing.
     pub async fn read_batch(&self, batch: &mut Vec<Received>) -> io::Result<()> {
-        batch.clear();
+        let Some(trigger) = &self.trigger else {
+            return std::future::pending().await;
+        };
         loop {
-            let mut ready = self.fd.readable().await?;
-            while batch.len() < BATCH {
-                match ready.get_inner().read_frame_with_timestamps() {
-                    Ok((frame, stamps)) => batch.push(Received {
-                        frame,
-                        stamp: stamps.socket,
-                    }),
-                    Err(e) if e.kind() == io::ErrorKind::WouldBlock => {
-                        ready.clear_ready();
-                        break;
-                    }
-                    Err(_) if !batch.is_empty() => return Ok(()),
-                    Err(e) => return Err(e),
-                }
+            let mut ready = trigger.readable().await?;
+            batch.clear();
+            let emptied = read_queued(ready.get_inner(), batch);
+            if let Ok(true) = emptied {
+                ready.clear_ready();
             }
-            if !batch.is_empty() {
-                return Ok(());
+            let rest = read_queued(&self.rest, batch);
+            merge_by_stamp(batch);
+            match (emptied, rest) {
+                _ if !batch.is_empty() => return Ok(()),
+                (Err(e), _) | (_, Err(e)) => return Err(e),
+                _ => {}
             }
+        }
+    }
+
+    /// Reads every frame queued (at most [`BATCH`] a socket) into `batch`, which it clears
+    /// first, in the order of their stamps. A failed read with frames already read returns
+    /// those; the next call reports the error.
+    pub fn drain(&self, batch: &mut Vec<Received>) -> io::Result<()> {
+        batch.clear();
+        let trigger = match &self.trigger {
+            Some(t) => read_queued(t.get_ref(), batch).map(|_| ()),
+            None => Ok(()),
+        };
+        let rest = read_queued(&self.rest, batch).map(|_| ());
+        merge_by_stamp(batch);
+        if batch.is_empty() {
+            trigger.and(rest)
+        } else {
+            Ok(())
         }
     }
 
     /// Sends without waiting: a full queue (ENOBUFS, `WouldBlock`) is an error to count.
     pub fn try_write(&self, frame: &CanFrame) -> io::Result<()> {
-        self.fd.get_ref().write_frame(frame)
+        self.rest.write_frame(frame)
+    }
+}
+
+/// A non-blocking socket on `iface` with receive timestamps that passes the `(id, extended)`
+/// frames (every ID when `ids` is empty and `errors`; none when it is empty otherwise), and
+/// the error frames with `errors`.
+fn open_filtered(iface: &str, ids: &[(u32, bool)], errors: bool) -> io::Result<CanSocket> {
+    let socket = CanSocket::open(iface)?;
+    let mut filters: Vec<CanFilter> = (ids.iter())
+        .map(|&(id, extended)| {
+            if extended {
+                CanFilter::new(
+                    id | libc::CAN_EFF_FLAG,
+                    libc::CAN_EFF_MASK | libc::CAN_EFF_FLAG,
+                )
+            } else {
+                // The EFF flag in the mask, so a standard filter does not pass extended IDs.
+                CanFilter::new(id, libc::CAN_SFF_MASK | libc::CAN_EFF_FLAG)
+            }
+        })
+        .collect();
+    if filters.is_empty() && errors {
+        filters.push(CanFilter::new(0, 0));
+    }
+    if filters.is_empty() {
+        socket.set_filter_drop_all()?;
+    } else {
+        socket.set_filters(&filters)?;
+    }
+    if errors {
+        socket.set_error_filter_accept_all()?;
+    }
+    socket.set_recv_timestamp(true)?;
+    socket.set_nonblocking(true)?;
+    Ok(socket)
+}
+
+/// Appends the frames queued on `socket` to `batch`, at most [`BATCH`]; Ok(true) when the
+/// queue is empty (the read would block). A failed read with frames already read is Ok: the
+/// next read fails again.
+fn read_queued(socket: &CanSocket, batch: &mut Vec<Received>) -> io::Result<bool> {
+    let start = batch.len();
+    while batch.len() - start < BATCH {
+        match socket.read_frame_with_timestamps() {
+            Ok((frame, stamps)) => batch.push(Received {
+                frame,
+                stamp: stamps.socket,
+            }),
+            Err(e) if e.kind() == io::ErrorKind::WouldBlock => return Ok(true),
+            Err(_) if batch.len() > start => return Ok(false),
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(false)
+}
+
+/// Puts the frames of two sockets in the order they reached the host: each socket's run is
+/// in order already, so an insertion sort is a merge, and it allocates nothing. Frames
+/// without a stamp (they take the time they were read) go last.
+fn merge_by_stamp(batch: &mut [Received]) {
+    let key = |r: &Received| (r.stamp.is_none(), r.stamp);
+    for i in 1..batch.len() {
+        let mut j = i;
+        while j > 0 && key(&batch[j - 1]) > key(&batch[j]) {
+            batch.swap(j - 1, j);
+            j -= 1;
+        }
     }
 }
 
