@@ -7,9 +7,8 @@
 //!
 //! - frames (`socket.rs`: kernel filters for exactly the input IDs and error frames, the
 //!   kernel's receive timestamps, batches into a kept buffer): [`Daemon::on_frame`] gives each
-//!   to the pipeline at the time the kernel received it, on the daemon's monotonic clock. On
-//!   the fixed tick they are read at the tick, all that queued since the last: a step can use
-//!   no frame newer than its tick, so a wake-up per frame would buy nothing;
+//!   to the pipeline at the time the kernel received it, on the daemon's monotonic clock. The
+//!   tick reads what is queued too, before it steps;
 //! - a tick at the pipeline's step period: [`Daemon::on_tick`] advances the pipeline even when
 //!   no frame comes, so the output goes out on time with status "input stale" when the inputs
 //!   stop, and pings the systemd watchdog, so a loop that stops ticking is restarted;

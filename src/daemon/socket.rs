@@ -10,15 +10,13 @@
 //!   waited behind others, or behind a busy loop, keeps its own time, and the estimator's dt
 //!   is the time between frames on the bus. The stamp is on the wall clock; [`Stamps`] moves
 //!   it onto the daemon's monotonic clock by its age, with one clock reading a batch.
-//! - **Reads without a wake-up per frame**: in the fixed-tick mode nothing waits on the socket;
-//!   the tick reads every frame queued ([`BusSocket::drain`]) and the pipeline takes them at
-//!   their kernel times, which is all a step at the tick can use. With `[output] step_on` the
-//!   trigger message has a socket of its own, the only one the loop waits on; the other inputs
-//!   queue on a second socket, read when a trigger frame comes (and at the tick), and the two
-//!   are merged by their stamps. Either way the daemon wakes once a step, not once a frame:
-//!   under emulation a wake-up (epoll, the context switch, tokio's clock readings) costs more
-//!   than decoding the frame. The frames go into a buffer the caller keeps, so nothing is
-//!   allocated per frame.
+//! - **A wake-up a step with a trigger message**: with `[output] step_on` the trigger message
+//!   has a socket of its own, the only one the loop waits on; the other inputs queue on a
+//!   second socket, read when a trigger frame comes (and at the tick), and the two are merged
+//!   by their stamps. The daemon then wakes once a step, not once a frame: under emulation a
+//!   wake-up (epoll, the switch between processes, tokio's clock readings) costs more than
+//!   decoding the frame. On the fixed tick one socket passes every input, read as frames
+//!   come. The frames go into a buffer the caller keeps, so nothing is allocated per frame.
 //!
 //! socketcan's own tokio socket reads one frame per await and has no non-blocking read with
 //! a timestamp, so this wraps the crate's blocking socket, set non-blocking, in tokio's
@@ -44,55 +42,51 @@ pub struct Received {
 
 /// The socket (or, with a trigger message, the two sockets) on one interface.
 pub struct BusSocket {
-    /// The trigger message's frames and error frames: the loop waits on this one. None in the
-    /// fixed-tick mode.
-    trigger: Option<AsyncFd<CanSocket>>,
-    /// Every other input (every input, and the error frames, in the fixed-tick mode), read
-    /// without waiting; the frames are sent on it too.
-    rest: CanSocket,
+    /// The socket the loop waits on: every input and the error frames, or with a trigger
+    /// message that message and the error frames. The frames are sent on it.
+    wake: AsyncFd<CanSocket>,
+    /// With a trigger message, the other inputs, read without waiting.
+    rest: Option<CanSocket>,
 }
 
 impl BusSocket {
     /// A socket on `iface` that passes the `(id, extended)` inputs and error frames (every ID
     /// when `inputs` is empty), with receive timestamps on; with `trigger` (one of `inputs`),
-    /// a second socket for that message and the error frames, which [`BusSocket::read_batch`]
-    /// waits on.
+    /// two: that message and the error frames, which [`BusSocket::read_batch`] waits on, and
+    /// the other inputs.
     pub fn open(
         iface: &str,
         inputs: &[(u32, bool)],
         trigger: Option<(u32, bool)>,
     ) -> io::Result<BusSocket> {
-        let rest_ids: Vec<_> = (inputs.iter().copied())
-            .filter(|&id| Some(id) != trigger)
-            .collect();
-        let rest = open_filtered(iface, &rest_ids, trigger.is_none())?;
-        let trigger = match trigger {
+        let (wake, rest) = match trigger {
             Some(id) => {
-                let socket = open_filtered(iface, &[id], true)?;
-                // SAFETY: the socket owns its descriptor (an `OwnedFd`), which stays open and
-                // the same until the `AsyncFd` drops it with the socket.
-                Some(unsafe { AsyncFd::register(socket)? })
+                let others: Vec<_> = (inputs.iter().copied()).filter(|&i| i != id).collect();
+                (
+                    open_filtered(iface, &[id], true)?,
+                    Some(open_filtered(iface, &others, false)?),
+                )
             }
-            None => None,
+            None => (open_filtered(iface, inputs, true)?, None),
         };
-        Ok(BusSocket { trigger, rest })
+        // SAFETY: the socket owns its descriptor (an `OwnedFd`), which stays open and the same
+        // until the `AsyncFd` drops it with the socket.
+        let wake = unsafe { AsyncFd::register(wake)? };
+        Ok(BusSocket { wake, rest })
     }
 
-    /// Waits for a trigger frame, then reads every frame queued on both sockets (see
-    /// [`BusSocket::drain`]). Without a trigger message it never completes: the tick drains.
-    /// Cancelled while waiting, it has read nothing.
+    /// Waits for frames (with a trigger message: for a trigger frame), then reads every frame
+    /// queued on both sockets (see [`BusSocket::drain`]). Cancelled while waiting, it has read
+    /// nothing.
     pub async fn read_batch(&self, batch: &mut Vec<Received>) -> io::Result<()> {
-        let Some(trigger) = &self.trigger else {
-            return std::future::pending().await;
-        };
         loop {
-            let mut ready = trigger.readable().await?;
+            let mut ready = self.wake.readable().await?;
             batch.clear();
             let emptied = read_queued(ready.get_inner(), batch);
             if let Ok(true) = emptied {
                 ready.clear_ready();
             }
-            let rest = read_queued(&self.rest, batch);
+            let rest = self.read_rest(batch);
             merge_by_stamp(batch);
             match (emptied, rest) {
                 _ if !batch.is_empty() => return Ok(()),
@@ -103,26 +97,29 @@ impl BusSocket {
     }
 
     /// Reads every frame queued (at most [`BATCH`] a socket) into `batch`, which it clears
-    /// first, in the order of their stamps. A failed read with frames already read returns
-    /// those; the next call reports the error.
+    /// first, in the order of their stamps, without waiting. A failed read with frames
+    /// already read returns those; the next call reports the error.
     pub fn drain(&self, batch: &mut Vec<Received>) -> io::Result<()> {
         batch.clear();
-        let trigger = match &self.trigger {
-            Some(t) => read_queued(t.get_ref(), batch).map(|_| ()),
-            None => Ok(()),
-        };
-        let rest = read_queued(&self.rest, batch).map(|_| ());
+        let wake = read_queued(self.wake.get_ref(), batch);
+        let rest = self.read_rest(batch);
         merge_by_stamp(batch);
         if batch.is_empty() {
-            trigger.and(rest)
+            wake.and(rest).map(|_| ())
         } else {
             Ok(())
         }
     }
 
+    fn read_rest(&self, batch: &mut Vec<Received>) -> io::Result<bool> {
+        self.rest
+            .as_ref()
+            .map_or(Ok(true), |rest| read_queued(rest, batch))
+    }
+
     /// Sends without waiting: a full queue (ENOBUFS, `WouldBlock`) is an error to count.
     pub fn try_write(&self, frame: &CanFrame) -> io::Result<()> {
-        self.rest.write_frame(frame)
+        self.wake.get_ref().write_frame(frame)
     }
 }
 
