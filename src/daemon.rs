@@ -7,8 +7,7 @@
 //!
 //! - frames (`socket.rs`: kernel filters for exactly the input IDs and error frames, the
 //!   kernel's receive timestamps, batches into a kept buffer): [`Daemon::on_frame`] gives each
-//!   to the pipeline at the time the kernel received it, on the daemon's monotonic clock. The
-//!   tick reads what is queued too, before it steps;
+//!   to the pipeline at the time the kernel received it, on the daemon's monotonic clock;
 //! - a tick at the pipeline's step period: [`Daemon::on_tick`] advances the pipeline even when
 //!   no frame comes, so the output goes out on time with status "input stale" when the inputs
 //!   stop, and pings the systemd watchdog, so a loop that stops ticking is restarted;
@@ -322,7 +321,13 @@ impl Daemon {
                 Event::Tick => {
                     // One clock reading for the frames queued since the last tick and the tick.
                     let now = Instant::now();
-                    match self.socket.as_ref().map(|s| s.drain(&mut self.batch)) {
+                    // With step_on, the other inputs' socket is read only with a trigger frame
+                    // or here; on the fixed tick the loop reads every frame as it comes.
+                    let socket = self
+                        .socket
+                        .as_ref()
+                        .filter(|_| self.pipeline.trigger_message().is_some());
+                    match socket.map(|s| s.drain(&mut self.batch)) {
                         Some(Err(e)) => {
                             if self.down.hit() {
                                 warn!(iface = %self.iface, error = %e, "reading the interface failed; reopening with backoff");
