@@ -10,9 +10,13 @@
 //!   waited behind others, or behind a busy loop, keeps its own time, and the estimator's dt
 //!   is the time between frames on the bus. The stamp is on the wall clock; [`Stamps`] moves
 //!   it onto the daemon's monotonic clock by its age, with one clock reading a batch.
-//! - **Batches**: one wake-up reads every frame queued (until `WouldBlock`, at most
-//!   [`BATCH`]) into a buffer the caller keeps, so nothing is allocated per frame and a burst
-//!   costs one wake-up, not one each.
+//! - **A wake-up a step with a trigger message**: with `[output] step_on` the trigger message
+//!   has a socket of its own, the only one the loop waits on; the other inputs queue on a
+//!   second socket, read when a trigger frame comes (and at the tick), and the two are merged
+//!   by their stamps. The daemon then wakes once a step, not once a frame: under emulation a
+//!   wake-up (epoll, the switch between processes, tokio's clock readings) costs more than
+//!   decoding the frame. On the fixed tick one socket passes every input, read as frames
+//!   come. The frames go into a buffer the caller keeps, so nothing is allocated per frame.
 //!
 //! socketcan's own tokio socket reads one frame per await and has no non-blocking read with
 //! a timestamp, so this wraps the crate's blocking socket, set non-blocking, in tokio's
@@ -21,11 +25,12 @@
 use std::io;
 use std::time::{Duration, Instant, SystemTime};
 
-use socketcan::{CanFilter, CanFrame, Socket, SocketOptions};
+use socketcan::{CanFilter, CanFrame, CanSocket, Socket, SocketOptions};
 use tokio::io::unix::AsyncFd;
 
-/// The most frames one wake-up reads, so a flood cannot starve the tick.
-pub const BATCH: usize = 64;
+/// The most frames one read takes from each socket, so a flood cannot starve the loop; at
+/// 100 steps a second that is 25,600 input frames a second, more than a 1 Mbit/s bus carries.
+pub const BATCH: usize = 256;
 
 /// A frame as read, with the kernel's receive time on the wall clock (None if the kernel gave
 /// none).
@@ -35,72 +40,153 @@ pub struct Received {
     pub stamp: Option<SystemTime>,
 }
 
-/// The socket on one interface.
+/// The socket (or, with a trigger message, the two sockets) on one interface.
 pub struct BusSocket {
-    fd: AsyncFd<socketcan::CanSocket>,
+    /// The socket the loop waits on: every input and the error frames, or with a trigger
+    /// message that message and the error frames. The frames are sent on it.
+    wake: AsyncFd<CanSocket>,
+    /// With a trigger message, the other inputs, read without waiting.
+    rest: Option<CanSocket>,
 }
 
 impl BusSocket {
     /// A socket on `iface` that passes the `(id, extended)` inputs and error frames (every ID
-    /// when `inputs` is empty), with receive timestamps on.
-    pub fn open(iface: &str, inputs: &[(u32, bool)]) -> io::Result<BusSocket> {
-        let socket = socketcan::CanSocket::open(iface)?;
-        let mut filters: Vec<CanFilter> = (inputs.iter())
-            .map(|&(id, extended)| {
-                if extended {
-                    CanFilter::new(
-                        id | libc::CAN_EFF_FLAG,
-                        libc::CAN_EFF_MASK | libc::CAN_EFF_FLAG,
-                    )
-                } else {
-                    // The EFF flag in the mask, so a standard filter does not pass extended IDs.
-                    CanFilter::new(id, libc::CAN_SFF_MASK | libc::CAN_EFF_FLAG)
-                }
-            })
-            .collect();
-        if filters.is_empty() {
-            filters.push(CanFilter::new(0, 0));
-        }
-        socket.set_filters(&filters)?;
-        socket.set_error_filter_accept_all()?;
-        socket.set_recv_timestamp(true)?;
-        socket.set_nonblocking(true)?;
+    /// when `inputs` is empty), with receive timestamps on; with `trigger` (one of `inputs`),
+    /// two: that message and the error frames, which [`BusSocket::read_batch`] waits on, and
+    /// the other inputs.
+    pub fn open(
+        iface: &str,
+        inputs: &[(u32, bool)],
+        trigger: Option<(u32, bool)>,
+    ) -> io::Result<BusSocket> {
+        let (wake, rest) = match trigger {
+            Some(id) => {
+                let others: Vec<_> = (inputs.iter().copied()).filter(|&i| i != id).collect();
+                (
+                    open_filtered(iface, &[id], true)?,
+                    Some(open_filtered(iface, &others, false)?),
+                )
+            }
+            None => (open_filtered(iface, inputs, true)?, None),
+        };
         // SAFETY: the socket owns its descriptor (an `OwnedFd`), which stays open and the same
         // until the `AsyncFd` drops it with the socket.
-        let fd = unsafe { AsyncFd::register(socket)? };
-        Ok(BusSocket { fd })
+        let wake = unsafe { AsyncFd::register(wake)? };
+        Ok(BusSocket { wake, rest })
     }
 
-    /// Waits for frames, then reads all that are queued (at most [`BATCH`]) into `batch`,
-    /// which it clears first. A failed read with frames already read returns those; the next
-    /// call reports the error. Cancelled while waiting, it has read nothing.
+    /// Waits for frames (with a trigger message: for a trigger frame), then reads every frame
+    /// queued on both sockets (see [`BusSocket::drain`]). Cancelled while waiting, it has read
+    /// nothing.
     pub async fn read_batch(&self, batch: &mut Vec<Received>) -> io::Result<()> {
-        batch.clear();
         loop {
-            let mut ready = self.fd.readable().await?;
-            while batch.len() < BATCH {
-                match ready.get_inner().read_frame_with_timestamps() {
-                    Ok((frame, stamps)) => batch.push(Received {
-                        frame,
-                        stamp: stamps.socket,
-                    }),
-                    Err(e) if e.kind() == io::ErrorKind::WouldBlock => {
-                        ready.clear_ready();
-                        break;
-                    }
-                    Err(_) if !batch.is_empty() => return Ok(()),
-                    Err(e) => return Err(e),
-                }
+            let mut ready = self.wake.readable().await?;
+            batch.clear();
+            let emptied = read_queued(ready.get_inner(), batch);
+            if let Ok(true) = emptied {
+                ready.clear_ready();
             }
-            if !batch.is_empty() {
-                return Ok(());
+            let rest = self.read_rest(batch);
+            merge_by_stamp(batch);
+            match (emptied, rest) {
+                _ if !batch.is_empty() => return Ok(()),
+                (Err(e), _) | (_, Err(e)) => return Err(e),
+                _ => {}
             }
         }
+    }
+
+    /// Reads every frame queued (at most [`BATCH`] a socket) into `batch`, which it clears
+    /// first, in the order of their stamps, without waiting. A failed read with frames
+    /// already read returns those; the next call reports the error.
+    pub fn drain(&self, batch: &mut Vec<Received>) -> io::Result<()> {
+        batch.clear();
+        let wake = read_queued(self.wake.get_ref(), batch);
+        let rest = self.read_rest(batch);
+        merge_by_stamp(batch);
+        if batch.is_empty() {
+            wake.and(rest).map(|_| ())
+        } else {
+            Ok(())
+        }
+    }
+
+    fn read_rest(&self, batch: &mut Vec<Received>) -> io::Result<bool> {
+        self.rest
+            .as_ref()
+            .map_or(Ok(true), |rest| read_queued(rest, batch))
     }
 
     /// Sends without waiting: a full queue (ENOBUFS, `WouldBlock`) is an error to count.
     pub fn try_write(&self, frame: &CanFrame) -> io::Result<()> {
-        self.fd.get_ref().write_frame(frame)
+        self.wake.get_ref().write_frame(frame)
+    }
+}
+
+/// A non-blocking socket on `iface` with receive timestamps that passes the `(id, extended)`
+/// frames (every ID when `ids` is empty and `errors`; none when it is empty otherwise), and
+/// the error frames with `errors`.
+fn open_filtered(iface: &str, ids: &[(u32, bool)], errors: bool) -> io::Result<CanSocket> {
+    let socket = CanSocket::open(iface)?;
+    let mut filters: Vec<CanFilter> = (ids.iter())
+        .map(|&(id, extended)| {
+            if extended {
+                CanFilter::new(
+                    id | libc::CAN_EFF_FLAG,
+                    libc::CAN_EFF_MASK | libc::CAN_EFF_FLAG,
+                )
+            } else {
+                // The EFF flag in the mask, so a standard filter does not pass extended IDs.
+                CanFilter::new(id, libc::CAN_SFF_MASK | libc::CAN_EFF_FLAG)
+            }
+        })
+        .collect();
+    if filters.is_empty() && errors {
+        filters.push(CanFilter::new(0, 0));
+    }
+    if filters.is_empty() {
+        socket.set_filter_drop_all()?;
+    } else {
+        socket.set_filters(&filters)?;
+    }
+    if errors {
+        socket.set_error_filter_accept_all()?;
+    }
+    socket.set_recv_timestamp(true)?;
+    socket.set_nonblocking(true)?;
+    Ok(socket)
+}
+
+/// Appends the frames queued on `socket` to `batch`, at most [`BATCH`]; Ok(true) when the
+/// queue is empty (the read would block). A failed read with frames already read is Ok: the
+/// next read fails again.
+fn read_queued(socket: &CanSocket, batch: &mut Vec<Received>) -> io::Result<bool> {
+    let start = batch.len();
+    while batch.len() - start < BATCH {
+        match socket.read_frame_with_timestamps() {
+            Ok((frame, stamps)) => batch.push(Received {
+                frame,
+                stamp: stamps.socket,
+            }),
+            Err(e) if e.kind() == io::ErrorKind::WouldBlock => return Ok(true),
+            Err(_) if batch.len() > start => return Ok(false),
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(false)
+}
+
+/// Puts the frames of two sockets in the order they reached the host: each socket's run is
+/// in order already, so an insertion sort is a merge, and it allocates nothing. Frames
+/// without a stamp (they take the time they were read) go last.
+fn merge_by_stamp(batch: &mut [Received]) {
+    let key = |r: &Received| (r.stamp.is_none(), r.stamp);
+    for i in 1..batch.len() {
+        let mut j = i;
+        while j > 0 && key(&batch[j - 1]) > key(&batch[j]) {
+            batch.swap(j - 1, j);
+            j -= 1;
+        }
     }
 }
 
