@@ -286,6 +286,23 @@ impl Daemon {
         self.counters
     }
 
+    /// After a failed read: reopens the socket with backoff (no ticks meanwhile: no frame
+    /// could go out). False when `shutdown` completed first.
+    async fn recover_from(
+        &mut self,
+        e: std::io::Error,
+        shutdown: std::pin::Pin<&mut impl Future>,
+    ) -> bool {
+        if self.down.hit() {
+            warn!(iface = %self.iface, error = %e, "reading the interface failed; reopening with backoff");
+        }
+        self.counters.reopened += 1;
+        tokio::select! {
+            _ = shutdown => false,
+            _ = self.reopen() => true,
+        }
+    }
+
     /// The loop, from an open socket until `shutdown` completes.
     async fn serve(&mut self, mut shutdown: std::pin::Pin<&mut impl Future>) {
         let period = Duration::from_secs_f64(self.pipeline.tick_period());
@@ -308,14 +325,8 @@ impl Daemon {
                 Event::Shutdown => return,
                 Event::Read(Ok(())) => self.on_batch(Instant::now()),
                 Event::Read(Err(e)) => {
-                    if self.down.hit() {
-                        warn!(iface = %self.iface, error = %e, "reading the interface failed; reopening with backoff");
-                    }
-                    self.counters.reopened += 1;
-                    // No ticks until the socket is open again: no frame could go out.
-                    tokio::select! {
-                        _ = &mut shutdown => return,
-                        _ = self.reopen() => {}
+                    if !self.recover_from(e, shutdown.as_mut()).await {
+                        return;
                     }
                 }
                 Event::Tick => {
@@ -329,13 +340,8 @@ impl Daemon {
                         .filter(|_| self.pipeline.trigger_message().is_some());
                     match socket.map(|s| s.drain(&mut self.batch)) {
                         Some(Err(e)) => {
-                            if self.down.hit() {
-                                warn!(iface = %self.iface, error = %e, "reading the interface failed; reopening with backoff");
-                            }
-                            self.counters.reopened += 1;
-                            tokio::select! {
-                                _ = &mut shutdown => return,
-                                _ = self.reopen() => {}
+                            if !self.recover_from(e, shutdown.as_mut()).await {
+                                return;
                             }
                             continue;
                         }
