@@ -33,9 +33,7 @@ pub fn dbc(data: &[u8]) {
 /// finds the line's end itself, in the buffer that holds the lines after it) reads a line at
 /// all, it reads it as `parse_line_into` does.
 pub fn log_line(data: &[u8]) {
-    use crate::can::log::{
-        IdSet, LogFrame, LogLine, parse_common_line, parse_line_bytes, parse_line_into, reference,
-    };
+    use crate::can::log::{LogLine, common_line_agrees, parse_line_bytes, reference};
     let mut start = 0;
     for line in data.split(|&b| b == b'\n') {
         let parsed = parse_line_bytes(line);
@@ -45,28 +43,8 @@ pub fn log_line(data: &[u8]) {
         if let Ok(LogLine::Frame(r)) = parsed {
             assert!(r.frame.data().len() <= 64);
         }
-        let buf = &data[start..];
+        common_line_agrees(line, &data[start..]);
         start += line.len() + 1;
-        let mut skipped = LogFrame::EMPTY;
-        let Some((len, time, interface)) = parse_common_line(buf, &mut skipped, &IdSet::new([]))
-        else {
-            continue;
-        };
-        assert_eq!(len, line.len(), "{:?}", String::from_utf8_lossy(line));
-        let mut decoded = LogFrame::EMPTY;
-        let wanted = IdSet::new([(skipped.id, skipped.extended)]);
-        assert_eq!(
-            parse_common_line(buf, &mut decoded, &wanted),
-            Some((len, time, interface))
-        );
-        let mut reference = LogFrame::EMPTY;
-        assert_eq!(
-            parse_line_into(line, &mut reference),
-            Ok(Some((time, interface))),
-            "{:?}",
-            String::from_utf8_lossy(line)
-        );
-        assert_eq!(decoded, reference, "{:?}", String::from_utf8_lossy(line));
     }
 }
 

@@ -1015,6 +1015,48 @@ pub mod reference {
     }
 }
 
+/// `parse_common_line` on `buf`, which starts with `line` (and its `\n`, and what follows):
+/// when it reads the line, it finds its end, leaves a skipped frame's data zero, and reads
+/// what `parse_line_into` reads, decoded. Whether it read the line; panics where they differ.
+/// The check of the unit tests and of the `log_line` fuzz target.
+#[doc(hidden)]
+pub fn common_line_agrees(line: &[u8], buf: &[u8]) -> bool {
+    // Not decoded first: the line read, its data zeros.
+    let mut skipped = LogFrame::EMPTY;
+    skipped.data = [0xAA; 64];
+    let Some((len, time, interface)) = parse_common_line(buf, &mut skipped, &IdSet::new([])) else {
+        return false;
+    };
+    assert_eq!(len, line.len(), "{:?}", String::from_utf8_lossy(line));
+    assert_eq!(skipped.data[..8], [0; 8]);
+    let mut fast = LogFrame::EMPTY;
+    let decode = IdSet::new([(skipped.id, skipped.extended)]);
+    let head = parse_common_line(buf, &mut fast, &decode);
+    assert_eq!(head, Some((len, time, interface)));
+    assert_eq!(
+        skipped,
+        LogFrame {
+            data: skipped.data,
+            ..fast
+        }
+    );
+    assert_eq!(&skipped.data[..fast.len], vec![0; fast.len]);
+    let mut reference = LogFrame::EMPTY;
+    let head = parse_line_into(line, &mut reference);
+    assert_eq!(
+        head,
+        Ok(Some((time, interface))),
+        "{:?}",
+        String::from_utf8_lossy(line)
+    );
+    assert_eq!(fast, reference, "{:?}", String::from_utf8_lossy(line));
+    assert!(
+        fast.data[fast.len..].iter().all(|&b| b == 0),
+        "zeros past the data"
+    );
+    true
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1226,44 +1268,9 @@ mod tests {
         }
     }
 
-    /// `parse_common_line` on `line` with `next` after its `\n`: when it reads the line, it
-    /// finds its end and reads what `parse_line_into` reads. Whether it did.
+    /// [`super::common_line_agrees`] on `line` with `next` after its `\n`.
     fn common_line_agrees(line: &[u8], next: &[u8]) -> bool {
-        let buf = [line, b"\n", next].concat();
-        // Not decoded first: the line read, its data zeros.
-        let mut skipped = LogFrame::EMPTY;
-        skipped.data = [0xAA; 64];
-        let Some((len, time, interface)) = parse_common_line(&buf, &mut skipped, &IdSet::new([]))
-        else {
-            return false;
-        };
-        assert_eq!(skipped.data[..8], [0; 8]);
-        let mut fast = LogFrame::EMPTY;
-        let decode = IdSet::new([(skipped.id, skipped.extended)]);
-        let head = parse_common_line(&buf, &mut fast, &decode);
-        assert_eq!(head, Some((len, time, interface)));
-        assert_eq!(
-            skipped,
-            LogFrame {
-                data: skipped.data,
-                ..fast
-            }
-        );
-        assert_eq!(&skipped.data[..fast.len], vec![0; fast.len]);
-        let mut reference = LogFrame::EMPTY;
-        let head = parse_line_into(line, &mut reference);
-        assert_eq!(
-            head,
-            Ok(Some((time, interface))),
-            "{:?}",
-            String::from_utf8_lossy(line)
-        );
-        assert_eq!(fast, reference, "{:?}", String::from_utf8_lossy(line));
-        assert!(
-            fast.data[fast.len..].iter().all(|&b| b == 0),
-            "zeros past the data"
-        );
-        true
+        super::common_line_agrees(line, &[line, b"\n", next].concat())
     }
 
     /// The line reader that finds the line's end itself, against `parse_line_into` on the
