@@ -12,32 +12,48 @@ static REPORT: LazyLock<AvailabilityReport> = LazyLock::new(|| {
     r
 });
 
-/// The normal drive is reported, not asserted: on it the bounds do not hold yet (the SUV
-/// at 0.3 g on μ 0.8 reads μ 0.45 with an upper bound of 0.62 in its curves; open in
-/// issue 11). Every other scenario is a manoeuvre, and those the bounds must cover.
+/// The manoeuvres, apart from the ten-minute normal drive, whose steps outnumber all the
+/// others four to one.
 fn manoeuvre(name: &str) -> bool {
     name != "normal-drive"
 }
 
+/// Issue 11's claim, over all drives of all scenarios and cars, and over the manoeuvres on
+/// their own (so that the normal drive's many steps cannot hide them). The normal drive alone
+/// is printed, not asserted: 7.3 % above its upper bound, nearly all on the SUV (14.6 % over
+/// all its drives), whose `V_y` observer runs 0.02–0.04 m/s off in gentle curves and whose
+/// rear reads low in slaloms while the S-MHE's axle split lags. Before the bounds owned a
+/// change of road since the last sample (`road_change_distance`) it was 19.9 %.
 #[test]
 fn the_bounds_cover_the_truth_as_they_claim_and_are_informative() {
-    let t = &REPORT.total_of(manoeuvre);
+    let all = &REPORT.total;
+    let manoeuvres = &REPORT.total_of(manoeuvre);
     let normal = REPORT.total_of(|name| !manoeuvre(name));
     eprintln!(
-        "the manoeuvres: {}\nthe normal drive: {}",
-        t.summary_line(),
+        "all: {}\nthe manoeuvres: {}\nthe normal drive: {}",
+        all.summary_line(),
+        manoeuvres.summary_line(),
         normal.summary_line()
     );
-    assert!(t.drives >= 200, "{} drives", t.drives);
+    assert!(all.drives >= 200, "{} drives", all.drives);
+    for (what, t) in [("all drives", all), ("the manoeuvres", manoeuvres)] {
+        assert!(
+            t.below_lower_rate() <= 0.07,
+            "{what}: {:.3} below",
+            t.below_lower_rate()
+        );
+        assert!(
+            t.above_upper_rate() <= 0.07,
+            "{what}: {:.3} above",
+            t.above_upper_rate()
+        );
+    }
+    // A bound that is never informative does not count: on the normal drive the band is
+    // 0.79 wide on average (a straight road's is 1.2).
     assert!(
-        t.below_lower_rate() <= 0.07,
-        "{:.3} below",
-        t.below_lower_rate()
-    );
-    assert!(
-        t.above_upper_rate() <= 0.07,
-        "{:.3} above",
-        t.above_upper_rate()
+        normal.mean_width() < 0.9,
+        "the normal drive: mean width {:.3}",
+        normal.mean_width()
     );
     // Informative where the tires are excited; on a straight road all that is known is
     // [what the car uses, the top of the range].

@@ -23,6 +23,10 @@
 //!   linear range or in a transient are uncertain however many there are;
 //! - the road since the last sample: μ drifts by `μ √(q t)` over a time `t` without one.
 //!
+//! And the road may have changed altogether since the last sample (a new surface, a wet
+//! patch): [`bounds`] takes the probability of that and gives the 5 % points of the mixture of
+//! the normal belief and a uniform one over what the car's use allows.
+//!
 //! The fused μ gets the load-weighted deviation of the axles (their errors share the tire
 //! model, so they are not averaged down), and [`bounds`] turns it into a 5 % lower and a 5 %
 //! upper bound. The lower bound never falls below the friction the car is using right now,
@@ -92,6 +96,13 @@ pub struct FrictionTuning {
     /// How fast the road's μ may drift while nothing is observed: variance per second,
     /// relative to μ².
     pub mu_drift: f64,
+    /// Mean distance between changes of the road's friction, m: a new surface, a wet or an
+    /// icy patch. `d` metres after the last evidence the road is another one with probability
+    /// `1 − exp(−d / road_change_distance)`, and of that one nothing is known but what the car
+    /// uses (see [`bounds`]). The drift above is the slow change of one surface; this is the
+    /// step to the next, which a random walk cannot cover (from μ 0.3 it took ~18 s to admit
+    /// 0.7). The normal drive's road changes every 600–1500 m; shorter is the cautious side.
+    pub road_change_distance: f64,
     /// Valid: within this share of the truth with 95 % probability.
     pub valid_error: f64,
     /// Noise of the friction in use, `√(a_x² + a_y²)/g`, in m/s² of acceleration: the
@@ -123,6 +134,7 @@ impl Default for FrictionTuning {
             transient_share_max: 0.15,
 
             mu_drift: 0.02,
+            road_change_distance: 500.0,
             valid_error: 0.10,
             used_friction_noise: 0.3,
         }
@@ -229,6 +241,11 @@ impl AxleFriction {
 
     pub fn mu(&self) -> f64 {
         self.mu
+    }
+
+    /// Seconds since the last sample taken: 0 on a step that took one.
+    pub fn evidence_age(&self) -> f64 {
+        self.evidence_age
     }
 
     /// Standard deviation of the estimate (see the module doc): infinite before any sample.
@@ -375,20 +392,132 @@ pub fn used_friction(t: &FrictionTuning, ax: f64, ay: f64) -> f64 {
     (used / super::vehicle::GRAVITY).max(0.0)
 }
 
+/// The probability that the road changed in `distance` metres without evidence.
+pub fn road_change_probability(t: &FrictionTuning, distance: f64) -> f64 {
+    let p = 1.0 - (-distance.max(0.0) / t.road_change_distance).exp();
+    if p.is_finite() { p } else { 1.0 }
+}
+
 /// The bounds of a most probable `mu` with deviation `sigma`, when the car uses `used` of its
-/// friction: never below `used`, never above the search range; an infinite deviation gives
-/// `[used, μ_max]`, all that is known without excitation.
-pub fn bounds(t: &FrictionTuning, mu: f64, sigma: f64, used: f64) -> Bounds {
-    let lower = (mu - Z_ONE_SIDED_5 * sigma).max(used).min(t.mu_max);
-    let upper = (mu + Z_ONE_SIDED_5 * sigma).min(t.mu_max).max(lower);
+/// friction and the road may have changed since the evidence with probability `changed`:
+/// μ is normal about `mu` with probability `1 − changed`, and uniform on `[used, μ_max]`
+/// (a new road, of which only the car's use is known) with probability `changed`. Never below
+/// `used`, never above the search range; an infinite deviation gives `[used, μ_max]`, all that
+/// is known without excitation. `near`, the last step's bounds, only speeds the search up.
+pub fn bounds(
+    t: &FrictionTuning,
+    mu: f64,
+    sigma: f64,
+    used: f64,
+    changed: f64,
+    near: Option<Bounds>,
+) -> Bounds {
+    let floor = used.max(0.0).min(t.mu_max);
+    let unknown = Bounds {
+        lower: floor,
+        upper: t.mu_max,
+    };
+    if !(mu.is_finite() && sigma.is_finite() && sigma >= 0.0) {
+        return unknown;
+    }
+    let changed = changed.clamp(0.0, 1.0);
+    let normal_lower = mu - Z_ONE_SIDED_5 * sigma;
+    let normal_upper = mu + Z_ONE_SIDED_5 * sigma;
+    // Below 10⁻⁴ a change moves the bounds by less than 10⁻⁴ of μ.
+    let (lower, upper) = if changed < 1e-4 || sigma == 0.0 || t.mu_max - floor <= 0.0 {
+        (normal_lower, normal_upper)
+    } else {
+        let same = 1.0 - changed;
+        let new_density = changed / (t.mu_max - floor);
+        // P(μ > u) and P(μ < l) of the mixture, with their derivatives; both tails are
+        // monotone, so a safeguarded Newton search finds the 5 % points.
+        let above = |u: f64| {
+            let z = (u - mu) / sigma;
+            (
+                same * normal_tail(z) + new_density * (t.mu_max - u).max(0.0),
+                -same * normal_density(z) / sigma - new_density,
+            )
+        };
+        let below = |l: f64| {
+            let z = (l - mu) / sigma;
+            (
+                same * normal_tail(-z) + new_density * (l - floor).max(0.0),
+                same * normal_density(z) / sigma + new_density,
+            )
+        };
+        // Start at the last step's bounds, which move little from step to step, or where the
+        // larger of the two parts alone leaves 5 %: the search then takes one to three steps.
+        let uniform_share = TAIL / new_density;
+        let start = near.unwrap_or(Bounds {
+            lower: normal_lower.min(floor + uniform_share),
+            upper: normal_upper.max(t.mu_max - uniform_share),
+        });
+        (
+            tail_point(below, Tail::Rising, floor, t.mu_max, start.lower),
+            tail_point(above, Tail::Falling, floor, t.mu_max, start.upper),
+        )
+    };
+    let lower = lower.max(floor).min(t.mu_max);
+    let upper = upper.min(t.mu_max).max(lower);
     if lower.is_finite() && upper.is_finite() {
         Bounds { lower, upper }
     } else {
-        Bounds {
-            lower: used.min(t.mu_max),
-            upper: t.mu_max,
-        }
+        unknown
     }
+}
+
+/// `P(Z > z)` of a standard normal `Z`.
+fn normal_tail(z: f64) -> f64 {
+    0.5 * libm::erfc(z / std::f64::consts::SQRT_2)
+}
+
+/// The standard normal density.
+fn normal_density(z: f64) -> f64 {
+    const INV_SQRT_2PI: f64 = 0.398_942_280_401_432_7;
+    INV_SQRT_2PI * (-0.5 * z * z).exp()
+}
+
+/// The probability each bound leaves outside.
+const TAIL: f64 = 0.05;
+
+/// Which way a tail probability goes as its bound moves up.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Tail {
+    Rising,
+    Falling,
+}
+
+/// Where a monotone tail probability `tail` (with its derivative) crosses 5 % in `[lo, hi]`,
+/// searched from `start` by Newton's steps kept inside a shrinking bracket: to 10⁻⁴ in
+/// probability or in μ (the wire carries 10⁻³). If it does not cross inside, the search ends
+/// at the end where the tail is nearest 5 %.
+fn tail_point(
+    tail: impl Fn(f64) -> (f64, f64),
+    direction: Tail,
+    mut lo: f64,
+    mut hi: f64,
+    start: f64,
+) -> f64 {
+    let mut x = start.clamp(lo, hi);
+    for _ in 0..60 {
+        let (p, slope) = tail(x);
+        let excess = p - TAIL;
+        if excess.abs() < 1e-4 || hi - lo < 1e-4 {
+            break;
+        }
+        if (excess > 0.0) == (direction == Tail::Rising) {
+            hi = x;
+        } else {
+            lo = x;
+        }
+        let newton = x - excess / slope;
+        x = if newton > lo && newton < hi {
+            newton
+        } else {
+            0.5 * (lo + hi)
+        };
+    }
+    x
 }
 
 /// Valid: `mu` within `valid_error` of the truth with 95 % probability.
@@ -533,6 +662,77 @@ mod tests {
             assert!(f.mu().is_finite());
             assert!(f.confidence(&t, 5000.0).is_finite());
         }
+    }
+
+    /// The bounds' claim, checked by drawing from the belief they describe: 5 % of the draws
+    /// below the lower and 5 % above the upper bound, with and without a road change.
+    #[test]
+    fn bounds_leave_five_percent_on_each_side_of_the_belief() {
+        use rand::{Rng, SeedableRng};
+        use rand_chacha::ChaCha8Rng;
+        use rand_distr::{Distribution, Normal};
+        let t = FrictionTuning::default();
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        for (mu, sigma, used, changed) in [
+            (0.4, 0.03, 0.2, 0.0),
+            (0.4, 0.03, 0.2, 0.02),
+            (0.3, 0.05, 0.1, 0.2),
+            (0.8, 0.08, 0.3, 0.5),
+            (0.25, 0.02, 0.0, 0.9),
+        ] {
+            let b = bounds(&t, mu, sigma, used, changed, None);
+            let normal = Normal::new(mu, sigma).unwrap();
+            let n = 400_000;
+            let (mut below, mut above) = (0, 0);
+            for _ in 0..n {
+                let x = if rng.random_bool(changed) {
+                    rng.random_range(used..t.mu_max)
+                } else {
+                    normal.sample(&mut rng)
+                };
+                below += usize::from(x < b.lower);
+                above += usize::from(x > b.upper);
+            }
+            let (below, above) = (below as f64 / n as f64, above as f64 / n as f64);
+            let case = format!("{mu} ± {sigma}, used {used}, changed {changed}: {b:?}");
+            assert!((below - 0.05).abs() < 0.002, "{case}: {below} below");
+            assert!((above - 0.05).abs() < 0.002, "{case}: {above} above");
+        }
+    }
+
+    #[test]
+    fn without_a_road_change_the_bounds_are_the_normal_quantiles() {
+        let t = FrictionTuning::default();
+        let b = bounds(&t, 0.5, 0.04, 0.2, 0.0, None);
+        assert_eq!(b.lower, 0.5 - Z_ONE_SIDED_5 * 0.04);
+        assert_eq!(b.upper, 0.5 + Z_ONE_SIDED_5 * 0.04);
+        // Never below what the car uses, never above the range; nothing known: all of it.
+        assert_eq!(bounds(&t, 0.5, 0.04, 0.6, 0.0, None).lower, 0.6);
+        assert_eq!(bounds(&t, 1.19, 0.1, 0.2, 0.0, None).upper, t.mu_max);
+        let unknown = bounds(&t, 0.5, f64::INFINITY, 0.3, 0.0, None);
+        assert_eq!((unknown.lower, unknown.upper), (0.3, t.mu_max));
+    }
+
+    #[test]
+    fn the_bounds_open_as_the_road_may_have_changed() {
+        let t = FrictionTuning::default();
+        let mut last = bounds(&t, 0.3, 0.02, 0.0, 0.0, None);
+        for metres in [50.0, 200.0, 500.0, 2000.0, 10_000.0] {
+            let changed = road_change_probability(&t, metres);
+            let b = bounds(&t, 0.3, 0.02, 0.0, changed, None);
+            // Started from the last bounds, the same to the search's tolerance.
+            let near = bounds(&t, 0.3, 0.02, 0.0, changed, Some(last));
+            assert!((near.upper - b.upper).abs() < 1e-3 && (near.lower - b.lower).abs() < 1e-3);
+            assert!(
+                b.upper > last.upper && b.lower < last.lower,
+                "{metres} m: {b:?}"
+            );
+            last = b;
+        }
+        // Far enough, only the uniform belief is left: its 5 % points.
+        let range = t.mu_max;
+        assert!((last.upper - 0.95 * range).abs() < 1e-3, "{last:?}");
+        assert!((last.lower - 0.05 * range).abs() < 1e-3, "{last:?}");
     }
 
     #[test]

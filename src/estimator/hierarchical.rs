@@ -9,7 +9,8 @@
 
 use super::axles::{Axle, Axles};
 use super::friction::{
-    AxleFriction, AxleSample, bounds, fuse, fuse_sigma, is_valid, used_friction,
+    AxleFriction, AxleSample, Bounds, bounds, fuse, fuse_sigma, is_valid, road_change_probability,
+    used_friction,
 };
 use super::front_end::FrontEnd;
 use super::longitudinal::{AxleView, Longitudinal, merge};
@@ -28,6 +29,12 @@ pub struct Hierarchical {
     force_rate: Axles<f64>,
     /// `|a_y − ω V_x|` less its noise floor, smoothed over the observer's lag, m/s².
     lateral_velocity_change: f64,
+    /// Metres driven since the last sample of either axle or of the longitudinal path (whose
+    /// information then grows): the road may have changed since.
+    quiet_distance: f64,
+    longitudinal_information: f64,
+    /// The last step's bounds, where the next step's search for them starts.
+    last_bounds: Option<Bounds>,
 }
 
 /// Time constant of the smoothed force rate, s: long against the S-MHE's step-to-step noise,
@@ -50,6 +57,9 @@ impl Hierarchical {
             previous_forces: None,
             force_rate: Axles::default(),
             lateral_velocity_change: 0.0,
+            quiet_distance: 0.0,
+            longitudinal_information: 0.0,
+            last_bounds: None,
             p,
         }
     }
@@ -62,7 +72,7 @@ impl Hierarchical {
         } else {
             0.0
         };
-        let b = bounds(t, self.mu, f64::INFINITY, used);
+        let b = bounds(t, self.mu, f64::INFINITY, used, 1.0, None);
         Estimate {
             t: m.t,
             mu: self.mu,
@@ -134,6 +144,16 @@ impl FrictionEstimator for Hierarchical {
             .longitudinal
             .view(&p.friction, loads.front + loads.rear);
         let longitudinal_sigma = longitudinal.sigma();
+        let sampled = Axle::BOTH
+            .into_iter()
+            .any(|axle| self.friction[axle].evidence_age() == 0.0)
+            || longitudinal.information > self.longitudinal_information;
+        self.longitudinal_information = longitudinal.information;
+        self.quiet_distance = if sampled {
+            0.0
+        } else {
+            self.quiet_distance + s.m.speed.abs() * s.dt
+        };
         let merge_axle = |axle| {
             let lateral = &self.friction[axle];
             let sigma = lateral.sigma(&p.friction);
@@ -164,7 +184,9 @@ impl FrictionEstimator for Hierarchical {
         let refuted_by = (used - fused).max(0.0);
         let sigma =
             (fuse_sigma(sigma, loads, confidence) * disagreement(mu, sigma)).hypot(refuted_by);
-        let b = bounds(&p.friction, self.mu, sigma, used);
+        let changed = road_change_probability(&p.friction, self.quiet_distance);
+        let b = bounds(&p.friction, self.mu, sigma, used, changed, self.last_bounds);
+        self.last_bounds = Some(b);
         let c = confidence.front.max(confidence.rear);
         Estimate {
             t: raw.t,
