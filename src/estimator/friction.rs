@@ -179,6 +179,11 @@ impl Observability {
         self.information
     }
 
+    /// The excitation's smoothing factor at the `dt` of the last [`Observability::advance`].
+    fn smoothing(&self) -> f64 {
+        self.decay.2
+    }
+
     pub fn add_information(&mut self, weight: f64) {
         self.information += weight;
     }
@@ -297,7 +302,7 @@ impl AxleFriction {
                 let correlated = ((t.mu_model_error * s.force).powi(2) + lag * lag)
                     / sensitivity.powi(2)
                     + slip_part.powi(2);
-                self.settle_evidence(t, correlated, dt);
+                self.settle_evidence(correlated);
                 return;
             }
         } else {
@@ -309,9 +314,11 @@ impl AxleFriction {
     /// The deviation just after a sample: the statistics of the mean, and the error its
     /// samples share (`correlated`, this sample's, as a variance of μ), smoothed so that one
     /// lucky sample does not make it small.
-    fn settle_evidence(&mut self, t: &FrictionTuning, correlated: f64, dt: f64) {
+    fn settle_evidence(&mut self, correlated: f64) {
         let statistics = 1.0 / self.observability.information.max(f64::MIN_POSITIVE);
-        let k = 1.0 - (-dt / t.excitation_smoothing).exp();
+        // The same time constant as the excitation's, which this step's `advance` has
+        // already turned into a factor.
+        let k = self.observability.smoothing();
         self.correlated_variance = if self.correlated_variance.is_finite() {
             self.correlated_variance + k * (correlated - self.correlated_variance)
         } else {

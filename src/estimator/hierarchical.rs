@@ -145,7 +145,8 @@ impl FrictionEstimator for Hierarchical {
                 },
                 longitudinal,
             );
-            let sigma = (sigma.powi(-2) + longitudinal_sigma.powi(-2)).powf(-0.5);
+            // 1/√ rather than `powf(-0.5)`: the same value, without a `pow` call a step.
+            let sigma = 1.0 / (sigma.powi(-2) + longitudinal_sigma.powi(-2)).sqrt();
             (mu, confidence, sigma)
         };
         let merged = Axles {
