@@ -199,11 +199,37 @@ impl CombinedLateral {
         let b = self.r_by1 / (1.0 + x * x).sqrt();
         let shape = |x: f64| {
             let bx = b * x;
-            (self.c * (bx - self.e * (bx - bx.atan())).atan()).cos()
+            cos_near_zero(self.c * atan_near_zero(bx - self.e * (bx - atan_near_zero(bx))))
         };
         let g = shape(kappa + self.shift) / shape(self.shift);
         if g.is_finite() { g.max(0.0) } else { 1.0 }
     }
+}
+
+/// `atan y`. The weight's arguments are a few hundredths where the tire only cruises (its
+/// slip a few thousandths), and there the first terms of the series give the same value as
+/// libm's `atan` (to the last bit or so) in a fraction of its time: the weight had cost as
+/// many `atan` as the force itself.
+fn atan_near_zero(y: f64) -> f64 {
+    // |y| ≤ 2⁻⁵: the first term left out, y¹³/13, is below 2⁻⁶⁰ of y.
+    if y.abs() > 0.031_25 {
+        return y.atan();
+    }
+    let y2 = y * y;
+    let series =
+        ((((-1.0 / 11.0 * y2 + 1.0 / 9.0) * y2 - 1.0 / 7.0) * y2 + 0.2) * y2 - 1.0 / 3.0) * y2;
+    y + y * series
+}
+
+/// `cos z`, by its series near zero like [`atan_near_zero`].
+fn cos_near_zero(z: f64) -> f64 {
+    // |z| ≤ 2⁻⁴: the first term left out, z¹⁰/10!, is below 2⁻⁶¹.
+    if z.abs() > 0.0625 {
+        return z.cos();
+    }
+    let z2 = z * z;
+    let series = (((1.0 / 40_320.0 * z2 - 1.0 / 720.0) * z2 + 1.0 / 24.0) * z2 - 0.5) * z2;
+    1.0 + series
 }
 
 /// The MF force and its partial derivatives at one operating point.
@@ -779,6 +805,21 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn series_near_zero_agree_with_libm() {
+        // Over their ranges, across the switch to libm, and at its edge cases.
+        for i in -20_000..=20_000 {
+            let y = f64::from(i) * 0.1 / 20_000.0;
+            let ulps = |x: f64, reference: f64| {
+                (x - reference).abs() / (f64::EPSILON * reference.abs().max(f64::MIN_POSITIVE))
+            };
+            assert!(ulps(atan_near_zero(y), y.atan()) <= 1.0, "atan {y}");
+            assert!(ulps(cos_near_zero(y), y.cos()) <= 1.0, "cos {y}");
+        }
+        assert!(atan_near_zero(f64::NAN).is_nan() && cos_near_zero(f64::NAN).is_nan());
+        assert_eq!(atan_near_zero(f64::INFINITY), std::f64::consts::FRAC_PI_2);
     }
 
     #[test]
