@@ -382,6 +382,7 @@ impl LoadTerms {
     }
 
     /// Eq. 3 with its partial derivatives. A friction of zero (or a zero load) gives zero force.
+    #[inline(always)]
     pub fn force(&self, alpha: f64, mu: f64) -> ForcePoint {
         let dy = self.mu_y0 * mu * self.d0;
         let alpha_y = alpha + self.shy;
