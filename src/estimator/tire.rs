@@ -10,6 +10,8 @@
 //! μ = 0.4 and then falls steeply, changing sign near 8°. That is the paper's model and stays the
 //! default; the inverse below is written to stay defined past the peak.
 
+use std::array::from_fn;
+
 use serde::{Deserialize, Serialize};
 
 use super::vehicle::WheelCambers;
@@ -359,53 +361,80 @@ impl LoadTerms {
         self.combined
     }
 
-    /// `sin[C arctan{Bα − E(Bα − arctan Bα)}]` and its first and second derivatives with
-    /// respect to `Bα`.
-    fn shape(&self, b_alpha: f64, alpha_y: f64) -> (f64, f64, f64) {
-        let e = if alpha_y >= 0.0 {
+    /// `E_y` at `α_y` (Eq. 9), clamped to 1.
+    fn curvature(&self, alpha_y: f64) -> f64 {
+        if alpha_y >= 0.0 {
             self.ey_pos
         } else {
             self.ey_neg
         }
-        .min(1.0);
-        let atan_ba = b_alpha.atan();
-        let inner = b_alpha - e * (b_alpha - atan_ba);
-        let ba2 = 1.0 / (1.0 + b_alpha * b_alpha);
-        let d_inner = 1.0 - e + e * ba2;
-        let d2_inner = -2.0 * e * b_alpha * ba2 * ba2;
-        let in2 = 1.0 / (1.0 + inner * inner);
-        let phase = self.c * inner.atan();
-        let d_phase = self.c * d_inner * in2;
-        let d2_phase = self.c * (d2_inner - 2.0 * inner * d_inner * d_inner * in2) * in2;
-        let (sin, cos) = phase.sin_cos();
-        (sin, cos * d_phase, cos * d2_phase - sin * d_phase * d_phase)
+        .min(1.0)
+    }
+
+    /// `sin[C arctan{Bα − E(Bα − arctan Bα)}]` and its first and second derivatives with
+    /// respect to `Bα`, of each of `tires` at its `b_alpha` and `alpha_y`. Each stage is
+    /// taken for all the tires in a row: their libm calls (two `atan` and a `sincos` a tire,
+    /// each waiting on the one before) are independent of each other's and overlap.
+    #[inline(always)]
+    fn shapes<const N: usize>(
+        tires: [&LoadTerms; N],
+        b_alpha: [f64; N],
+        alpha_y: [f64; N],
+    ) -> [(f64, f64, f64); N] {
+        let e: [f64; N] = from_fn(|i| tires[i].curvature(alpha_y[i]));
+        let atan_ba = b_alpha.map(f64::atan);
+        let inner: [f64; N] = from_fn(|i| b_alpha[i] - e[i] * (b_alpha[i] - atan_ba[i]));
+        let atan_inner = inner.map(f64::atan);
+        let sin_cos = from_fn::<_, N, _>(|i| tires[i].c * atan_inner[i]).map(f64::sin_cos);
+        from_fn(|i| {
+            let (c, b_alpha, e, inner) = (tires[i].c, b_alpha[i], e[i], inner[i]);
+            let ba2 = 1.0 / (1.0 + b_alpha * b_alpha);
+            let d_inner = 1.0 - e + e * ba2;
+            let d2_inner = -2.0 * e * b_alpha * ba2 * ba2;
+            let in2 = 1.0 / (1.0 + inner * inner);
+            let d_phase = c * d_inner * in2;
+            let d2_phase = c * (d2_inner - 2.0 * inner * d_inner * d_inner * in2) * in2;
+            let (sin, cos) = sin_cos[i];
+            (sin, cos * d_phase, cos * d2_phase - sin * d_phase * d_phase)
+        })
     }
 
     /// Eq. 3 with its partial derivatives. A friction of zero (or a zero load) gives zero force.
-    #[inline(always)]
     pub fn force(&self, alpha: f64, mu: f64) -> ForcePoint {
-        let dy = self.mu_y0 * mu * self.d0;
-        let alpha_y = alpha + self.shy;
-        if dy == 0.0 || !dy.is_finite() {
-            return ForcePoint {
-                fy: self.svy_per_mu * mu,
-                dfy_dalpha: 0.0,
-                dfy_dmu: self.svy_per_mu,
-                d2fy_dmu2: 0.0,
-            };
-        }
-        let by = self.ky / (self.c * dy);
-        let u = by * alpha_y;
-        let (s, ds_du, d2s_du2) = self.shape(u, alpha_y);
-        // F = μ·(μ_y0 D0)·g(B0 α/μ) + μ·S_Vy/μ, with B = B0/μ, so ∂u/∂μ = −u/μ: then
-        // ∂(g − u g')/∂μ = u² g''/μ.
-        let peak_per_mu = self.mu_y0 * self.d0;
-        ForcePoint {
-            fy: dy * s + self.svy_per_mu * mu,
-            dfy_dalpha: dy * ds_du * by,
-            dfy_dmu: peak_per_mu * (s - u * ds_du) + self.svy_per_mu,
-            d2fy_dmu2: peak_per_mu * u * u * d2s_du2 / mu,
-        }
+        let [point] = Self::forces([self], alpha, mu);
+        point
+    }
+
+    /// [`LoadTerms::force`] of each of `tires`, at one slip angle and friction: the tires'
+    /// evaluations overlap (see [`LoadTerms::shapes`]).
+    #[inline(always)]
+    fn forces<const N: usize>(tires: [&LoadTerms; N], alpha: f64, mu: f64) -> [ForcePoint; N] {
+        let dy = tires.map(|t| t.mu_y0 * mu * t.d0);
+        let alpha_y = tires.map(|t| alpha + t.shy);
+        let by: [f64; N] = from_fn(|i| tires[i].ky / (tires[i].c * dy[i]));
+        let shapes = Self::shapes(tires, from_fn(|i| by[i] * alpha_y[i]), alpha_y);
+        from_fn(|i| {
+            let (t, dy, by) = (tires[i], dy[i], by[i]);
+            if dy == 0.0 || !dy.is_finite() {
+                return ForcePoint {
+                    fy: t.svy_per_mu * mu,
+                    dfy_dalpha: 0.0,
+                    dfy_dmu: t.svy_per_mu,
+                    d2fy_dmu2: 0.0,
+                };
+            }
+            let u = by * alpha_y[i];
+            let (s, ds_du, d2s_du2) = shapes[i];
+            // F = μ·(μ_y0 D0)·g(B0 α/μ) + μ·S_Vy/μ, with B = B0/μ, so ∂u/∂μ = −u/μ: then
+            // ∂(g − u g')/∂μ = u² g''/μ.
+            let peak_per_mu = t.mu_y0 * t.d0;
+            ForcePoint {
+                fy: dy * s + t.svy_per_mu * mu,
+                dfy_dalpha: dy * ds_du * by,
+                dfy_dmu: peak_per_mu * (s - u * ds_du) + t.svy_per_mu,
+                d2fy_dmu2: peak_per_mu * u * u * d2s_du2 / mu,
+            }
+        })
     }
 
     /// The paper's inverse tire model (Eq. 29): one evaluation, with the previous estimate
@@ -417,7 +446,7 @@ impl LoadTerms {
         }
         let alpha_y = alpha + self.shy;
         let by = self.ky / (self.c * dy_prev);
-        let (s, _, _) = self.shape(by * alpha_y, alpha_y);
+        let [(s, _, _)] = Self::shapes([self], [by * alpha_y], [alpha_y]);
         let denom = s * self.d0 * self.mu_y0;
         let mu = (fy - self.svy_per_mu * mu_prev) / denom;
         (denom.abs() > f64::EPSILON * self.d0.max(1.0) && mu.is_finite()).then_some(mu)
@@ -489,7 +518,7 @@ impl AxleTerms {
     /// The axle's force with the tires' combined-slip weights given. κ does not depend on μ
     /// here, and ∂G/∂α is of order κ²: each tire's derivatives scale by its G.
     fn force_weighted(&self, alpha: f64, mu: f64, (g_inner, g_outer): (f64, f64)) -> ForcePoint {
-        let (a, b) = (self.inner.force(alpha, mu), self.outer.force(alpha, mu));
+        let [a, b] = LoadTerms::forces([&self.inner, &self.outer], alpha, mu);
         ForcePoint {
             fy: g_inner * a.fy + g_outer * b.fy,
             dfy_dalpha: g_inner * a.dfy_dalpha + g_outer * b.dfy_dalpha,
