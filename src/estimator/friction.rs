@@ -30,7 +30,7 @@
 //! within [`FrictionTuning::valid_error`] of the truth with 95 % probability.
 
 use super::axles::Axles;
-use super::tire::AxleTerms;
+use super::tire::{AxleTerms, MU_TOLERANCE, MuSolution};
 
 /// Tuning of the lower layer.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -250,65 +250,170 @@ impl AxleFriction {
     }
 
     pub fn step(&mut self, t: &FrictionTuning, s: &AxleSample, dt: f64) {
-        let mut excitation = 0.0;
-        let slip_sigma =
-            (s.slip_sigma.powi(2) + t.slip_uncertainty.powi(2) + s.slip_transient.powi(2)).sqrt();
+        let solution = self.is_usable(t, s).then(|| {
+            s.terms
+                .solve_mu(s.slip_angle, s.force, self.mu, t.mu_min, t.mu_max)
+        });
+        if let Some(error) = self.take(t, s, dt, solution) {
+            let smaller = s.terms.solve_mu_within(
+                error.smaller_slip,
+                s.force,
+                error.start,
+                t.mu_min,
+                t.mu_max,
+                SLIP_ERROR_TOLERANCE,
+            );
+            self.settle(t, s, &error, &smaller);
+        }
+    }
+
+    /// [`AxleFriction::step`] of both axles, their inverses solved side by side
+    /// ([`AxleTerms::solve_mu_pair`]): the same results, in less time than one after the other.
+    pub fn step_both(
+        axles: &mut Axles<AxleFriction>,
+        t: &FrictionTuning,
+        s: &Axles<AxleSample>,
+        dt: f64,
+    ) {
+        let (front, rear) = (&mut axles.front, &mut axles.rear);
+        let (sf, sr) = (&s.front, &s.rear);
+        let solutions = match (front.is_usable(t, sf), rear.is_usable(t, sr)) {
+            (true, true) => AxleTerms::solve_mu_pair(
+                [&sf.terms, &sr.terms],
+                [sf.slip_angle, sr.slip_angle],
+                [sf.force, sr.force],
+                [front.mu, rear.mu],
+                t.mu_min,
+                t.mu_max,
+                MU_TOLERANCE,
+            )
+            .map(Some),
+            (usable_front, usable_rear) => [
+                usable_front.then(|| {
+                    sf.terms
+                        .solve_mu(sf.slip_angle, sf.force, front.mu, t.mu_min, t.mu_max)
+                }),
+                usable_rear.then(|| {
+                    sr.terms
+                        .solve_mu(sr.slip_angle, sr.force, rear.mu, t.mu_min, t.mu_max)
+                }),
+            ],
+        };
+        let errors = [
+            front.take(t, sf, dt, solutions[0]),
+            rear.take(t, sr, dt, solutions[1]),
+        ];
+        let solve = |s: &AxleSample, e: &SlipError| {
+            s.terms.solve_mu_within(
+                e.smaller_slip,
+                s.force,
+                e.start,
+                t.mu_min,
+                t.mu_max,
+                SLIP_ERROR_TOLERANCE,
+            )
+        };
+        match &errors {
+            [Some(ef), Some(er)] => {
+                let [smaller_front, smaller_rear] = AxleTerms::solve_mu_pair(
+                    [&sf.terms, &sr.terms],
+                    [ef.smaller_slip, er.smaller_slip],
+                    [sf.force, sr.force],
+                    [ef.start, er.start],
+                    t.mu_min,
+                    t.mu_max,
+                    SLIP_ERROR_TOLERANCE,
+                );
+                front.settle(t, sf, ef, &smaller_front);
+                rear.settle(t, sr, er, &smaller_rear);
+            }
+            [ef, er] => {
+                if let Some(ef) = ef {
+                    front.settle(t, sf, ef, &solve(sf, ef));
+                }
+                if let Some(er) = er {
+                    rear.settle(t, sr, er, &solve(sr, er));
+                }
+            }
+        }
+    }
+
+    /// The slip angle's deviation: the observer's, the tuning's and a transient's.
+    fn slip_sigma(t: &FrictionTuning, s: &AxleSample) -> f64 {
+        (s.slip_sigma.powi(2) + t.slip_uncertainty.powi(2) + s.slip_transient.powi(2)).sqrt()
+    }
+
+    /// Whether the sample is worth an inverse: a force and slip of the tire's nonlinear
+    /// range, not in a quick transient.
+    fn is_usable(&self, t: &FrictionTuning, s: &AxleSample) -> bool {
         let quasi_steady =
             t.force_lag * s.force_rate.abs() <= t.transient_share_max * s.force.abs();
-        let usable = s.load > 0.0
+        s.load > 0.0
             && quasi_steady
             && s.force.is_finite()
             && s.slip_angle.is_finite()
             && s.terms
-                .nonlinearity(shrunk(s.slip_angle, slip_sigma), s.force)
-                >= t.nonlinearity_min;
-        if usable {
-            let sol = s
-                .terms
-                .solve_mu(s.slip_angle, s.force, self.mu, t.mu_min, t.mu_max);
-            let sensitivity = sol.point.dfy_dmu;
-            // ρ = μ (∂F/∂μ) / F: a ratio of two quantities of the force's sign, so it is the
-            // same in a left and a right turn. A sensitivity of the other sign (far past the
-            // peak, where the curve changes sign) gives ρ < 0: no excitation.
-            let carries_its_grip = s.force.abs() >= t.grip_share_min * sol.mu * s.load;
-            if s.force.abs() > 1e-9 && sol.bracketed && carries_its_grip {
-                excitation = (sol.mu * sensitivity / s.force).clamp(0.0, 1.0);
-            }
-            self.observability.advance(t, dt, excitation);
-            if excitation >= t.excitation_min {
-                let alpha_noise = sol.point.dfy_dalpha * slip_sigma;
-                let weight = sample_weight(t, sensitivity, s.force, alpha_noise);
-                self.absorb(t, sol.mu, weight);
-                let lag = t.force_lag * s.force_rate;
-                // A slip angle too large by the bias (or by a transient's error, which lasts as
-                // long as the transient) puts the sample past the peak, where μ reads F/D: so
-                // the μ at the smaller slip angle, not a derivative, says what it costs.
-                let slip_error = t.slip_bias.hypot(s.slip_transient);
-                let smaller_slip = shrunk(s.slip_angle, slip_error);
-                // It sizes an error, so a thousandth of μ is close enough.
-                let smaller = s.terms.solve_mu_within(
-                    smaller_slip,
-                    s.force,
-                    sol.start_at_slip_moved_by(smaller_slip - s.slip_angle),
-                    t.mu_min,
-                    t.mu_max,
-                    1e-3,
-                );
-                let slip_part = if smaller.bracketed {
-                    smaller.mu - sol.mu
-                } else {
-                    t.mu_max - sol.mu
-                };
-                let correlated = ((t.mu_model_error * s.force).powi(2) + lag * lag)
-                    / sensitivity.powi(2)
-                    + slip_part.powi(2);
-                self.settle_evidence(correlated);
-                return;
-            }
-        } else {
+                .nonlinearity(shrunk(s.slip_angle, Self::slip_sigma(t, s)), s.force)
+                >= t.nonlinearity_min
+    }
+
+    /// Takes the sample's inverse (None when it was not usable) into the filter; for an
+    /// informative sample, returns the solve that sizes its slip-angle error.
+    fn take(
+        &mut self,
+        t: &FrictionTuning,
+        s: &AxleSample,
+        dt: f64,
+        solution: Option<MuSolution>,
+    ) -> Option<SlipError> {
+        let Some(sol) = solution else {
             self.observability.advance(t, dt, 0.0);
+            self.evidence_age += dt;
+            return None;
+        };
+        let mut excitation = 0.0;
+        let sensitivity = sol.point.dfy_dmu;
+        // ρ = μ (∂F/∂μ) / F: a ratio of two quantities of the force's sign, so it is the
+        // same in a left and a right turn. A sensitivity of the other sign (far past the
+        // peak, where the curve changes sign) gives ρ < 0: no excitation.
+        let carries_its_grip = s.force.abs() >= t.grip_share_min * sol.mu * s.load;
+        if s.force.abs() > 1e-9 && sol.bracketed && carries_its_grip {
+            excitation = (sol.mu * sensitivity / s.force).clamp(0.0, 1.0);
         }
-        self.evidence_age += dt;
+        self.observability.advance(t, dt, excitation);
+        if excitation < t.excitation_min {
+            self.evidence_age += dt;
+            return None;
+        }
+        let alpha_noise = sol.point.dfy_dalpha * Self::slip_sigma(t, s);
+        let weight = sample_weight(t, sensitivity, s.force, alpha_noise);
+        self.absorb(t, sol.mu, weight);
+        // A slip angle too large by the bias (or by a transient's error, which lasts as
+        // long as the transient) puts the sample past the peak, where μ reads F/D: so
+        // the μ at the smaller slip angle, not a derivative, says what it costs.
+        let slip_error = t.slip_bias.hypot(s.slip_transient);
+        let smaller_slip = shrunk(s.slip_angle, slip_error);
+        Some(SlipError {
+            solution: sol,
+            smaller_slip,
+            start: sol.start_at_slip_moved_by(smaller_slip - s.slip_angle),
+        })
+    }
+
+    /// The sample's shared error from the μ at its smaller slip angle (`smaller`), into the
+    /// deviation.
+    fn settle(&mut self, t: &FrictionTuning, s: &AxleSample, e: &SlipError, smaller: &MuSolution) {
+        let sol = &e.solution;
+        let lag = t.force_lag * s.force_rate;
+        let slip_part = if smaller.bracketed {
+            smaller.mu - sol.mu
+        } else {
+            t.mu_max - sol.mu
+        };
+        let correlated = ((t.mu_model_error * s.force).powi(2) + lag * lag)
+            / sol.point.dfy_dmu.powi(2)
+            + slip_part.powi(2);
+        self.settle_evidence(correlated);
     }
 
     /// The deviation just after a sample: the statistics of the mean, and the error its
@@ -348,6 +453,20 @@ impl AxleFriction {
         *info += weight;
         self.mu += weight / *info * (sample - self.mu);
     }
+}
+
+/// The μ at a slip angle smaller by the slip's bias only sizes an error: a thousandth of μ
+/// is close enough.
+const SLIP_ERROR_TOLERANCE: f64 = 1e-3;
+
+/// What an informative sample asks of the inverse to size its slip-angle error.
+#[derive(Debug, Clone, Copy)]
+struct SlipError {
+    /// The sample's own inverse.
+    solution: MuSolution,
+    /// Its slip angle less the bias, and a start for the μ there.
+    smaller_slip: f64,
+    start: f64,
 }
 
 /// Information of one sample: `(∂F/∂μ)² / (σ_F² + (ε F)² + (∂F/∂α σ_α)²)`, the inverse
@@ -505,6 +624,45 @@ mod tests {
             assert_eq!(f.mu(), t.mu_initial, "{alpha_deg}");
             assert!(f.confidence(&t, load) < 0.01, "{alpha_deg}");
         }
+    }
+
+    #[test]
+    fn both_axles_side_by_side_step_as_each_alone() {
+        // A front past its peak and a rear below it, then one of them linear (solved alone
+        // in the side-by-side step), with a transient that makes the slip-error solves differ.
+        let tire = TireParams::default();
+        let t = FrictionTuning::default();
+        let sample = |alpha_deg: f64, load: f64, mu: f64| AxleSample {
+            slip_angle: alpha_deg * DEG,
+            slip_sigma: 0.001,
+            force: axle_force(&tire, alpha_deg * DEG, mu, load).fy,
+            force_rate: 500.0,
+            slip_transient: 0.002,
+            load,
+            terms: AxleTerms::new(&tire, load, 300.0).with_longitudinal(400.0),
+        };
+        let mut alone = Axles::both(AxleFriction::new(&t));
+        let mut paired = alone.clone();
+        for i in 0..300 {
+            let mu = if i < 150 { 0.4 } else { 0.7 };
+            let rear_deg = if i % 50 < 10 { -0.05 } else { -2.4 };
+            let s = Axles::new(sample(-3.5, 6000.0, mu), sample(rear_deg, 4500.0, mu));
+            alone.front.step(&t, &s.front, 0.01);
+            alone.rear.step(&t, &s.rear, 0.01);
+            AxleFriction::step_both(&mut paired, &t, &s, 0.01);
+            for axle in crate::estimator::Axle::BOTH {
+                let (a, p) = (&alone[axle], &paired[axle]);
+                assert_eq!(a.mu(), p.mu(), "{i} {axle:?}");
+                assert_eq!(a.sigma(&t), p.sigma(&t), "{i} {axle:?}");
+                assert_eq!(a.confidence(&t, 5000.0), p.confidence(&t, 5000.0));
+            }
+        }
+        assert!(
+            (alone.front.mu() - 0.7).abs() < 0.01,
+            "{}",
+            alone.front.mu()
+        );
+        assert!(alone.rear.sigma(&t).is_finite());
     }
 
     #[test]

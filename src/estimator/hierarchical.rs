@@ -111,21 +111,20 @@ impl FrictionEstimator for Hierarchical {
         // (at the rear's peak in a 0.5 Hz slalom, by 10 % of the force and 0.25° of slip,
         // while the front's force falls fast).
         let car_force_rate = self.force_rate.front.abs().max(self.force_rate.rear.abs());
-        for axle in Axle::BOTH {
-            self.friction[axle].step(
-                &p.friction,
-                &AxleSample {
-                    slip_angle: alpha[axle],
-                    slip_sigma,
-                    force: s.forces[axle],
-                    force_rate: car_force_rate,
-                    slip_transient,
-                    load: loads[axle],
-                    terms: s.models.terms[axle],
-                },
-                s.dt,
-            );
-        }
+        let sample = |axle| AxleSample {
+            slip_angle: alpha[axle],
+            slip_sigma,
+            force: s.forces[axle],
+            force_rate: car_force_rate,
+            slip_transient,
+            load: loads[axle],
+            terms: s.models.terms[axle],
+        };
+        let samples = Axles {
+            front: sample(Axle::Front),
+            rear: sample(Axle::Rear),
+        };
+        AxleFriction::step_both(&mut self.friction, &p.friction, &samples, s.dt);
         self.longitudinal
             .step(p, &s.m, alpha, self.front_end.vy(), s.forces.front, s.dt);
         // Each axle's lateral and longitudinal paths by information: the lateral alone

@@ -401,20 +401,24 @@ impl LoadTerms {
 
     /// Eq. 3 with its partial derivatives. A friction of zero (or a zero load) gives zero force.
     pub fn force(&self, alpha: f64, mu: f64) -> ForcePoint {
-        let [point] = Self::forces([self], alpha, mu);
+        let [point] = Self::forces([self], [alpha], [mu]);
         point
     }
 
-    /// [`LoadTerms::force`] of each of `tires`, at one slip angle and friction: the tires'
+    /// [`LoadTerms::force`] of each of `tires` at its slip angle and friction: the tires'
     /// evaluations overlap (see [`LoadTerms::shapes`]).
     #[inline(always)]
-    fn forces<const N: usize>(tires: [&LoadTerms; N], alpha: f64, mu: f64) -> [ForcePoint; N] {
-        let dy = tires.map(|t| t.mu_y0 * mu * t.d0);
-        let alpha_y = tires.map(|t| alpha + t.shy);
+    fn forces<const N: usize>(
+        tires: [&LoadTerms; N],
+        alpha: [f64; N],
+        mu: [f64; N],
+    ) -> [ForcePoint; N] {
+        let dy: [f64; N] = from_fn(|i| tires[i].mu_y0 * mu[i] * tires[i].d0);
+        let alpha_y: [f64; N] = from_fn(|i| alpha[i] + tires[i].shy);
         let by: [f64; N] = from_fn(|i| tires[i].ky / (tires[i].c * dy[i]));
         let shapes = Self::shapes(tires, from_fn(|i| by[i] * alpha_y[i]), alpha_y);
         from_fn(|i| {
-            let (t, dy, by) = (tires[i], dy[i], by[i]);
+            let (t, dy, by, mu) = (tires[i], dy[i], by[i], mu[i]);
             if dy == 0.0 || !dy.is_finite() {
                 return ForcePoint {
                     fy: t.svy_per_mu * mu,
@@ -517,8 +521,13 @@ impl AxleTerms {
 
     /// The axle's force with the tires' combined-slip weights given. κ does not depend on μ
     /// here, and ∂G/∂α is of order κ²: each tire's derivatives scale by its G.
-    fn force_weighted(&self, alpha: f64, mu: f64, (g_inner, g_outer): (f64, f64)) -> ForcePoint {
-        let [a, b] = LoadTerms::forces([&self.inner, &self.outer], alpha, mu);
+    fn force_weighted(&self, alpha: f64, mu: f64, weights: (f64, f64)) -> ForcePoint {
+        let [a, b] = LoadTerms::forces([&self.inner, &self.outer], [alpha; 2], [mu; 2]);
+        Self::weighted(weights, a, b)
+    }
+
+    /// The axle's point from its tires' `a` (inner) and `b` (outer), weighted by `G_yκ`.
+    fn weighted((g_inner, g_outer): (f64, f64), a: ForcePoint, b: ForcePoint) -> ForcePoint {
         ForcePoint {
             fy: g_inner * a.fy + g_outer * b.fy,
             dfy_dalpha: g_inner * a.dfy_dalpha + g_outer * b.dfy_dalpha,
@@ -568,8 +577,7 @@ impl AxleTerms {
     /// evaluations from the last estimate wherever the force depends on μ. When no μ in the bracket reproduces the force, the nearest end
     /// is returned with `bracketed = false`.
     pub fn solve_mu(&self, alpha: f64, fy: f64, mu_start: f64, lo: f64, hi: f64) -> MuSolution {
-        // 1e-7 is four orders below the noise of one sample's μ.
-        self.solve_mu_within(alpha, fy, mu_start, lo, hi, 1e-7)
+        self.solve_mu_within(alpha, fy, mu_start, lo, hi, MU_TOLERANCE)
     }
 
     /// [`AxleTerms::solve_mu`] to `tolerance` in μ: a looser one saves an evaluation or two
@@ -583,46 +591,53 @@ impl AxleTerms {
         hi: f64,
         tolerance: f64,
     ) -> MuSolution {
-        let start = if mu_start.is_finite() {
-            mu_start.clamp(lo, hi)
-        } else {
-            0.5 * (lo + hi)
-        };
+        let start = start_within(mu_start, lo, hi);
         let axle = self.at_slip(alpha);
         let force = |mu: f64| axle.force(mu);
         // Fast path: the force grows in magnitude with μ at a fixed slip, so the local slope
         // tells which side the root is on. From the last estimate two or three evaluations
-        // are the usual cost. The residual test accepts what the tolerance allows.
+        // are the usual cost.
         let (mu, point) = Self::newton(&force, fy, start, lo, hi, tolerance, |p| p.dfy_dmu > 0.0);
-        let allowed = (1e-6 * fy.abs().max(1.0)).max(0.5 * tolerance * point.dfy_dmu.abs());
-        if (point.fy - fy).abs() <= allowed {
-            return MuSolution {
-                mu,
-                point,
-                bracketed: true,
+        axle.finish_solve(fy, start, lo, hi, tolerance, mu, point)
+    }
+
+    /// [`AxleTerms::solve_mu_within`] of two axles at once (each with its own slip angle,
+    /// force and start, the same tolerance): their Newton iterations go in step, and the
+    /// evaluations they both need are made together, where the four tires' libm calls
+    /// overlap. Each gives what it would alone.
+    pub fn solve_mu_pair(
+        axles: [&AxleTerms; 2],
+        alpha: [f64; 2],
+        fy: [f64; 2],
+        mu_start: [f64; 2],
+        lo: f64,
+        hi: f64,
+        tolerance: f64,
+    ) -> [MuSolution; 2] {
+        let start = mu_start.map(|mu| start_within(mu, lo, hi));
+        let at = [axles[0].at_slip(alpha[0]), axles[1].at_slip(alpha[1])];
+        let mut lanes: [Newton; 2] = from_fn(|i| Newton::new(fy[i], start[i], lo, hi, tolerance));
+        let mut wanted = start.map(Some);
+        loop {
+            let points = match wanted {
+                [Some(front), Some(rear)] => {
+                    let [front, rear] = AxleAtSlip::forces_of_two(&at, [front, rear]);
+                    [Some(front), Some(rear)]
+                }
+                [Some(front), None] => [Some(at[0].force(front)), None],
+                [None, Some(rear)] => [None, Some(at[1].force(rear))],
+                [None, None] => break,
             };
+            for i in 0..2 {
+                if let Some(point) = points[i] {
+                    wanted[i] = lanes[i].feed(point, |p| p.dfy_dmu > 0.0);
+                }
+            }
         }
-        // Far past the peak the force is not monotone in μ: evaluate both ends, to tell an
-        // unreachable force, and take the orientation from them.
-        let (f_lo, f_hi) = (force(lo).fy, force(hi).fy);
-        let (ra, rb) = (f_lo - fy, f_hi - fy);
-        if !(ra.is_finite() && rb.is_finite()) || ra.signum() == rb.signum() {
-            let mu = if ra.abs() < rb.abs() { lo } else { hi };
-            return MuSolution {
-                mu,
-                point: force(mu),
-                bracketed: false,
-            };
-        }
-        let increasing = rb > ra;
-        let (mu, point) = Self::newton(&force, fy, start, lo, hi, tolerance.min(1e-10), |_| {
-            increasing
-        });
-        MuSolution {
-            mu,
-            point,
-            bracketed: true,
-        }
+        from_fn(|i| {
+            let (mu, point) = (lanes[i].mu, lanes[i].point);
+            at[i].finish_solve(fy[i], start[i], lo, hi, tolerance, mu, point)
+        })
     }
 
     /// Newton's method on `F(α, μ) = fy` (Halley's where the curvature allows), kept inside a
@@ -641,59 +656,124 @@ impl AxleTerms {
         tolerance: f64,
         increasing: impl Fn(&ForcePoint) -> bool,
     ) -> (f64, ForcePoint) {
-        let (mut a, mut b) = (lo, hi);
+        let mut newton = Newton::new(fy, start, lo, hi, tolerance);
         let mut mu = start;
-        let mut point = force(mu);
-        // The size of the last Newton step (infinite after a bisection).
-        let mut last_step = f64::INFINITY;
-        for _ in 0..80 {
-            let r = point.fy - fy;
-            let dr = point.dfy_dmu;
-            if !(r.is_finite() && dr.is_finite()) {
-                break;
-            }
-            if (r > 0.0) == increasing(&point) {
-                b = mu;
-            } else {
-                a = mu;
-            }
-            // Halley's step where the curvature is known and moderate (it converges
-            // cubically: one evaluation fewer from a typical start), else Newton's.
-            let newton_step = r / dr;
-            let halley = 1.0 - 0.5 * newton_step * point.d2fy_dmu2 / dr;
-            let newton = if halley.is_finite() && halley > 0.5 {
-                mu - newton_step / halley
-            } else {
-                mu - newton_step
-            };
-            let is_newton = dr != 0.0 && newton > a && newton < b;
-            let next = if is_newton { newton } else { 0.5 * (a + b) };
-            let step = (next - mu).abs();
-            // Two Newton (or Halley) steps in a row bound the convergence: the error left
-            // after this one is at most about step³ / last_step² (quadratic; Halley's cubic
-            // is faster). Once that is five orders below the tolerance, the evaluation at
-            // `next` is the last one needed: this saves the evaluation that would only
-            // confirm a step far below the tolerance.
-            let settled = is_newton
-                && last_step.is_finite()
-                && step < 0.25 * last_step
-                && step * step * step < 1e-5 * tolerance * last_step * last_step;
-            let done = step < tolerance || b - a < tolerance || settled;
-            if is_newton && (settled || step < tolerance) {
-                // A step this far below the tolerance: the curve's Taylor expansion about
-                // `mu` gives the point at `next` to about step³, an evaluation saved.
-                point = point.moved_in_mu(next - mu);
-                mu = next;
-                break;
-            }
+        while let Some(next) = newton.feed(force(mu), &increasing) {
             mu = next;
-            point = force(mu);
-            if done {
-                break;
-            }
-            last_step = if is_newton { step } else { f64::INFINITY };
         }
-        (mu, point)
+        (newton.mu, newton.point)
+    }
+}
+
+/// The tolerance in μ of [`AxleTerms::solve_mu`]: four orders below the noise of one
+/// sample's μ.
+pub const MU_TOLERANCE: f64 = 1e-7;
+
+/// A start for the inverse in `[lo, hi]`: `mu` clamped, or the middle if it is not finite.
+fn start_within(mu: f64, lo: f64, hi: f64) -> f64 {
+    if mu.is_finite() {
+        mu.clamp(lo, hi)
+    } else {
+        0.5 * (lo + hi)
+    }
+}
+
+/// The iteration of [`AxleTerms::newton`], one evaluation at a time: fed the force at the μ it
+/// asked for, it says where it wants the next one, or that it is done (with `mu` and `point`
+/// its answer). So two solves can go in step and share their evaluations.
+struct Newton {
+    fy: f64,
+    tolerance: f64,
+    /// The bracket `[a, b]` that every evaluation narrows.
+    a: f64,
+    b: f64,
+    /// Where the force was asked for last, and (once fed) the point there.
+    mu: f64,
+    point: ForcePoint,
+    /// The size of the last Newton step (infinite after a bisection).
+    last_step: f64,
+    steps: usize,
+    /// The step to `mu` met the tolerance: its evaluation is the last.
+    last: bool,
+}
+
+impl Newton {
+    /// At most this many steps.
+    const MAX_STEPS: usize = 80;
+
+    /// An iteration for `F(μ) = fy` in `[lo, hi]` whose first evaluation is at `start`.
+    fn new(fy: f64, start: f64, lo: f64, hi: f64, tolerance: f64) -> Self {
+        Newton {
+            fy,
+            tolerance,
+            a: lo,
+            b: hi,
+            mu: start,
+            point: ForcePoint {
+                fy: f64::NAN,
+                dfy_dalpha: f64::NAN,
+                dfy_dmu: f64::NAN,
+                d2fy_dmu2: f64::NAN,
+            },
+            last_step: f64::INFINITY,
+            steps: 0,
+            last: false,
+        }
+    }
+
+    /// Takes the point at the μ last asked for; returns the next μ to evaluate, or None when
+    /// done. `increasing(point)` says whether the force grows with μ there.
+    fn feed(&mut self, point: ForcePoint, increasing: impl Fn(&ForcePoint) -> bool) -> Option<f64> {
+        self.point = point;
+        if self.last || self.steps == Self::MAX_STEPS {
+            return None;
+        }
+        self.steps += 1;
+        let (mu, tolerance) = (self.mu, self.tolerance);
+        let r = point.fy - self.fy;
+        let dr = point.dfy_dmu;
+        if !(r.is_finite() && dr.is_finite()) {
+            return None;
+        }
+        if (r > 0.0) == increasing(&point) {
+            self.b = mu;
+        } else {
+            self.a = mu;
+        }
+        let (a, b) = (self.a, self.b);
+        // Halley's step where the curvature is known and moderate (it converges
+        // cubically: one evaluation fewer from a typical start), else Newton's.
+        let newton_step = r / dr;
+        let halley = 1.0 - 0.5 * newton_step * point.d2fy_dmu2 / dr;
+        let newton = if halley.is_finite() && halley > 0.5 {
+            mu - newton_step / halley
+        } else {
+            mu - newton_step
+        };
+        let is_newton = dr != 0.0 && newton > a && newton < b;
+        let next = if is_newton { newton } else { 0.5 * (a + b) };
+        let step = (next - mu).abs();
+        // Two Newton (or Halley) steps in a row bound the convergence: the error left
+        // after this one is at most about step³ / last_step² (quadratic; Halley's cubic
+        // is faster). Once that is five orders below the tolerance, the evaluation at
+        // `next` is the last one needed: this saves the evaluation that would only
+        // confirm a step far below the tolerance.
+        let last_step = self.last_step;
+        let settled = is_newton
+            && last_step.is_finite()
+            && step < 0.25 * last_step
+            && step * step * step < 1e-5 * tolerance * last_step * last_step;
+        let done = step < tolerance || b - a < tolerance || settled;
+        self.mu = next;
+        if is_newton && (settled || step < tolerance) {
+            // A step this far below the tolerance: the curve's Taylor expansion about
+            // `mu` gives the point at `next` to about step³, an evaluation saved.
+            self.point = point.moved_in_mu(next - mu);
+            return None;
+        }
+        self.last = done;
+        self.last_step = if is_newton { step } else { f64::INFINITY };
+        Some(next)
     }
 }
 
@@ -710,6 +790,71 @@ impl AxleAtSlip {
     /// The axle's force and its derivatives at friction `mu`.
     pub fn force(&self, mu: f64) -> ForcePoint {
         self.terms.force_weighted(self.alpha, mu, self.weights)
+    }
+
+    /// [`AxleAtSlip::force`] of two axles, each at its `mu`, their four tires side by side.
+    fn forces_of_two(axles: &[AxleAtSlip; 2], mu: [f64; 2]) -> [ForcePoint; 2] {
+        let [f, r] = axles;
+        let [fi, fo, ri, ro] = LoadTerms::forces(
+            [
+                &f.terms.inner,
+                &f.terms.outer,
+                &r.terms.inner,
+                &r.terms.outer,
+            ],
+            [f.alpha, f.alpha, r.alpha, r.alpha],
+            [mu[0], mu[0], mu[1], mu[1]],
+        );
+        [
+            AxleTerms::weighted(f.weights, fi, fo),
+            AxleTerms::weighted(r.weights, ri, ro),
+        ]
+    }
+
+    /// The inverse's answer from its fast path's `mu` and `point`: accepted where the
+    /// residual is what the tolerance allows, else the slow path past the peak.
+    #[allow(clippy::too_many_arguments)]
+    fn finish_solve(
+        &self,
+        fy: f64,
+        start: f64,
+        lo: f64,
+        hi: f64,
+        tolerance: f64,
+        mu: f64,
+        point: ForcePoint,
+    ) -> MuSolution {
+        let allowed = (1e-6 * fy.abs().max(1.0)).max(0.5 * tolerance * point.dfy_dmu.abs());
+        if (point.fy - fy).abs() <= allowed {
+            return MuSolution {
+                mu,
+                point,
+                bracketed: true,
+            };
+        }
+        let force = |mu: f64| self.force(mu);
+        // Far past the peak the force is not monotone in μ: evaluate both ends, to tell an
+        // unreachable force, and take the orientation from them.
+        let (f_lo, f_hi) = (force(lo).fy, force(hi).fy);
+        let (ra, rb) = (f_lo - fy, f_hi - fy);
+        if !(ra.is_finite() && rb.is_finite()) || ra.signum() == rb.signum() {
+            let mu = if ra.abs() < rb.abs() { lo } else { hi };
+            return MuSolution {
+                mu,
+                point: force(mu),
+                bracketed: false,
+            };
+        }
+        let increasing = rb > ra;
+        let (mu, point) =
+            AxleTerms::newton(&force, fy, start, lo, hi, tolerance.min(1e-10), |_| {
+                increasing
+            });
+        MuSolution {
+            mu,
+            point,
+            bracketed: true,
+        }
     }
 }
 
