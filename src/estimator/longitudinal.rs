@@ -157,6 +157,49 @@ impl LongitudinalTire {
         let bk = self.kx / (self.c * d) * kappa;
         d * (self.c * (bk - self.e * (bk - bk.atan())).atan()).sin()
     }
+
+    /// [`Self::force`] with its derivatives in μ and in κ, analytically. With `x = B κ`
+    /// (B ∝ 1/μ, so `∂x/∂μ = −x/μ`), `φ = x − E (x − atan x)` and `θ = C atan φ`:
+    /// `∂F/∂μ = D/μ (sin θ − x cos θ ∂θ/∂x)` and `∂F/∂κ = D cos θ ∂θ/∂x B`, where
+    /// `∂θ/∂x = C φ'/(1 + φ²)` and `D B C = K_x`.
+    fn force_and_slopes(&self, kappa: f64, mu: f64) -> Slopes {
+        // In the order of `force`, so that the force is the same to the bit.
+        let d = self.mu_x0 * mu * self.fz;
+        let per_mu = self.mu_x0 * self.fz;
+        if d <= 0.0 || self.c == 0.0 {
+            return Slopes::default();
+        }
+        let x = self.kx / (self.c * d) * kappa;
+        let inv = 1.0 / (1.0 + x * x);
+        let phi = x - self.e * (x - x.atan());
+        let dphi = 1.0 - self.e + self.e * inv;
+        let (sin, cos) = (self.c * phi.atan()).sin_cos();
+        let shape = cos * dphi / (1.0 + phi * phi);
+        Slopes {
+            force: d * sin,
+            per_mu: per_mu * (sin - self.c * x * shape),
+            per_kappa: self.kx * shape,
+        }
+    }
+}
+
+/// A force with its derivatives in μ and in the slip ratio.
+#[derive(Debug, Clone, Copy, Default)]
+struct Slopes {
+    force: f64,
+    per_mu: f64,
+    per_kappa: f64,
+}
+
+impl std::ops::Add for Slopes {
+    type Output = Slopes;
+    fn add(self, o: Slopes) -> Slopes {
+        Slopes {
+            force: self.force + o.force,
+            per_mu: self.per_mu + o.per_mu,
+            per_kappa: self.per_kappa + o.per_kappa,
+        }
+    }
 }
 
 /// An axle's two tires at half its load.
@@ -170,6 +213,21 @@ struct AxleModel {
 impl AxleModel {
     fn force(&self, kappa: f64, mu: f64) -> f64 {
         2.0 * self.weight * self.tire.force(kappa, mu)
+    }
+
+    fn force_and_slopes(&self, kappa: f64, mu: f64) -> Slopes {
+        let t = self.tire.force_and_slopes(kappa, mu);
+        let k = 2.0 * self.weight;
+        Slopes {
+            force: k * t.force,
+            per_mu: k * t.per_mu,
+            per_kappa: k * t.per_kappa,
+        }
+    }
+
+    /// The most force the axle can carry per unit μ (`|sin| ≤ 1`).
+    fn peak_per_mu(&self) -> f64 {
+        (2.0 * self.weight * self.tire.mu_x0 * self.tire.fz).max(0.0)
     }
 
     /// Axle slip stiffness, N per unit slip.
@@ -189,15 +247,63 @@ impl AxleModel {
     }
 
     #[cfg(test)]
-    /// The μ in `[lo, hi]` at which the axle carries `fx` at `kappa`: bisection, since the
-    /// force grows in magnitude with μ at a fixed slip. None when no μ there does.
+    /// The μ in `[lo, hi]` at which the axle carries `fx` at `kappa`, as [`newton_mu`].
     fn solve_mu(&self, kappa: f64, fx: f64, lo: f64, hi: f64) -> Option<f64> {
-        bisect_mu(|mu| self.force(kappa, mu), fx, lo, hi)
+        let start = fx.abs() / self.peak_per_mu();
+        newton_mu(|mu| self.force_and_slopes(kappa, mu), fx, lo, hi, start)
     }
 }
 
-/// The μ in `[lo, hi]` at which `force(μ)` has the magnitude of `fx`, by bisection (the
-/// force grows in magnitude with μ at a fixed slip); None when no μ there does.
+/// Newton steps below which the solve stops: the bisection it replaced ended within
+/// (1.2 − 0.05)/2⁴¹ ≈ 5e-13 of the root.
+const MU_TOLERANCE: f64 = 1e-12;
+
+/// The μ in `[lo, hi]` at which `force(μ)` has the magnitude of `fx` (the force grows in
+/// magnitude with μ at a fixed slip); None when no μ there does. Newton from `start`, kept
+/// inside the bracket the iterates shrink, a bisection step whenever Newton would leave it:
+/// 5–7 force evaluations where 40 bisections took 42.
+fn newton_mu(force: impl Fn(f64) -> Slopes, fx: f64, lo: f64, hi: f64, start: f64) -> Option<f64> {
+    let target = fx.abs();
+    let residual = |mu: f64| {
+        let s = force(mu);
+        (s.force.abs() - target, s.force.signum() * s.per_mu)
+    };
+    if residual(lo).0 > 0.0 || residual(hi).0 < 0.0 {
+        return None;
+    }
+    let (mut a, mut b) = (lo, hi);
+    let mut mu = if start > lo && start < hi {
+        start
+    } else {
+        0.5 * (lo + hi)
+    };
+    for _ in 0..100 {
+        let (r, slope) = residual(mu);
+        if r == 0.0 {
+            return Some(mu);
+        }
+        if r > 0.0 {
+            b = mu;
+        } else {
+            a = mu;
+        }
+        let newton = mu - r / slope;
+        let next = if newton > a && newton < b {
+            newton
+        } else {
+            0.5 * (a + b)
+        };
+        if (next - mu).abs() <= MU_TOLERANCE || b - a <= MU_TOLERANCE {
+            return Some(next);
+        }
+        mu = next;
+    }
+    Some(mu)
+}
+
+#[cfg(test)]
+/// The μ in `[lo, hi]` at which `force(μ)` has the magnitude of `fx`, by 40 bisections: what
+/// [`newton_mu`] replaced, and is held to.
 fn bisect_mu(force: impl Fn(f64) -> f64, fx: f64, lo: f64, hi: f64) -> Option<f64> {
     let residual = |mu: f64| force(mu).abs() - fx.abs();
     let (mut a, mut b) = (lo, hi);
@@ -235,6 +341,13 @@ impl CarModel {
         (at(self.kappa.map(|k| k + d)) - at(self.kappa.map(|k| k - d))) / (2.0 * d)
     }
 
+    /// The car's force, its `∂F/∂μ`, and its `∂F/∂κ` with both slips moving together (what a
+    /// slip error costs in force).
+    fn force_and_slopes(&self, mu: f64) -> Slopes {
+        self.axles.front.force_and_slopes(self.kappa.front, mu)
+            + self.axles.rear.force_and_slopes(self.kappa.rear, mu)
+    }
+
     /// `1 − F/Σ(K_x κ)` at slips `kappa`, as [`AxleModel::nonlinearity`].
     fn nonlinearity(&self, kappa: Axles<f64>, fx: f64) -> f64 {
         let linear =
@@ -245,9 +358,12 @@ impl CarModel {
         (1.0 - fx / linear).clamp(0.0, 1.0)
     }
 
-    /// As [`AxleModel::solve_mu`], for the sum of the axles' forces.
+    /// As [`AxleModel::solve_mu`], for the sum of the axles' forces; Newton starts at the μ
+    /// whose peak force is `fx`, a lower bound of the root, from which the concave residual
+    /// rises to it without overshoot.
     fn solve_mu(&self, fx: f64, lo: f64, hi: f64) -> Option<f64> {
-        bisect_mu(|mu| self.force(mu), fx, lo, hi)
+        let peak = self.axles.front.peak_per_mu() + self.axles.rear.peak_per_mu();
+        newton_mu(|mu| self.force_and_slopes(mu), fx, lo, hi, fx.abs() / peak)
     }
 }
 
@@ -490,6 +606,106 @@ mod tests {
         };
         let (mu, c) = merge(lateral, sure);
         assert!(mu > 0.41 && mu < 0.5 && c == 0.9, "{mu} {c}");
+    }
+
+    /// xorshift64*, in [0, 1): reproducible random cases without a dependency.
+    fn uniform(state: &mut u64) -> f64 {
+        *state ^= *state >> 12;
+        *state ^= *state << 25;
+        *state ^= *state >> 27;
+        (state.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// A car of random axle loads, slips (both signs) and slip angles, and a force that some
+    /// μ in [0.02, 1.5] gives, a few per cent off: some outside [0.05, 1.2], some linear.
+    fn random_case(state: &mut u64) -> (CarModel, f64) {
+        let mut u = |lo: f64, hi: f64| lo + (hi - lo) * uniform(state);
+        let sign = if u(0.0, 1.0) < 0.5 { -1.0 } else { 1.0 };
+        let kappa = Axles {
+            front: sign * u(0.001, 0.4),
+            rear: sign * u(0.001, 0.4),
+        };
+        let axles = Axles {
+            front: (u(1500.0, 13000.0), u(-0.1, 0.1)),
+            rear: (u(1500.0, 13000.0), u(-0.1, 0.1)),
+        };
+        let axles = axles.zip(kappa).map(|((load, alpha), kappa)| {
+            let tire = LongitudinalTire::new(&TireParams::default(), 0.5 * load);
+            AxleModel {
+                weight: tire.g.weight(kappa, alpha),
+                tire,
+            }
+        });
+        let car = CarModel { axles, kappa };
+        let fx = car.force(u(0.02, 1.5)) * u(0.97, 1.03);
+        (car, fx)
+    }
+
+    #[test]
+    fn the_newton_inverse_is_the_bisection_it_replaced() {
+        let mut state = 0x9e37_79b9_7f4a_7c15;
+        let (mut solved, mut outside, mut evaluations) = (0, 0, 0);
+        for _ in 0..20_000 {
+            let (car, fx) = random_case(&mut state);
+            let old = bisect_mu(|mu| car.force(mu), fx, 0.05, 1.2);
+            let count = std::cell::Cell::new(0);
+            let counted = |mu| {
+                count.set(count.get() + 1);
+                car.force_and_slopes(mu)
+            };
+            let peak = car.axles.front.peak_per_mu() + car.axles.rear.peak_per_mu();
+            let new = newton_mu(counted, fx, 0.05, 1.2, fx.abs() / peak);
+            match (old, new) {
+                (Some(old), Some(new)) => {
+                    assert!(
+                        (old - new).abs() <= 1e-10,
+                        "κ {:?} fx {fx}: bisection {old}, Newton {new}",
+                        car.kappa
+                    );
+                    solved += 1;
+                    evaluations += count.get();
+                }
+                (None, None) => outside += 1,
+                _ => panic!(
+                    "κ {:?} fx {fx}: bisection {old:?}, Newton {new:?}",
+                    car.kappa
+                ),
+            }
+        }
+        // Both kinds of case are there, and Newton is the cheaper by far.
+        assert!(solved > 10_000 && outside > 1_000, "{solved} {outside}");
+        let mean = evaluations as f64 / solved as f64;
+        assert!(mean < 8.0, "{mean} evaluations a solve");
+    }
+
+    #[test]
+    fn the_analytic_slopes_are_the_finite_differences() {
+        let mut state = 0x2545_f491_4f6c_dd1d;
+        for _ in 0..2_000 {
+            let (car, _) = random_case(&mut state);
+            let mu = 0.05 + 1.15 * uniform(&mut state);
+            let s = car.force_and_slopes(mu);
+            assert_eq!(s.force, car.force(mu));
+            let h = 1e-6;
+            let per_mu = (car.force(mu + h) - car.force(mu - h)) / (2.0 * h);
+            let at = |k: Axles<f64>| {
+                car.axles.front.force(k.front, mu) + car.axles.rear.force(k.rear, mu)
+            };
+            let d = 1e-7;
+            let per_kappa =
+                (at(car.kappa.map(|k| k + d)) - at(car.kappa.map(|k| k - d))) / (2.0 * d);
+            let close = |a: f64, b: f64| (a - b).abs() <= 1e-5 * b.abs().max(1.0);
+            assert!(
+                close(s.per_mu, per_mu),
+                "∂F/∂μ {} against {per_mu}",
+                s.per_mu
+            );
+            assert!(
+                close(s.per_kappa, per_kappa),
+                "∂F/∂κ {} against {per_kappa}",
+                s.per_kappa
+            );
+        }
     }
 
     #[test]
