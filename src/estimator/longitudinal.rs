@@ -148,6 +148,7 @@ impl LongitudinalTire {
         }
     }
 
+    #[cfg(test)]
     /// Pure-slip force at slip `kappa` and friction `mu`.
     fn force(&self, kappa: f64, mu: f64) -> f64 {
         let d = self.mu_x0 * mu * self.fz;
@@ -158,12 +159,13 @@ impl LongitudinalTire {
         d * (self.c * (bk - self.e * (bk - bk.atan())).atan()).sin()
     }
 
-    /// [`Self::force`] with its derivatives in μ and in κ, analytically. With `x = B κ`
-    /// (B ∝ 1/μ, so `∂x/∂μ = −x/μ`), `φ = x − E (x − atan x)` and `θ = C atan φ`:
+    /// The pure-slip force at slip `kappa` and friction `mu`, with its derivatives in μ and in
+    /// κ, analytically. With `x = B κ` (B ∝ 1/μ, so `∂x/∂μ = −x/μ`), `φ = x − E (x − atan x)`
+    /// and `θ = C atan φ`:
     /// `∂F/∂μ = D/μ (sin θ − x cos θ ∂θ/∂x)` and `∂F/∂κ = D cos θ ∂θ/∂x B`, where
     /// `∂θ/∂x = C φ'/(1 + φ²)` and `D B C = K_x`.
     fn force_and_slopes(&self, kappa: f64, mu: f64) -> Slopes {
-        // In the order of `force`, so that the force is the same to the bit.
+        // The products in `force`'s order: the same force to the bit (a test holds it).
         let d = self.mu_x0 * mu * self.fz;
         let per_mu = self.mu_x0 * self.fz;
         if d <= 0.0 || self.c == 0.0 {
@@ -211,6 +213,7 @@ struct AxleModel {
 }
 
 impl AxleModel {
+    #[cfg(test)]
     fn force(&self, kappa: f64, mu: f64) -> f64 {
         2.0 * self.weight * self.tire.force(kappa, mu)
     }
@@ -329,16 +332,9 @@ struct CarModel {
 }
 
 impl CarModel {
+    #[cfg(test)]
     fn force(&self, mu: f64) -> f64 {
         self.axles.front.force(self.kappa.front, mu) + self.axles.rear.force(self.kappa.rear, mu)
-    }
-
-    /// `∂F/∂κ` of the car with both slips moving together: what a slip error costs in force.
-    fn slip_slope(&self, mu: f64) -> f64 {
-        let d = 1e-5;
-        let at =
-            |k: Axles<f64>| self.axles.front.force(k.front, mu) + self.axles.rear.force(k.rear, mu);
-        (at(self.kappa.map(|k| k + d)) - at(self.kappa.map(|k| k - d))) / (2.0 * d)
     }
 
     /// The car's force, its `∂F/∂μ`, and its `∂F/∂κ` with both slips moving together (what a
@@ -515,14 +511,13 @@ impl Longitudinal {
         let excitation = ((nonlinearity - t.nonlinearity_min)
             / (t.nonlinearity_full - t.nonlinearity_min))
             .clamp(0.0, 1.0);
-        let h = 1e-4;
-        let sensitivity =
-            (model.force(mu + h).abs() - model.force((mu - h).max(1e-6)).abs()) / (2.0 * h);
-        let slope = model.slip_slope(mu);
-        let weight = sensitivity.powi(2)
+        // Analytic: the central differences these replaced were off by up to 5e-7 (in μ) and
+        // 7e-5 (in κ) relative, and cost four evaluations of the car.
+        let slopes = model.force_and_slopes(mu);
+        let weight = slopes.per_mu.powi(2)
             / (t.force_noise.powi(2)
                 + (t.model_error * total).powi(2)
-                + (slope * t.slip_noise).powi(2));
+                + (slopes.per_kappa * t.slip_noise).powi(2));
         filter.observability.advance(f, dt, excitation);
         if weight.is_finite() && weight > 0.0 {
             filter.observability.add_information(weight);
