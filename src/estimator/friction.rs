@@ -294,64 +294,22 @@ impl AxleFriction {
     ) {
         let (front, rear) = (&mut axles.front, &mut axles.rear);
         let (sf, sr) = (&s.front, &s.rear);
-        let solutions = match (front.is_usable(t, sf), rear.is_usable(t, sr)) {
-            (true, true) => AxleTerms::solve_mu_pair(
-                [&sf.terms, &sr.terms],
-                [sf.slip_angle, sr.slip_angle],
-                [sf.force, sr.force],
-                [front.mu, rear.mu],
-                t.mu_min,
-                t.mu_max,
-                MU_TOLERANCE,
-            )
-            .map(Some),
-            (usable_front, usable_rear) => [
-                usable_front.then(|| {
-                    sf.terms
-                        .solve_mu(sf.slip_angle, sf.force, front.mu, t.mu_min, t.mu_max)
-                }),
-                usable_rear.then(|| {
-                    sr.terms
-                        .solve_mu(sr.slip_angle, sr.force, rear.mu, t.mu_min, t.mu_max)
-                }),
-            ],
-        };
+        let wanted = [
+            front.is_usable(t, sf).then_some((sf.slip_angle, front.mu)),
+            rear.is_usable(t, sr).then_some((sr.slip_angle, rear.mu)),
+        ];
+        let solutions = solve_axles(t, [sf, sr], wanted, MU_TOLERANCE);
         let errors = [
             front.take(t, sf, dt, solutions[0]),
             rear.take(t, sr, dt, solutions[1]),
         ];
-        let solve = |s: &AxleSample, e: &SlipError| {
-            s.terms.solve_mu_within(
-                e.smaller_slip,
-                s.force,
-                e.start,
-                t.mu_min,
-                t.mu_max,
-                SLIP_ERROR_TOLERANCE,
-            )
-        };
-        match &errors {
-            [Some(ef), Some(er)] => {
-                let [smaller_front, smaller_rear] = AxleTerms::solve_mu_pair(
-                    [&sf.terms, &sr.terms],
-                    [ef.smaller_slip, er.smaller_slip],
-                    [sf.force, sr.force],
-                    [ef.start, er.start],
-                    t.mu_min,
-                    t.mu_max,
-                    SLIP_ERROR_TOLERANCE,
-                );
-                front.settle(t, sf, ef, &smaller_front);
-                rear.settle(t, sr, er, &smaller_rear);
-            }
-            [ef, er] => {
-                if let Some(ef) = ef {
-                    front.settle(t, sf, ef, &solve(sf, ef));
-                }
-                if let Some(er) = er {
-                    rear.settle(t, sr, er, &solve(sr, er));
-                }
-            }
+        let wanted = errors.map(|e| e.map(|e| (e.smaller_slip, e.start)));
+        let smaller = solve_axles(t, [sf, sr], wanted, SLIP_ERROR_TOLERANCE);
+        if let (Some(e), Some(smaller)) = (&errors[0], &smaller[0]) {
+            front.settle(t, sf, e, smaller);
+        }
+        if let (Some(e), Some(smaller)) = (&errors[1], &smaller[1]) {
+            rear.settle(t, sr, e, smaller);
         }
     }
 
@@ -470,6 +428,39 @@ impl AxleFriction {
         *info += weight;
         self.mu += weight / *info * (sample - self.mu);
     }
+}
+
+/// The inverses the axles want (`wanted`: a slip angle and a start in μ, or None), to
+/// `tolerance`: side by side when both want one ([`AxleTerms::solve_mu_pair`]), which gives
+/// each what it would get alone.
+fn solve_axles(
+    t: &FrictionTuning,
+    s: [&AxleSample; 2],
+    wanted: [Option<(f64, f64)>; 2],
+    tolerance: f64,
+) -> [Option<MuSolution>; 2] {
+    if let [
+        Some((slip_front, start_front)),
+        Some((slip_rear, start_rear)),
+    ] = wanted
+    {
+        return AxleTerms::solve_mu_pair(
+            [&s[0].terms, &s[1].terms],
+            [slip_front, slip_rear],
+            [s[0].force, s[1].force],
+            [start_front, start_rear],
+            t.mu_min,
+            t.mu_max,
+            tolerance,
+        )
+        .map(Some);
+    }
+    std::array::from_fn(|i| {
+        wanted[i].map(|(slip, start)| {
+            s[i].terms
+                .solve_mu_within(slip, s[i].force, start, t.mu_min, t.mu_max, tolerance)
+        })
+    })
 }
 
 /// The μ at a slip angle smaller by the slip's bias only sizes an error: a thousandth of μ

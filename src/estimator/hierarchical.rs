@@ -29,10 +29,9 @@ pub struct Hierarchical {
     force_rate: Axles<f64>,
     /// `|a_y − ω V_x|` less its noise floor, smoothed over the observer's lag, m/s².
     lateral_velocity_change: f64,
-    /// Metres driven since the last sample of either axle or of the longitudinal path (whose
-    /// information then grows): the road may have changed since.
+    /// Metres driven since the last sample of either axle or of the longitudinal path: the
+    /// road may have changed since.
     quiet_distance: f64,
-    longitudinal_information: f64,
     /// The last step's bounds, where the next step's search for them starts.
     last_bounds: Option<Bounds>,
 }
@@ -58,7 +57,6 @@ impl Hierarchical {
             force_rate: Axles::default(),
             lateral_velocity_change: 0.0,
             quiet_distance: 0.0,
-            longitudinal_information: 0.0,
             last_bounds: None,
             p,
         }
@@ -146,8 +144,7 @@ impl FrictionEstimator for Hierarchical {
         let sampled = Axle::BOTH
             .into_iter()
             .any(|axle| self.friction[axle].evidence_age() == 0.0)
-            || longitudinal.information > self.longitudinal_information;
-        self.longitudinal_information = longitudinal.information;
+            || self.longitudinal.sampled();
         self.quiet_distance = if sampled {
             0.0
         } else {

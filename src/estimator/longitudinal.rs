@@ -404,6 +404,8 @@ pub struct Longitudinal {
     filter: AxleFilter,
     /// The filtered vehicle speed, None after a step without wheel speeds.
     speed: Option<f64>,
+    /// Whether the last step took a sample.
+    sampled: bool,
 }
 
 /// One path's view of an axle, for [`merge`].
@@ -443,7 +445,13 @@ impl Longitudinal {
                 observability: Observability::default(),
             },
             speed: None,
+            sampled: false,
         }
+    }
+
+    /// Whether the last [`Longitudinal::step`] took a sample: the road was observed then.
+    pub fn sampled(&self) -> bool {
+        self.sampled
     }
 
     /// One step: `m` is the offset-corrected measurement (with its wheel speeds), `alpha`
@@ -460,6 +468,7 @@ impl Longitudinal {
     ) {
         let t = self.tuning;
         let f = &p.friction;
+        self.sampled = false;
         let usable = m.wheel_speeds.is_some() && m.speed >= t.min_speed;
         self.speed = usable.then(|| match self.speed {
             Some(v) => {
@@ -523,6 +532,7 @@ impl Longitudinal {
             filter.observability.add_information(weight);
             let info = filter.observability.information();
             filter.mu += weight / info * (mu - filter.mu);
+            self.sampled = true;
         }
     }
 
