@@ -358,13 +358,14 @@ impl Daemon {
     /// read: one clock reading a batch (under emulation a reading costs more than decoding a
     /// frame).
     fn on_batch(&mut self, now: Instant) {
-        let stamps = *self.stamps.get_or_insert_with(|| Stamps::at(now));
+        let mut stamps = self.stamps.take().unwrap_or_else(Stamps::now);
         let batch = std::mem::take(&mut self.batch);
         for r in &batch {
             let t = self.clock(stamps.arrival(now, r.stamp));
             self.on_frame_at(r.frame, t);
         }
         self.batch = batch;
+        self.stamps = Some(stamps);
     }
 
     /// One frame read from the socket, at the current time.
@@ -429,11 +430,10 @@ impl Daemon {
     /// [`Daemon::on_tick`] at `now`: one clock reading for the whole tick.
     fn tick_at(&mut self, now: Instant) {
         self.advance(self.clock(now));
-        if self
-            .stamps
-            .is_none_or(|s| s.is_older_than(now, STAMPS_RENEWED_EVERY))
-        {
-            self.stamps = Some(Stamps::at(now));
+        match self.stamps.as_mut() {
+            Some(s) if s.is_older_than(now, STAMPS_RENEWED_EVERY) => s.renew(),
+            Some(_) => {}
+            None => self.stamps = Some(Stamps::now()),
         }
         if (self.calibration.as_ref())
             .is_some_and(|k| now.saturating_duration_since(k.last_save) >= CALIBRATION_SAVE_PERIOD)

@@ -1648,7 +1648,13 @@ fn stepping_on_the_yaw_rate_message_sends_an_output_after_each_trigger_and_the_t
         .filter(|&&(t, status)| during(t) && status != STALE)
         .map(|&(t, _)| t)
         .collect();
-    assert_eq!(stepped.len(), n, "one output a trigger: {stepped:?}");
+    assert_eq!(
+        stepped.len(),
+        n,
+        "one output a trigger: {stepped:?}\ntrigger frames: {:?}\nevery output (time, STATUS): {:?}",
+        run.triggers,
+        run.outputs
+    );
     let mut latency = Vec::new();
     for (k, &t) in stepped.iter().enumerate() {
         let next = run.triggers.get(k + 1).copied().unwrap_or(last + 0.1);

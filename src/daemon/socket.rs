@@ -199,19 +199,37 @@ const MAX_AGE: Duration = Duration::from_secs(1);
 /// less its stamp, and its time is the monotonic time now less its age. Clock readings are
 /// dear under emulation (the guest's HPET), so a batch reads only the monotonic clock, and
 /// the pair is renewed now and then.
+///
+/// The two readings of a pair are taken back to back: a wall reading taken after other work
+/// would date every frame early by that work's time, and by a different amount after each
+/// renewal. Even so a renewal moves the mapping by the readings' jitter (and NTP's slew), so
+/// an arrival is never earlier than the last one: the frames keep their order on the bus,
+/// and a trigger frame is never dated before the inputs sent ahead of it (which would make
+/// them look newer than the step, and so stale).
 #[derive(Debug, Clone, Copy)]
 pub struct Stamps {
     mono: Instant,
     wall: SystemTime,
+    last: Option<Instant>,
 }
 
 impl Stamps {
-    /// The pair, with the monotonic reading `mono` just taken.
-    pub fn at(mono: Instant) -> Stamps {
+    /// A pair read now.
+    pub fn now() -> Stamps {
+        let mono = Instant::now();
         Stamps {
             mono,
             wall: SystemTime::now(),
+            last: None,
         }
+    }
+
+    /// Reads the pair again, keeping the last arrival.
+    pub fn renew(&mut self) {
+        *self = Stamps {
+            last: self.last,
+            ..Stamps::now()
+        };
     }
 
     pub fn is_older_than(&self, now: Instant, age: Duration) -> bool {
@@ -219,14 +237,18 @@ impl Stamps {
     }
 
     /// The monotonic instant a frame with `stamp` arrived, `now` being the monotonic time it
-    /// was read.
-    pub fn arrival(&self, now: Instant, stamp: Option<SystemTime>) -> Instant {
+    /// was read (and at least every earlier frame's read time): never after `now`, never
+    /// before the last arrival.
+    pub fn arrival(&mut self, now: Instant, stamp: Option<SystemTime>) -> Instant {
         let wall_now = self.wall + now.saturating_duration_since(self.mono);
         let age = stamp
             .and_then(|s| wall_now.duration_since(s).ok())
             .filter(|age| *age <= MAX_AGE)
             .unwrap_or(Duration::ZERO);
-        now.checked_sub(age).unwrap_or(now)
+        let arrival = now.checked_sub(age).unwrap_or(now);
+        let arrival = self.last.map_or(arrival, |last| arrival.max(last));
+        self.last = Some(arrival);
+        arrival
     }
 }
 
@@ -236,7 +258,7 @@ mod tests {
 
     #[test]
     fn a_stamp_becomes_the_arrival_on_the_monotonic_clock_by_its_age() {
-        let s = Stamps::at(Instant::now());
+        let mut s = Stamps::now();
         // Read 40 ms after the pair was taken, a frame stamped 3 ms before that.
         let now = s.mono + Duration::from_millis(40);
         let stamp = s.wall + Duration::from_millis(37);
@@ -248,7 +270,7 @@ mod tests {
 
     #[test]
     fn a_stamp_from_the_future_or_too_old_or_missing_takes_the_read_time() {
-        let s = Stamps::at(Instant::now());
+        let mut s = Stamps::now();
         let now = s.mono + Duration::from_millis(40);
         for stamp in [
             Some(s.wall + Duration::from_millis(45)),
@@ -257,5 +279,29 @@ mod tests {
         ] {
             assert_eq!(s.arrival(now, stamp), now, "{stamp:?}");
         }
+    }
+
+    #[test]
+    fn a_renewal_that_moves_the_mapping_back_does_not_date_a_frame_before_the_last() {
+        let mut s = Stamps::now();
+        let now = s.mono + Duration::from_millis(40);
+        // An input stamped 1 ms before it was read.
+        let input = s.arrival(now, Some(s.wall + Duration::from_millis(39)));
+        assert_eq!(now.duration_since(input), Duration::from_millis(1));
+        // The renewed pair reads the wall clock 5 ms ahead of the old one (jitter, a slew):
+        // the trigger frame sent 0.2 ms after the input would map 4.8 ms before it.
+        let wall_ahead = s.wall + (now - s.mono) + Duration::from_millis(5);
+        s = Stamps {
+            mono: now,
+            wall: wall_ahead,
+            ..s
+        };
+        let stamp = s.wall - Duration::from_millis(5) - Duration::from_micros(800);
+        let trigger = s.arrival(now, Some(stamp));
+        assert_eq!(trigger, input, "kept in order");
+        // Later frames map by the new pair again.
+        let later = now + Duration::from_millis(10);
+        let next = s.arrival(later, Some(s.wall + Duration::from_millis(9)));
+        assert_eq!(later.duration_since(next), Duration::from_millis(1));
     }
 }
