@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
+use crate::estimator::friction::FrictionTuning;
 use crate::estimator::{EstimatorParams, TireParams, VehicleParams};
 
 /// The whole file.
@@ -280,6 +281,15 @@ pub struct EstimatorConfig {
     pub method: crate::estimator::Method,
     /// Estimator steps per second (driven by frame timestamps).
     pub rate_hz: f64,
+    /// Metres over which the road is taken to have changed with probability 1 − 1/e since the
+    /// last sample (see [`FrictionTuning::road_change_distance`]): shorter opens the bounds
+    /// sooner, longer keeps them narrow for longer.
+    pub road_change_distance: f64,
+}
+
+impl EstimatorConfig {
+    /// The accepted `road_change_distance`, m: from a few car lengths to a long journey.
+    const ROAD_CHANGE_DISTANCE: (f64, f64) = (10.0, 1.0e6);
 }
 
 impl Default for EstimatorConfig {
@@ -287,6 +297,7 @@ impl Default for EstimatorConfig {
         EstimatorConfig {
             method: crate::estimator::Method::Hierarchical,
             rate_hz: 100.0,
+            road_change_distance: FrictionTuning::default().road_change_distance,
         }
     }
 }
@@ -723,6 +734,18 @@ impl Config {
                 },
             ));
         }
+        let distance = self.estimator.road_change_distance;
+        let (lo, hi) = EstimatorConfig::ROAD_CHANGE_DISTANCE;
+        if !(distance.is_finite() && (lo..=hi).contains(&distance)) {
+            return Err((
+                "estimator.road_change_distance".into(),
+                ValueProblem::OutOfRange {
+                    lo,
+                    hi,
+                    got: distance,
+                },
+            ));
+        }
         let period = self.output.period_ms;
         if !(10..=10_000).contains(&period) {
             return Err((
@@ -821,7 +844,9 @@ impl Config {
     }
 
     pub fn estimator_params(&self) -> EstimatorParams {
-        EstimatorParams::new(self.vehicle.clone(), self.tire_params())
+        let mut params = EstimatorParams::new(self.vehicle.clone(), self.tire_params());
+        params.friction.road_change_distance = self.estimator.road_change_distance;
+        params
     }
 
     /// The tire the estimator uses: the `[tire]` table's, or without one the generic tire at
@@ -1069,6 +1094,58 @@ mod tests {
         let e = error(&format!("{check}[[checks]]\nmessage = \"N\"\n"));
         assert!(
             e.starts_with("line 4: checks[1] must name a checksum"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn the_road_change_distance_reaches_the_estimator() {
+        let default = Config::parse("").unwrap();
+        assert_eq!(default.estimator.road_change_distance, 500.0);
+        assert_eq!(
+            default.estimator_params().friction,
+            FrictionTuning::default()
+        );
+        let c = Config::parse("[estimator]\nroad_change_distance = 2000\n").unwrap();
+        let params = c.estimator_params();
+        assert_eq!(params.friction.road_change_distance, 2000.0);
+        // Nothing else moves with it.
+        let mut expected = default.estimator_params();
+        expected.friction.road_change_distance = 2000.0;
+        assert_eq!(params, expected);
+        let edges = "[estimator]\nroad_change_distance = 10\n";
+        assert_eq!(
+            Config::parse(edges).unwrap().estimator.road_change_distance,
+            10.0
+        );
+        let edges = "[estimator]\nroad_change_distance = 1e6\n";
+        assert_eq!(
+            Config::parse(edges).unwrap().estimator.road_change_distance,
+            1e6
+        );
+    }
+
+    #[test]
+    fn a_meaningless_road_change_distance_is_named_with_its_line() {
+        for (value, got) in [
+            ("0", "0"),
+            ("9.5", "9.5"),
+            ("-500", "-500"),
+            ("1.5e6", "1500000"),
+            ("inf", "inf"),
+            ("nan", "NaN"),
+        ] {
+            let e = error(&format!(
+                "[estimator]\nrate_hz = 50\nroad_change_distance = {value}\n"
+            ));
+            assert_eq!(
+                e,
+                format!("line 3: estimator.road_change_distance must be 10 to 1000000, got {got}")
+            );
+        }
+        let e = error("[estimator]\nroad_change_distance = \"far\"\n");
+        assert!(
+            e.contains("road_change_distance") && e.contains("line 2"),
             "{e}"
         );
     }
