@@ -481,57 +481,16 @@ impl Longitudinal {
             speed: self.speed.unwrap_or(m.speed),
             ..*m
         };
-        let sample = m
-            .wheel_speeds
-            .filter(|w| w.front.is_finite() && w.rear.is_finite() && m.speed >= t.min_speed)
-            .map(|w| slip_ratios(&p.vehicle, m, w, vy));
-        let Some(kappa) = sample else {
-            self.filter.observability.advance(f, dt, 0.0);
-            return;
-        };
-        // The whole car, not each axle: the IMU measures the sum of the tire forces well,
-        // but how it splits between the axles (brake balance, the wheels' own inertia while
-        // ABS cycles them) is only known roughly.
-        let fx = axle_forces(&p.vehicle, m, fy_front);
-        let total = fx.front + fx.rear;
-        let loads = p.vehicle.axle_loads(m.ax);
-        let model = CarModel {
-            axles: loads.zip(kappa).zip(alpha).map(|((load, kappa), alpha)| {
-                let tire = LongitudinalTire::new(&p.tire, 0.5 * load);
-                AxleModel {
-                    weight: tire.g.weight(kappa, alpha),
-                    tire,
-                }
-            }),
-            kappa,
-        };
-        let weight_total = loads.front + loads.rear;
-        let shrunk = kappa.map(|k| k.signum() * (k.abs() - t.slip_noise).max(0.0));
-        let nonlinearity = model.nonlinearity(shrunk, total);
-        let strong = total.abs() >= t.force_share_min * weight_total;
-        let solved = (nonlinearity >= t.nonlinearity_min && strong)
-            .then(|| model.solve_mu(total, f.mu_min, f.mu_max))
-            .flatten();
         let filter = &mut self.filter;
-        let Some(mu) = solved else {
+        let Some(s) = sample(&t, p, m, alpha, vy, fy_front) else {
             filter.observability.advance(f, dt, 0.0);
             return;
         };
-        let excitation = ((nonlinearity - t.nonlinearity_min)
-            / (t.nonlinearity_full - t.nonlinearity_min))
-            .clamp(0.0, 1.0);
-        // Analytic: the central differences these replaced were off by up to 5e-7 (in μ) and
-        // 7e-5 (in κ) relative, and cost four evaluations of the car.
-        let slopes = model.force_and_slopes(mu);
-        let weight = slopes.per_mu.powi(2)
-            / (t.force_noise.powi(2)
-                + (t.model_error * total).powi(2)
-                + (slopes.per_kappa * t.slip_noise).powi(2));
-        filter.observability.advance(f, dt, excitation);
-        if weight.is_finite() && weight > 0.0 {
-            filter.observability.add_information(weight);
+        filter.observability.advance(f, dt, s.excitation);
+        if s.weight.is_finite() && s.weight > 0.0 {
+            filter.observability.add_information(s.weight);
             let info = filter.observability.information();
-            filter.mu += weight / info * (mu - filter.mu);
+            filter.mu += s.weight / info * (s.mu - filter.mu);
             self.sampled = true;
         }
     }
@@ -546,6 +505,74 @@ impl Longitudinal {
             information: a.observability.information(),
         }
     }
+}
+
+/// One step's sample of the car's μ: the μ, its information and the excitation it came with.
+struct Sample {
+    mu: f64,
+    weight: f64,
+    excitation: f64,
+}
+
+/// The sample `m` (its speed already filtered) gives, if any: none without usable wheel
+/// speeds, with too weak a force, or with the tires too near linear to tell μ.
+fn sample(
+    t: &LongitudinalTuning,
+    p: &EstimatorParams,
+    m: &Measurement,
+    alpha: Axles<f64>,
+    vy: f64,
+    fy_front: f64,
+) -> Option<Sample> {
+    let f = &p.friction;
+    let wheels = m
+        .wheel_speeds
+        .filter(|w| w.front.is_finite() && w.rear.is_finite() && m.speed >= t.min_speed)?;
+    // The whole car, not each axle: the IMU measures the sum of the tire forces well,
+    // but how it splits between the axles (brake balance, the wheels' own inertia while
+    // ABS cycles them) is only known roughly.
+    let fx = axle_forces(&p.vehicle, m, fy_front);
+    let total = fx.front + fx.rear;
+    let loads = p.vehicle.axle_loads(m.ax);
+    // Checked before the tire models are built, which most steps of a drive would build for
+    // nothing (issue 12). A NaN force is weak.
+    let strong = total.abs() >= t.force_share_min * (loads.front + loads.rear);
+    if !strong {
+        return None;
+    }
+    let kappa = slip_ratios(&p.vehicle, m, wheels, vy);
+    let model = CarModel {
+        axles: loads.zip(kappa).zip(alpha).map(|((load, kappa), alpha)| {
+            let tire = LongitudinalTire::new(&p.tire, 0.5 * load);
+            AxleModel {
+                weight: tire.g.weight(kappa, alpha),
+                tire,
+            }
+        }),
+        kappa,
+    };
+    let shrunk = kappa.map(|k| k.signum() * (k.abs() - t.slip_noise).max(0.0));
+    let nonlinearity = model.nonlinearity(shrunk, total);
+    let nonlinear = nonlinearity >= t.nonlinearity_min;
+    if !nonlinear {
+        return None;
+    }
+    let mu = model.solve_mu(total, f.mu_min, f.mu_max)?;
+    let excitation = ((nonlinearity - t.nonlinearity_min)
+        / (t.nonlinearity_full - t.nonlinearity_min))
+        .clamp(0.0, 1.0);
+    // Analytic: the central differences these replaced were off by up to 5e-7 (in μ) and
+    // 7e-5 (in κ) relative, and cost four evaluations of the car.
+    let slopes = model.force_and_slopes(mu);
+    let weight = slopes.per_mu.powi(2)
+        / (t.force_noise.powi(2)
+            + (t.model_error * total).powi(2)
+            + (slopes.per_kappa * t.slip_noise).powi(2));
+    Some(Sample {
+        mu,
+        weight,
+        excitation,
+    })
 }
 
 /// Fuses an axle's lateral and longitudinal views by information, each weighted by its
