@@ -12,6 +12,10 @@
 //! The filter is a recursive weighted mean with exponential forgetting. A CUSUM test on the
 //! normalised innovations detects a change of road friction; it then restarts the mean from the
 //! new samples, and the estimate is not valid until enough information has built up again.
+//! Both axles stand on one road, so a change one axle detects restarts the other too, at its
+//! first sample that points the same way: the less excited axle's samples are each too noisy
+//! for its own test to see a step from 0.3 to 0.6 (about 1.1 σ a sample), and its mean would
+//! creep there over a second or more.
 //! While the tires are not excited nothing updates: the last good value is held.
 //!
 //! **Bounds and validity.** Each axle also keeps how uncertain its μ is, as a standard
@@ -81,6 +85,10 @@ pub struct FrictionTuning {
     /// CUSUM drift and threshold, in standard deviations.
     pub change_drift: f64,
     pub change_threshold: f64,
+    /// How long a change the other axle detected restarts this one, s, at its first sample
+    /// beyond the drift in the same direction: the time the rear takes to reach the front's
+    /// new surface at low speed, and the detection's own delay.
+    pub change_shared_for: f64,
     /// Relative error `ε` of the tire model's force at a given slip angle, for the model part
     /// of the uncertainty (`ε μ / ρ`).
     pub mu_model_error: f64,
@@ -129,6 +137,7 @@ impl Default for FrictionTuning {
             valid_confidence: 0.5,
             change_drift: 1.0,
             change_threshold: 12.0,
+            change_shared_for: 0.5,
             mu_model_error: 0.02,
             force_lag: 0.1,
             transient_share_max: 0.15,
@@ -222,6 +231,11 @@ pub struct AxleFriction {
     observability: Observability,
     cusum_up: f64,
     cusum_down: f64,
+    /// A change of road the other axle detected: its direction (±1) and how much longer it
+    /// may restart this axle, s.
+    shared_change: Option<(f64, f64)>,
+    /// The direction of the change this axle detected at this step (±1), if it did.
+    detected: Option<f64>,
     /// Standard deviation of μ at the last sample used (infinite before one), and the time
     /// since, s.
     evidence_sigma: f64,
@@ -238,6 +252,8 @@ impl AxleFriction {
             observability: Observability::default(),
             cusum_up: 0.0,
             cusum_down: 0.0,
+            shared_change: None,
+            detected: None,
             evidence_sigma: f64::INFINITY,
             evidence_age: 0.0,
             correlated_variance: f64::INFINITY,
@@ -311,6 +327,14 @@ impl AxleFriction {
         if let (Some(e), Some(smaller)) = (&errors[1], &smaller[1]) {
             rear.settle(t, sr, e, smaller);
         }
+        let detected = [front.detected, rear.detected];
+        for (to, other) in [(front, detected[1]), (rear, detected[0])] {
+            to.shared_change = match (other, to.shared_change) {
+                (Some(direction), _) => Some((direction, t.change_shared_for)),
+                (None, Some((direction, left))) if left > dt => Some((direction, left - dt)),
+                (None, _) => None,
+            };
+        }
     }
 
     /// The slip angle's deviation: the observer's, the tuning's and a transient's.
@@ -341,6 +365,7 @@ impl AxleFriction {
         dt: f64,
         solution: Option<MuSolution>,
     ) -> Option<SlipError> {
+        self.detected = None;
         let Some(sol) = solution else {
             self.observability.advance(t, dt, 0.0);
             self.evidence_age += dt;
@@ -418,11 +443,23 @@ impl AxleFriction {
             let z = (sample - self.mu) / variance.sqrt();
             self.cusum_up = (self.cusum_up + z - t.change_drift).max(0.0);
             self.cusum_down = (self.cusum_down - z - t.change_drift).max(0.0);
-            if self.cusum_up > t.change_threshold || self.cusum_down > t.change_threshold {
+            let own = if self.cusum_up > t.change_threshold {
+                Some(1.0)
+            } else if self.cusum_down > t.change_threshold {
+                Some(-1.0)
+            } else {
+                None
+            };
+            let shared = self
+                .shared_change
+                .filter(|&(direction, _)| z * direction > t.change_drift);
+            if own.is_some() || shared.is_some() {
                 // The road changed: forget the old mean.
                 *info = 0.0;
                 self.cusum_up = 0.0;
                 self.cusum_down = 0.0;
+                self.shared_change = None;
+                self.detected = own;
             }
         }
         *info += weight;
