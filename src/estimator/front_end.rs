@@ -24,6 +24,9 @@ pub struct FrontEnd {
     offsets: SensorOffsets,
     forces: Axles<f64>,
     vy: LateralVelocityObserver,
+    /// The S-MHE's own yaw rate at the last step (its model output), from which its yaw
+    /// equation starts (see [`FrontEnd::begin`]).
+    model_yaw_rate: Option<f64>,
 }
 
 impl FrontEnd {
@@ -33,6 +36,7 @@ impl FrontEnd {
             offsets: SensorOffsets::default(),
             forces: Axles::default(),
             vy: LateralVelocityObserver::new(p.lateral_velocity),
+            model_yaw_rate: None,
         }
     }
 
@@ -63,18 +67,28 @@ impl FrontEnd {
         if !usable || raw.speed < p.min_speed {
             self.vy.reset();
             self.forces = Axles::default();
+            self.model_yaw_rate = None;
             return None;
         }
         self.offsets
             .observe(&p.offsets, raw.t, raw.steer, raw.yaw_rate, raw.ay, dt);
         let m = raw.corrected(&self.offsets);
-        let prev_yaw_rate = previous.map(|x| x.corrected(&self.offsets).yaw_rate)?;
+        // The yaw equation `ω_k = ω_{k−1} + dt (l_f F_f − l_r F_r)/I_z` starts from the
+        // S-MHE's own last yaw rate, as a recursive estimator's state would, not from the
+        // measured one: from the measurement, the yaw acceleration it infers (the axles'
+        // split) carries the gyro's noise twice, so the split must be smoothed, and it lags a
+        // changing yaw moment (in 0.5 Hz slaloms the SUV's rear force read 8 % low). The
+        // measured one only to start.
+        let prev_yaw_rate = match self.model_yaw_rate {
+            Some(model) => model,
+            None => previous.map(|x| x.corrected(&self.offsets).yaw_rate)?,
+        };
         let loads = p.vehicle.axle_loads(m.ax);
         self.vy.predict(m.ay, m.yaw_rate, m.speed, dt);
         let limit_scale = 1.1 * p.friction.mu_max;
         let problem = SmheProblem::new(
             &p.vehicle,
-            p.smhe.weights(dt),
+            p.smhe.weights(dt, p.vehicle.yaw_inertia),
             &SmheInput {
                 ay: m.ay,
                 yaw_rate: m.yaw_rate,
@@ -92,8 +106,12 @@ impl FrontEnd {
             p.friction.mu_max,
         );
         // The QP is strictly convex and always feasible; a solver fault keeps the old forces.
-        if let Ok(s) = solve_fast(&problem) {
-            self.forces = s.forces;
+        match solve_fast(&problem) {
+            Ok(s) => {
+                self.forces = s.forces;
+                self.model_yaw_rate = Some(s.outputs[1]);
+            }
+            Err(_) => self.model_yaw_rate = None,
         }
         Some(Prepared {
             m,
@@ -113,6 +131,7 @@ impl FrontEnd {
                 steer: s.m.steer,
                 forces: s.forces,
                 terms: s.models.terms,
+                loads: s.models.loads,
             },
         );
         p.vehicle

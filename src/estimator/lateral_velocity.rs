@@ -10,12 +10,27 @@
 //! - **predict**: `V_y` by the kinematics (with the sensor offsets already removed), μ as a
 //!   random walk;
 //! - **correct** with each axle's S-MHE force `F̂`, against the tire model `F(α(V_y), μ)`, with
-//!   the Jacobian `[∂F/∂α / V_x, ∂F/∂μ]` and a noise of force noise plus relative model error;
-//!   one axle after the other, and the covariance in Joseph form, which stays symmetric and
-//!   positive semi-definite under round-off.
+//!   the Jacobian `[∂F/∂α / V_x, ∂F/∂μ]` and a noise of force noise, relative model error and
+//!   the S-MHE's lag behind a changing force (`τ Ḟ`); one axle after the other, and the
+//!   covariance in Joseph form, which stays symmetric and positive semi-definite under
+//!   round-off and for any gain.
 //!
-//! In the linear range `∂F/∂μ ≈ 0`: μ is not observed (its variance grows to a cap) and the
-//! cornering stiffness alone pins `V_y`. In the nonlinear range both states are corrected.
+//! In the linear range `∂F/∂μ ≈ 0`: μ is not observed and the cornering stiffness alone pins
+//! `V_y`; there only `V_y` is corrected (the gain's μ row is scaled to zero), and μ is held. Why not
+//! let the filter's tiny `∂F/∂μ` decide: any error of `V_y` makes the model's force larger
+//! than the measured one, which `∂F/∂μ` (of the force's sign) turns into a lower μ, whatever
+//! the error's sign. A bias out of zero-mean noise: with the sensors' noise μ walked from
+//! 0.6 to its floor 0.05 in 5 s of straight road, and the next curve began on a saturated
+//! model; at a curve's exit, where the S-MHE's forces are 1–2 % off for a second, both
+//! states walked along the ridge where a larger slip at a lower μ gives the same forces
+//! (`V_y` 0.06–0.09 m/s out, μ from 0.8 to 0.13, even with ideal sensors; fed the true
+//! forces, the same filter stays within 0.007 m/s). So μ is corrected by an axle only when
+//! it carries [`LateralVelocityTuning::mu_use_min`] of its load and is excited
+//! ([`LateralVelocityTuning::mu_excitation_min`]; the μ gain ramps in from half to one and a
+//! half times it, as a hard gate would turn the tire's own asymmetry, p_Ey3, into a
+//! left/right difference) at the filter's μ, or when its force is
+//! far from anything the model at that μ gives ([`LateralVelocityTuning::mu_innovation_min`]):
+//! a μ held far too high keeps the model linear, and without that escape it would stay.
 //! The filter's μ is an internal state of the observer; the estimate the methods report is
 //! still their own (the inverse tire model, or the MHE).
 
@@ -37,6 +52,23 @@ pub struct LateralVelocityTuning {
     pub force_noise: f64,
     /// Relative error of the axle force model.
     pub model_error: f64,
+    /// How far the S-MHE's force trails a changing one, s: a force changing at `Ḟ` is off
+    /// by about `τ Ḟ` (the faster axle's rate counts for both: the S-MHE's split trails a
+    /// changing yaw moment), and that error joins the force noise.
+    pub force_lag: f64,
+    /// Time constant of the smoothed force rate, s: long against the S-MHE's step-to-step
+    /// noise, short against a steering transient.
+    pub force_rate_smoothing: f64,
+    /// Excitation `ρ = μ ∂F/∂μ / F` at the filter's state below which an axle's force does
+    /// not correct μ (see the module doc)...
+    pub mu_excitation_min: f64,
+    /// ...unless its innovation exceeds this many standard deviations: the model at the
+    /// filter's μ cannot explain the force at all (a road much slipperier than the μ held,
+    /// whose linear model pins `V_y` where no μ update would start).
+    pub mu_innovation_min: f64,
+    /// Share of its load an axle must carry before it corrects μ at all: below it the tire
+    /// says nothing about any friction above that share, and the noise decides.
+    pub mu_use_min: f64,
     /// Friction before anything is known, and its standard deviation (also the cap).
     pub mu_initial: f64,
     pub mu_uncertainty: f64,
@@ -51,6 +83,11 @@ impl Default for LateralVelocityTuning {
             mu_process_noise: 0.3,
             force_noise: 60.0,
             model_error: 0.02,
+            force_lag: 0.1,
+            force_rate_smoothing: 0.2,
+            mu_excitation_min: 0.2,
+            mu_innovation_min: 5.0,
+            mu_use_min: 0.1,
             mu_initial: 0.6,
             mu_uncertainty: 0.35,
             mu_min: 0.05,
@@ -66,6 +103,10 @@ pub struct LateralVelocityObserver {
     x: Vector2<f64>,
     /// Its covariance.
     p: Matrix2<f64>,
+    /// The last step's forces and their smoothed rate of change, N/s; the last `dt`, s.
+    previous_forces: Option<Axles<f64>>,
+    force_rate: Axles<f64>,
+    dt: f64,
 }
 
 /// Where the state keeps `V_y`, m/s.
@@ -83,6 +124,8 @@ pub struct CorrectionInput {
     pub forces: Axles<f64>,
     /// The tire models at this step's loads.
     pub terms: Axles<AxleTerms>,
+    /// The axle loads, N.
+    pub loads: Axles<f64>,
 }
 
 impl LateralVelocityObserver {
@@ -91,6 +134,9 @@ impl LateralVelocityObserver {
             tuning,
             x: Vector2::zeros(),
             p: Matrix2::zeros(),
+            previous_forces: None,
+            force_rate: Axles::default(),
+            dt: 0.0,
         };
         o.reset();
         o
@@ -113,6 +159,7 @@ impl LateralVelocityObserver {
     /// `V_y` by the kinematics, μ as a random walk whose variance is capped at the prior's.
     pub fn predict(&mut self, ay: f64, yaw_rate: f64, speed: f64, dt: f64) {
         let t = &self.tuning;
+        self.dt = dt;
         self.x[VY] += dt * (ay - yaw_rate * speed);
         self.p[(VY, VY)] += t.process_noise.powi(2) * dt;
         self.p[(MU, MU)] =
@@ -124,20 +171,44 @@ impl LateralVelocityObserver {
     pub fn correct(&mut self, vehicle: &VehicleParams, m: &CorrectionInput) {
         let t = self.tuning;
         let speed = m.speed.max(1.0);
+        let previous = self.previous_forces.replace(m.forces).unwrap_or(m.forces);
+        if self.dt > 0.0 {
+            let k = self.dt / (t.force_rate_smoothing + self.dt);
+            for axle in Axle::BOTH {
+                let rate = (m.forces[axle] - previous[axle]) / self.dt;
+                self.force_rate[axle] += k * (rate - self.force_rate[axle]);
+            }
+        }
+        let lag = t.force_lag * self.force_rate.front.abs().max(self.force_rate.rear.abs());
         for axle in Axle::BOTH {
             let alpha = vehicle.slip_angles(speed, self.x[VY], m.yaw_rate, m.steer)[axle];
             let model = m.terms[axle].force(alpha, self.x[MU]);
             let h = RowVector2::new(model.dfy_dalpha / speed, model.dfy_dmu);
-            let r = t.force_noise.powi(2) + (t.model_error * model.fy).powi(2);
+            let r = t.force_noise.powi(2) + (t.model_error * model.fy).powi(2) + lag * lag;
             let s = (h * self.p * h.transpose())[0] + r;
             if !(s.is_finite() && s > 0.0) {
                 continue;
             }
-            let k = self.p * h.transpose() / s;
+            let mut k = self.p * h.transpose() / s;
             let innovation = m.forces[axle] - model.fy;
+            let excitation = self.x[MU] * model.dfy_dmu / model.fy;
+            let surprising = innovation.abs() >= t.mu_innovation_min * s.sqrt();
+            let loaded = m.forces[axle].abs() >= t.mu_use_min * m.loads[axle];
+            // A soft gate: a hard one at the tire's excitation turns the tire's own asymmetry
+            // (p_Ey3) into a left/right difference of the filter's behaviour.
+            let use_mu = if !loaded {
+                0.0
+            } else if surprising {
+                1.0
+            } else {
+                ((excitation - 0.5 * t.mu_excitation_min) / t.mu_excitation_min).clamp(0.0, 1.0)
+            };
+            k[MU] *= use_mu;
+
             self.x += k * innovation;
             self.x[MU] = self.x[MU].clamp(t.mu_min, t.mu_max);
-            // Joseph form: symmetric and positive semi-definite whatever the round-off.
+            // Joseph form: symmetric and positive semi-definite whatever the round-off, and
+            // right for any gain (also one whose μ row is zeroed).
             let i_kh = Matrix2::identity() - k * h;
             self.p = i_kh * self.p * i_kh.transpose() + k * r * k.transpose();
         }
@@ -151,6 +222,8 @@ impl LateralVelocityObserver {
     pub fn reset(&mut self) {
         self.x = Vector2::new(0.0, self.tuning.mu_initial);
         self.p = Matrix2::from_diagonal(&Vector2::new(0.01, self.tuning.mu_uncertainty.powi(2)));
+        self.previous_forces = None;
+        self.force_rate = Axles::default();
     }
 }
 
@@ -184,6 +257,7 @@ mod tests {
                     steer,
                     forces,
                     terms,
+                    loads,
                 },
             );
         }

@@ -232,9 +232,15 @@ pub struct SmheTuning {
     /// Sensor noise of `a_y` (m/s²) and of the yaw-rate difference (rad/s).
     pub ay_noise: f64,
     pub yaw_rate_noise: f64,
-    /// Model error of the single-track outputs (roll, load transfer, …).
+    /// Model error of the single-track `a_y` (roll, load transfer, …), m/s².
     pub ay_model_error: f64,
-    pub yaw_rate_model_error: f64,
+    /// The yaw moment the yaw equation leaves out (aligning torques, left and right tires'
+    /// different forces), N·m. A step's yaw rate is off by `dt M / I_z`: a moment, not a
+    /// yaw rate, so that a heavy car's yaw equation is trusted as much as a light one's
+    /// (at 0.005 rad/s a step on every car, the SUV's axle split lagged its yaw moment and
+    /// its rear read μ 0.3 on a 0.9 road in slaloms; at 0.0025, the paper car's split was
+    /// noisy enough at 100 km/h to halve its valid share).
+    pub yaw_moment_model_error: f64,
     /// Expected rate of change of an axle force, N/s.
     pub force_rate: f64,
 }
@@ -245,29 +251,28 @@ impl Default for SmheTuning {
             ay_noise: 0.05,
             yaw_rate_noise: 0.0025,
             ay_model_error: 0.1,
-            yaw_rate_model_error: 0.005,
+            yaw_moment_model_error: 1000.0,
             force_rate: 20_000.0,
         }
     }
 }
 
 impl SmheTuning {
-    pub fn weights(&self, dt: f64) -> smhe::SmheWeights {
+    /// The weights at step `dt` for a car of `yaw_inertia` (kg m²).
+    pub fn weights(&self, dt: f64, yaw_inertia: f64) -> smhe::SmheWeights {
         let step = (self.force_rate * dt).max(1e-3);
+        let yaw_rate_model_error = (dt * self.yaw_moment_model_error / yaw_inertia).max(1e-6);
         smhe::SmheWeights {
             output: Vector2::new(self.ay_noise.powi(-2), self.yaw_rate_noise.powi(-2)),
-            disturbance: Vector2::new(
-                self.ay_model_error.powi(-2),
-                self.yaw_rate_model_error.powi(-2),
-            ),
+            disturbance: Vector2::new(self.ay_model_error.powi(-2), yaw_rate_model_error.powi(-2)),
             force_change: Axles::both(step.powi(-2)),
         }
     }
 }
 
-/// The S-MHE weights of the default tuning at step `dt`.
+/// The S-MHE weights of the default tuning at step `dt`, for the default car.
 pub fn default_smhe_weights(dt: f64) -> smhe::SmheWeights {
-    SmheTuning::default().weights(dt)
+    SmheTuning::default().weights(dt, VehicleParams::default().yaw_inertia)
 }
 
 /// The interface both methods share.
