@@ -95,16 +95,10 @@ fn mirror_images_agree_on_every_car() {
                 car.mu_steps.left.get(method),
                 car.mu_steps.right.get(method),
             );
-            // The paper's method on mu-steps: within 3 points, not 2. Validity now asks for a
-            // small deviation, so it starts when the estimate has settled after each step, and
-            // turning right the estimate settles later after the steps onto 0.3 and 0.6 (the
-            // rear slides; the asymmetric tire, p_Ey3): 2.8 points of a 12 s drive on the
-            // paper's car, 2.0 on the SUV. The MHE's stays within 2. An open target.
-            let share_bound = if method == Method::Hierarchical {
-                0.03
-            } else {
-                0.02
-            };
+            // Within 2 points for both methods (the paper's car 1.5 with the S-MHE, 2.0 with
+            // the MHE; the SUV 1.9). It was 2.8 on the paper's car while the S-MHE's yaw
+            // equation started from the measured yaw rate.
+            let share_bound = 0.02;
             if (left.valid_share - right.valid_share).abs() > share_bound {
                 failures.push(format!(
                     "{} {method:?} mu-steps: valid left {:.3} right {:.3}",
