@@ -229,7 +229,7 @@ impl EstimatorParams {
 /// [`smhe::SmheWeights`] for why not Table 5's raw numbers).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SmheTuning {
-    /// Sensor noise of `a_y` (m/s²) and of the yaw-rate difference (rad/s).
+    /// Sensor noise of `a_y` (m/s²) and of the yaw rate (rad/s).
     pub ay_noise: f64,
     pub yaw_rate_noise: f64,
     /// Model error of the single-track `a_y` (roll, load transfer, …), m/s².
