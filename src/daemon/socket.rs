@@ -206,7 +206,7 @@ const MAX_AGE: Duration = Duration::from_secs(1);
 /// an arrival is never earlier than the last one: the frames keep their order on the bus,
 /// and a trigger frame is never dated before the inputs sent ahead of it (which would make
 /// them look newer than the step, and so stale).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct Stamps {
     mono: Instant,
     wall: SystemTime,

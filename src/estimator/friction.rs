@@ -328,13 +328,23 @@ impl AxleFriction {
             rear.settle(t, sr, e, smaller);
         }
         let detected = [front.detected, rear.detected];
-        for (to, other) in [(front, detected[1]), (rear, detected[0])] {
-            to.shared_change = match (other, to.shared_change) {
-                (Some(direction), _) => Some((direction, t.change_shared_for)),
-                (None, Some((direction, left))) if left > dt => Some((direction, left - dt)),
-                (None, _) => None,
+        for (to, own, other) in [
+            (front, detected[0], detected[1]),
+            (rear, detected[1], detected[0]),
+        ] {
+            // An axle that restarted at this step on its own evidence has nothing to follow.
+            to.shared_change = match (other, own, to.shared_change) {
+                (Some(direction), None, _) => Some((direction, t.change_shared_for)),
+                (None, None, Some((direction, left))) if left > dt => Some((direction, left - dt)),
+                _ => None,
             };
         }
+    }
+
+    /// The estimator did not step (a gap, a stop, an implausible sample): a change the other
+    /// axle detected before it no longer says anything about the road after it.
+    pub fn forget_shared_change(&mut self) {
+        self.shared_change = None;
     }
 
     /// The slip angle's deviation: the observer's, the tuning's and a transient's.
@@ -459,7 +469,9 @@ impl AxleFriction {
                 self.cusum_up = 0.0;
                 self.cusum_down = 0.0;
                 self.shared_change = None;
-                self.detected = own;
+                // Its own detection, if the other axle's did not already explain it: a
+                // change both see restarts each once.
+                self.detected = own.filter(|_| shared.is_none());
             }
         }
         *info += weight;

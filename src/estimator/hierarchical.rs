@@ -91,6 +91,9 @@ impl FrictionEstimator for Hierarchical {
     fn step(&mut self, raw: &Measurement) -> Estimate {
         let Some(s) = self.front_end.begin(&self.p, raw) else {
             self.previous_forces = None;
+            for axle in Axle::BOTH {
+                self.friction[axle].forget_shared_change();
+            }
             self.force_rate = Axles::default();
             self.lateral_velocity_change = 0.0;
             return self.held(raw);
@@ -113,8 +116,8 @@ impl FrictionEstimator for Hierarchical {
         let k = s.dt / (OBSERVER_LAG + s.dt);
         self.lateral_velocity_change += k * (change - self.lateral_velocity_change);
         let slip_transient = self.lateral_velocity_change.max(change) * OBSERVER_LAG / m.speed;
-        // The S-MHE takes the axles' sum from a_y and their split from the yaw acceleration,
-        // which it infers with a lag, and the V_y observer ties both axles' slip angles
+        // The S-MHE takes the axles' sum from a_y and their split from the yaw equation,
+        // whose force prior (a random walk) trails a fast change, and the V_y observer ties both axles' slip angles
         // together: so while either axle's force changes fast, both axles' samples are off
         // (at the rear's peak in a 0.5 Hz slalom, by 10 % of the force and 0.25° of slip,
         // while the front's force falls fast).

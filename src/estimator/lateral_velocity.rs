@@ -25,12 +25,13 @@
 //! states walked along the ridge where a larger slip at a lower μ gives the same forces
 //! (`V_y` 0.06–0.09 m/s out, μ from 0.8 to 0.13, even with ideal sensors; fed the true
 //! forces, the same filter stays within 0.007 m/s). So μ is corrected by an axle only when
-//! it carries [`LateralVelocityTuning::mu_use_min`] of its load and is excited
-//! ([`LateralVelocityTuning::mu_excitation_min`]; the μ gain ramps in from half to one and a
-//! half times it, as a hard gate would turn the tire's own asymmetry, p_Ey3, into a
-//! left/right difference) at the filter's μ, or when its force is
-//! far from anything the model at that μ gives ([`LateralVelocityTuning::mu_innovation_min`]):
-//! a μ held far too high keeps the model linear, and without that escape it would stay.
+//! it carries [`LateralVelocityTuning::mu_use_min`] of its load, and then either is excited
+//! at the filter's μ ([`LateralVelocityTuning::mu_excitation_min`]; the μ gain ramps in from
+//! half to one and a half times it, as a hard gate would turn the tire's own asymmetry,
+//! p_Ey3, into a left/right difference) or has a force far from anything the model at that
+//! μ gives ([`LateralVelocityTuning::mu_innovation_min`]): a μ held far too high keeps the
+//! model linear, and without that escape it would stay. (On a road whose μ is below
+//! `mu_use_min` no axle carries that share, and the observer's μ stays where it was.)
 //! The filter's μ is an internal state of the observer; the estimate the methods report is
 //! still their own (the inverse tire model, or the MHE).
 
@@ -59,8 +60,9 @@ pub struct LateralVelocityTuning {
     /// Time constant of the smoothed force rate, s: long against the S-MHE's step-to-step
     /// noise, short against a steering transient.
     pub force_rate_smoothing: f64,
-    /// Excitation `ρ = μ ∂F/∂μ / F` at the filter's state below which an axle's force does
-    /// not correct μ (see the module doc)...
+    /// Excitation `ρ = μ ∂F/∂μ / F` at the filter's state at which an axle's μ gain is
+    /// half: it ramps from 0 at half this to 1 at one and a half times it (see the module
+    /// doc)...
     pub mu_excitation_min: f64,
     /// ...unless its innovation exceeds this many standard deviations: the model at the
     /// filter's μ cannot explain the force at all (a road much slipperier than the μ held,
@@ -191,7 +193,12 @@ impl LateralVelocityObserver {
             }
             let mut k = self.p * h.transpose() / s;
             let innovation = m.forces[axle] - model.fy;
-            let excitation = self.x[MU] * model.dfy_dmu / model.fy;
+            // A model force of exactly 0 (no slip) has no excitation, not a NaN gain.
+            let excitation = if model.fy.abs() > 1e-9 {
+                self.x[MU] * model.dfy_dmu / model.fy
+            } else {
+                0.0
+            };
             let surprising = innovation.abs() >= t.mu_innovation_min * s.sqrt();
             let loaded = m.forces[axle].abs() >= t.mu_use_min * m.loads[axle];
             // A soft gate: a hard one at the tire's excitation turns the tire's own asymmetry

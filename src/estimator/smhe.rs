@@ -78,6 +78,8 @@ pub struct SmheProblem {
 pub struct SmheInput {
     pub ay: f64,
     pub yaw_rate: f64,
+    /// The yaw rate the yaw equation starts from: the S-MHE's own at the last step (the
+    /// measured one only at a start; see `FrontEnd::begin`).
     pub yaw_rate_prev: f64,
     pub steer: f64,
     pub dt: f64,
