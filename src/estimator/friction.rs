@@ -18,17 +18,14 @@
 //! creep there over a second or more.
 //! While the tires are not excited nothing updates: the last good value is held.
 //!
-//! **Bounds and validity.** Each axle also keeps how uncertain its μ is ([`Deviation`]), as a
-//! standard deviation made of three parts:
+//! **Bounds and validity.** Each axle also keeps how uncertain its μ is, as a standard
+//! deviation made of three parts:
 //! - the statistics of the samples, `1/√I` from the filter's information `I`;
 //! - the errors the samples share, which averaging does not remove: a relative error `ε` of
 //!   the tire model's force, a residual slip-angle bias, and the S-MHE's lag behind a
 //!   changing force (`τ Ḟ`), each turned into μ through `∂F/∂μ`, so that samples near the
 //!   linear range or in a transient are uncertain however many there are;
 //! - the road since the last sample: μ drifts by `μ √(q t)` over a time `t` without one.
-//!
-//! The MHE baseline keeps a [`Deviation`] of its own, from the same parts but the S-MHE's lag
-//! (it fits the measured `a_y` and yaw rate, not the S-MHE's forces); see [`super::mhe`].
 //!
 //! And the road may have changed altogether since the last sample (a new surface, a wet
 //! patch): [`bounds`] takes the probability of that and gives the 5 % points of the mixture of
@@ -248,9 +245,8 @@ pub struct Deviation {
     /// since, s.
     evidence_sigma: f64,
     evidence_age: f64,
-    /// The recent samples' error that averaging does not remove (model, slip angle, and for
-    /// the hierarchical method the S-MHE's lag), as a variance of μ, smoothed over the
-    /// excitation's time constant.
+    /// The recent samples' error that averaging does not remove (model, slip angle, lag),
+    /// as a variance of μ, smoothed over the excitation's time constant.
     correlated_variance: f64,
 }
 

@@ -12,7 +12,7 @@ use super::friction::{
     AxleFriction, AxleSample, Bounds, bounds, fuse, fuse_sigma, is_valid, road_change_probability,
     used_friction,
 };
-use super::front_end::{FrontEnd, tire_ax};
+use super::front_end::FrontEnd;
 use super::longitudinal::{AxleView, Longitudinal, merge};
 use super::transients::Transients;
 use super::{Estimate, EstimatorParams, FrictionEstimator, Measurement};
@@ -179,4 +179,13 @@ fn disagreement(mu: Axles<f64>, sigma: Axles<f64>) -> f64 {
     } else {
         1.0
     }
+}
+
+/// The longitudinal acceleration the tires make: the measured one less what drag and rolling
+/// resistance do (they slow the car without the tires' friction).
+fn tire_ax(p: &EstimatorParams, m: &Measurement) -> f64 {
+    let v = &p.vehicle;
+    let resistance = v.drag_area * m.speed * m.speed.abs()
+        + v.rolling_resistance * v.mass * super::vehicle::GRAVITY;
+    m.ax + resistance / v.mass
 }

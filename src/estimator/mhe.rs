@@ -33,7 +33,7 @@ use super::friction::{
     Bounds, Deviation, Observability, bounds, is_valid, road_change_probability, sample_weight,
     shrunk, used_friction,
 };
-use super::front_end::{FrontEnd, tire_ax};
+use super::front_end::FrontEnd;
 use super::mhe_qp::QpWorkspace;
 use super::tire::{AxleAtSlip, AxleTerms};
 use super::transients::Transients;
@@ -108,11 +108,10 @@ pub struct TraditionalMhe {
     /// [`super::friction`]), so that the two methods' bounds and validity mean the same.
     deviation: Deviation,
     transients: Transients,
-    /// μ smoothed over the excitation's time constant: what "within 10 %" is a share of.
+    /// μ smoothed over the excitation's time constant, for the scale of "within 10 %".
     smoothed_mu: Option<f64>,
-    /// Metres driven since the last informative sample.
+    /// Metres driven since the last informative sample, and the last step's bounds.
     quiet_distance: f64,
-    /// The last step's bounds, where the next step's search for them starts.
     last_bounds: Option<Bounds>,
     sqp: Sqp,
     qp: QpWorkspace,
@@ -344,7 +343,7 @@ impl TraditionalMhe {
         let mu = self.mu();
         let t = &self.p.friction;
         let used = if m.is_plausible() {
-            used_friction(t, tire_ax(&self.p, m), m.ay)
+            used_friction(t, m.ax, m.ay)
         } else {
             0.0
         };
@@ -459,7 +458,6 @@ impl FrictionEstimator for TraditionalMhe {
         let Some(s) = self.front_end.begin(&self.p, raw) else {
             self.window.clear();
             self.transients.reset();
-            self.smoothed_mu = None;
             return self.held(raw);
         };
         let transient = self.transients.step(&s);
@@ -501,7 +499,7 @@ impl FrictionEstimator for TraditionalMhe {
         let k = s.dt / (p.friction.excitation_smoothing + s.dt);
         let smoothed = self.smoothed_mu.get_or_insert(mu);
         *smoothed += k * (mu - *smoothed);
-        let reference_mu = *smoothed;
+        let scale = *smoothed;
         let f = s.models.terms.front.force(alpha.front, mu);
         let r = s.models.terms.rear.force(alpha.rear, mu);
         let total = f.fy.abs() + r.fy.abs();
@@ -530,9 +528,8 @@ impl FrictionEstimator for TraditionalMhe {
             self.observability.add_information(weight);
             // What the window's samples share: the tire model's relative error, and the slip
             // angle's residual bias and its transient's error, through how both axles' force
-            // moves with μ. (The MHE fits the measured a_y and yaw rate, not the S-MHE's
-            // forces, so their lag is not in its quasi-steady samples; it counts below, while
-            // the forces change fast.)
+            // moves with μ. (The MHE fits the measured a_y and yaw rate: the S-MHE's lag
+            // behind a changing force reaches it only through the slip angles.)
             let slip_error = p.friction.slip_bias.hypot(transient.slip);
             let correlated = ((p.friction.mu_model_error * total).powi(2)
                 + (slope * slip_error).powi(2))
@@ -547,7 +544,7 @@ impl FrictionEstimator for TraditionalMhe {
             .observability
             .confidence(&p.friction, s.models.loads.front.max(s.models.loads.rear));
         // The road carries what the car uses: an estimate below it owns the difference.
-        let used = used_friction(&p.friction, tire_ax(p, &s.m), s.m.ay);
+        let used = used_friction(&p.friction, s.m.ax, s.m.ay);
         // While the forces change fast the MHE's μ follows its window through the
         // transient (the hierarchical method holds its mean): its error is the transient's
         // now, the S-MHE's lag and the slip angle's, through ∂F/∂μ.
@@ -571,9 +568,9 @@ impl FrictionEstimator for TraditionalMhe {
             mu_upper: b.upper,
             mu_front: mu,
             mu_rear: mu,
-            // Not valid while not quasi-steady (in a 0.5 Hz slalom on μ 0.3 it read 0.27 and
-            // less, confidently, before this gate and the slip transient in its deviation).
-            valid: quasi_steady && is_valid(&p.friction, reference_mu, sigma),
+            // And not valid then (in a 0.5 Hz slalom on μ 0.3 it read 0.27 and less,
+            // confidently, before this gate and the slip transient in its deviation).
+            valid: quasi_steady && is_valid(&p.friction, scale, sigma),
             confidence,
             fy_front: f.fy,
             fy_rear: r.fy,

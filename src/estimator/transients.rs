@@ -33,8 +33,6 @@ pub struct Transient {
     pub slip: f64,
 }
 
-/// What [`Transients::step`] needs of the steps before: the last forces and the smoothed
-/// rates.
 #[derive(Debug, Clone, Default)]
 pub struct Transients {
     /// The last step's S-MHE forces, and their rate of change smoothed over
@@ -51,7 +49,6 @@ impl Transients {
         *self = Transients::default();
     }
 
-    /// This step's transient, from its S-MHE forces and its measurement.
     pub fn step(&mut self, s: &Prepared) -> Transient {
         let previous = self.previous_forces.replace(s.forces).unwrap_or(s.forces);
         let k = s.dt / (FORCE_RATE_SMOOTHING + s.dt);
