@@ -30,7 +30,6 @@ mod mhe_qp;
 pub mod offsets;
 pub mod smhe;
 pub mod tire;
-pub mod transients;
 pub mod vehicle;
 
 pub use axles::{Axle, Axles};
