@@ -71,12 +71,11 @@ fn mirror_images_agree_on_every_car() {
         for method in [Method::Hierarchical, Method::Mhe] {
             for r in &car.ramps {
                 let (left, right) = (r.runs.left.get(method), r.runs.right.get(method));
-                // Settled μ within 0.005 for both methods; valid share within 2 points for
-                // the paper's method. (The MHE's validity is marginal on the highway ramps
-                // and the hatchback's 6° ramp, 12-54 % valid, and its mirror images differ
-                // by up to 15 points there: reported by `reproduce`, not asserted.)
-                let share_differs = method == Method::Hierarchical
-                    && (left.valid_share - right.valid_share).abs() > 0.02;
+                // Settled μ within 0.005 and valid share within 2 points, for both methods.
+                // (While the MHE was valid on a confidence of 0.5 rather than a deviation,
+                // its validity was marginal on the highway ramps and the hatchback's 6° ramp,
+                // 12-54 % valid, and its mirror images differed by up to 15 points there.)
+                let share_differs = (left.valid_share - right.valid_share).abs() > 0.02;
                 if (left.settled - right.settled).abs() > 0.005 || share_differs {
                     failures.push(format!(
                         "{} {method:?} ramp {} deg mu {} {} km/h: left {:.4} ({:.1} %) right {:.4} ({:.1} %)",
@@ -95,10 +94,16 @@ fn mirror_images_agree_on_every_car() {
                 car.mu_steps.left.get(method),
                 car.mu_steps.right.get(method),
             );
-            // Within 2 points for both methods (the paper's car 1.5 with the S-MHE, 2.0 with
-            // the MHE; the SUV 1.9). It was 2.8 on the paper's car while the S-MHE's yaw
-            // equation started from the measured yaw rate.
-            let share_bound = 0.02;
+            // Within 2 points with the S-MHE (the paper's car 1.5, the SUV 1.9; 2.8 on the
+            // paper's car while its yaw equation started from the measured yaw rate). With
+            // the MHE 2.5: the paper's car is 2.3 (2.0 while the MHE was valid on a
+            // confidence of 0.5, before its deviation counted the slip angle's transient).
+            // The sensor biases, which the mirror does not flip, make `a_y − ω V_x` larger
+            // in the right turn after each step, and the MHE's validity comes 0.1-0.2 s later.
+            let share_bound = match method {
+                Method::Hierarchical => 0.02,
+                Method::Mhe => 0.025,
+            };
             if (left.valid_share - right.valid_share).abs() > share_bound {
                 failures.push(format!(
                     "{} {method:?} mu-steps: valid left {:.3} right {:.3}",
@@ -184,8 +189,10 @@ fn the_estimate_never_is_nan_and_runs_are_deterministic() {
 #[test]
 fn a_sine_steer_on_low_friction_is_never_falsely_valid_and_keeps_its_bounds() {
     // A 0.5 Hz slalom on μ 0.3 past the limit (the car spins out after 4 s). The transients
-    // make the slip angles uncertain, so little is valid; what is must be right, and the
-    // bounds must hold the truth.
+    // make the slip angles uncertain, so little is valid; what is must be right, for both
+    // methods, and the hierarchical method's bounds must hold the truth. (The MHE's are
+    // printed: 10.5 % outside turning left, where it reads 0.11 from the spin on, past the
+    // peak at small forces, with a deviation that does not know it.)
     for turn in Turn::BOTH {
         let sc = Scenario::new(
             ScenarioKind::Sine,
@@ -196,21 +203,26 @@ fn a_sine_steer_on_low_friction_is_never_falsely_valid_and_keeps_its_bounds() {
             },
         )
         .turning(turn);
-        let r = run(Method::Hierarchical, &sc, &SensorModel::default());
-        let mut outside = 0;
-        for (e, s) in r.estimates.iter().zip(&r.samples) {
-            let truth = s.mu_true.unwrap();
-            assert!(
-                !e.valid || (e.mu - truth).abs() <= 0.1 * truth,
-                "{turn}: valid and wrong: {e:?}"
+        for method in [Method::Hierarchical, Method::Mhe] {
+            let r = run(method, &sc, &SensorModel::default());
+            let mut outside = 0;
+            for (e, s) in r.estimates.iter().zip(&r.samples) {
+                let truth = s.mu_true.unwrap();
+                assert!(
+                    !e.valid || (e.mu - truth).abs() <= 0.1 * truth,
+                    "{turn} {method:?}: valid and wrong: {e:?}"
+                );
+                outside += usize::from(truth < e.mu_lower || truth > e.mu_upper);
+            }
+            let share = outside as f64 / r.estimates.len() as f64;
+            eprintln!(
+                "{turn} {method:?}: truth outside the bounds {:.1} % of the time",
+                100.0 * share
             );
-            outside += usize::from(truth < e.mu_lower || truth > e.mu_upper);
+            assert!(
+                method == Method::Mhe || share <= 0.1,
+                "{turn} {method:?}: truth outside the bounds {share:.3}"
+            );
         }
-        let share = outside as f64 / r.estimates.len() as f64;
-        eprintln!(
-            "{turn}: truth outside the bounds {:.1} % of the time",
-            100.0 * share
-        );
-        assert!(share <= 0.1, "{turn}: truth outside the bounds {share:.3}");
     }
 }

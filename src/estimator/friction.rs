@@ -18,14 +18,17 @@
 //! creep there over a second or more.
 //! While the tires are not excited nothing updates: the last good value is held.
 //!
-//! **Bounds and validity.** Each axle also keeps how uncertain its μ is, as a standard
-//! deviation made of three parts:
+//! **Bounds and validity.** Each axle also keeps how uncertain its μ is ([`Deviation`]), as a
+//! standard deviation made of three parts:
 //! - the statistics of the samples, `1/√I` from the filter's information `I`;
 //! - the errors the samples share, which averaging does not remove: a relative error `ε` of
 //!   the tire model's force, a residual slip-angle bias, and the S-MHE's lag behind a
 //!   changing force (`τ Ḟ`), each turned into μ through `∂F/∂μ`, so that samples near the
 //!   linear range or in a transient are uncertain however many there are;
 //! - the road since the last sample: μ drifts by `μ √(q t)` over a time `t` without one.
+//!
+//! The MHE baseline keeps a [`Deviation`] of its own, from the same parts but the S-MHE's lag
+//! (it fits the measured `a_y` and yaw rate, not the S-MHE's forces); see [`super::mhe`].
 //!
 //! And the road may have changed altogether since the last sample (a new surface, a wet
 //! patch): [`bounds`] takes the probability of that and gives the 5 % points of the mixture of
@@ -80,8 +83,6 @@ pub struct FrictionTuning {
     pub information_half: f64,
     /// Time constant of the smoothed excitation, s.
     pub excitation_smoothing: f64,
-    /// Confidence at or above which the estimate is valid.
-    pub valid_confidence: f64,
     /// CUSUM drift and threshold, in standard deviations.
     pub change_drift: f64,
     pub change_threshold: f64,
@@ -134,7 +135,6 @@ impl Default for FrictionTuning {
             memory: 0.5,
             information_half: 5.0,
             excitation_smoothing: 0.2,
-            valid_confidence: 0.5,
             change_drift: 1.0,
             change_threshold: 12.0,
             change_shared_for: 0.5,
@@ -236,13 +236,70 @@ pub struct AxleFriction {
     shared_change: Option<(f64, f64)>,
     /// The direction of the change this axle detected at this step (±1), if it did.
     detected: Option<f64>,
+    deviation: Deviation,
+}
+
+/// How uncertain a μ is (see the module doc): the statistics of its samples and the error
+/// they share, at the last sample used, and the road's drift since. Shared by both methods so
+/// that their bounds and validity mean the same thing.
+#[derive(Debug, Clone)]
+pub struct Deviation {
     /// Standard deviation of μ at the last sample used (infinite before one), and the time
     /// since, s.
     evidence_sigma: f64,
     evidence_age: f64,
-    /// The recent samples' error that averaging does not remove (model, slip angle, lag),
-    /// as a variance of μ, smoothed over the excitation's time constant.
+    /// The recent samples' error that averaging does not remove (model, slip angle, and for
+    /// the hierarchical method the S-MHE's lag), as a variance of μ, smoothed over the
+    /// excitation's time constant.
     correlated_variance: f64,
+}
+
+impl Default for Deviation {
+    fn default() -> Self {
+        Deviation {
+            evidence_sigma: f64::INFINITY,
+            evidence_age: 0.0,
+            correlated_variance: f64::INFINITY,
+        }
+    }
+}
+
+impl Deviation {
+    /// Standard deviation of `mu`: infinite before any sample.
+    pub fn sigma(&self, t: &FrictionTuning, mu: f64) -> f64 {
+        let drift = t.mu_drift * self.evidence_age * mu * mu;
+        (self.evidence_sigma.powi(2) + drift).sqrt()
+    }
+
+    /// Seconds since the last sample taken: 0 on a step that took one.
+    pub fn evidence_age(&self) -> f64 {
+        self.evidence_age
+    }
+
+    /// A step of `dt` without a sample.
+    pub fn age(&mut self, dt: f64) {
+        self.evidence_age += dt;
+    }
+
+    /// The deviation just after a sample: the statistics of the mean (from `observability`'s
+    /// information), and the error its samples share (`correlated`, this sample's, as a
+    /// variance of μ), smoothed so that one lucky sample does not make it small.
+    pub fn settle(&mut self, observability: &Observability, correlated: f64) {
+        let statistics = 1.0 / observability.information.max(f64::MIN_POSITIVE);
+        // The same time constant as the excitation's, which this step's `advance` has
+        // already turned into a factor.
+        let k = observability.smoothing();
+        self.correlated_variance = if self.correlated_variance.is_finite() {
+            self.correlated_variance + k * (correlated - self.correlated_variance)
+        } else {
+            correlated
+        };
+        self.evidence_sigma = (statistics + self.correlated_variance).sqrt();
+        if !self.evidence_sigma.is_finite() {
+            self.evidence_sigma = f64::INFINITY;
+        }
+        self.evidence_age = 0.0;
+    }
 }
 
 impl AxleFriction {
@@ -254,9 +311,7 @@ impl AxleFriction {
             cusum_down: 0.0,
             shared_change: None,
             detected: None,
-            evidence_sigma: f64::INFINITY,
-            evidence_age: 0.0,
-            correlated_variance: f64::INFINITY,
+            deviation: Deviation::default(),
         }
     }
 
@@ -266,13 +321,12 @@ impl AxleFriction {
 
     /// Seconds since the last sample taken: 0 on a step that took one.
     pub fn evidence_age(&self) -> f64 {
-        self.evidence_age
+        self.deviation.evidence_age()
     }
 
     /// Standard deviation of the estimate (see the module doc): infinite before any sample.
     pub fn sigma(&self, t: &FrictionTuning) -> f64 {
-        let drift = t.mu_drift * self.evidence_age * self.mu * self.mu;
-        (self.evidence_sigma.powi(2) + drift).sqrt()
+        self.deviation.sigma(t, self.mu)
     }
 
     /// Confidence in [0, 1]: the observability, lowered while the change detector is
@@ -378,7 +432,7 @@ impl AxleFriction {
         self.detected = None;
         let Some(sol) = solution else {
             self.observability.advance(t, dt, 0.0);
-            self.evidence_age += dt;
+            self.deviation.age(dt);
             return None;
         };
         let mut excitation = 0.0;
@@ -392,7 +446,7 @@ impl AxleFriction {
         }
         self.observability.advance(t, dt, excitation);
         if excitation < t.excitation_min {
-            self.evidence_age += dt;
+            self.deviation.age(dt);
             return None;
         }
         let alpha_noise = sol.point.dfy_dalpha * Self::slip_sigma(t, s);
@@ -423,27 +477,7 @@ impl AxleFriction {
         let correlated = ((t.mu_model_error * s.force).powi(2) + lag * lag)
             / sol.point.dfy_dmu.powi(2)
             + slip_part.powi(2);
-        self.settle_evidence(correlated);
-    }
-
-    /// The deviation just after a sample: the statistics of the mean, and the error its
-    /// samples share (`correlated`, this sample's, as a variance of μ), smoothed so that one
-    /// lucky sample does not make it small.
-    fn settle_evidence(&mut self, correlated: f64) {
-        let statistics = 1.0 / self.observability.information.max(f64::MIN_POSITIVE);
-        // The same time constant as the excitation's, which this step's `advance` has
-        // already turned into a factor.
-        let k = self.observability.smoothing();
-        self.correlated_variance = if self.correlated_variance.is_finite() {
-            self.correlated_variance + k * (correlated - self.correlated_variance)
-        } else {
-            correlated
-        };
-        self.evidence_sigma = (statistics + self.correlated_variance).sqrt();
-        if !self.evidence_sigma.is_finite() {
-            self.evidence_sigma = f64::INFINITY;
-        }
-        self.evidence_age = 0.0;
+        self.deviation.settle(&self.observability, correlated);
     }
 
     fn absorb(&mut self, t: &FrictionTuning, sample: f64, weight: f64) {

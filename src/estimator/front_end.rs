@@ -138,3 +138,12 @@ impl FrontEnd {
             .slip_angles(s.m.speed, self.vy.vy(), s.m.yaw_rate, s.m.steer)
     }
 }
+
+/// The longitudinal acceleration the tires make: the measured one less what drag and rolling
+/// resistance do (they slow the car without the tires' friction).
+pub fn tire_ax(p: &EstimatorParams, m: &Measurement) -> f64 {
+    let v = &p.vehicle;
+    let resistance = v.drag_area * m.speed * m.speed.abs()
+        + v.rolling_resistance * v.mass * super::vehicle::GRAVITY;
+    m.ax + resistance / v.mass
+}

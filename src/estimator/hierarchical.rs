@@ -12,8 +12,9 @@ use super::friction::{
     AxleFriction, AxleSample, Bounds, bounds, fuse, fuse_sigma, is_valid, road_change_probability,
     used_friction,
 };
-use super::front_end::FrontEnd;
+use super::front_end::{FrontEnd, tire_ax};
 use super::longitudinal::{AxleView, Longitudinal, merge};
+use super::transients::Transients;
 use super::{Estimate, EstimatorParams, FrictionEstimator, Measurement};
 
 pub struct Hierarchical {
@@ -23,28 +24,13 @@ pub struct Hierarchical {
     /// μ from braking and traction, when the car sends wheel speeds.
     longitudinal: Longitudinal,
     mu: f64,
-    /// The last step's S-MHE forces, and their rate of change smoothed over
-    /// [`FORCE_RATE_SMOOTHING`]: the step-to-step difference is mostly the QP's noise.
-    previous_forces: Option<Axles<f64>>,
-    force_rate: Axles<f64>,
-    /// `|a_y − ω V_x|` less its noise floor, smoothed over the observer's lag, m/s².
-    lateral_velocity_change: f64,
+    transients: Transients,
     /// Metres driven since the last sample of either axle or of the longitudinal path: the
     /// road may have changed since.
     quiet_distance: f64,
     /// The last step's bounds, where the next step's search for them starts.
     last_bounds: Option<Bounds>,
 }
-
-/// Time constant of the smoothed force rate, s: long against the S-MHE's step-to-step noise,
-/// short against a steering transient (at 0.5 Hz it keeps 85 % of the rate).
-const FORCE_RATE_SMOOTHING: f64 = 0.2;
-
-/// What sensor noise and offsets leave of `a_y − ω V_x` in a steady turn, m/s².
-const UNSTEADY_NOISE: f64 = 0.2;
-
-/// How far the `V_y` observer trails a changing lateral velocity, s.
-const OBSERVER_LAG: f64 = 0.2;
 
 impl Hierarchical {
     pub fn new(p: EstimatorParams) -> Self {
@@ -53,9 +39,7 @@ impl Hierarchical {
             friction: Axles::both(AxleFriction::new(&p.friction)),
             longitudinal: Longitudinal::new(&p.friction),
             mu: p.friction.mu_initial,
-            previous_forces: None,
-            force_rate: Axles::default(),
-            lateral_velocity_change: 0.0,
+            transients: Transients::default(),
             quiet_distance: 0.0,
             last_bounds: None,
             p,
@@ -90,44 +74,23 @@ impl Hierarchical {
 impl FrictionEstimator for Hierarchical {
     fn step(&mut self, raw: &Measurement) -> Estimate {
         let Some(s) = self.front_end.begin(&self.p, raw) else {
-            self.previous_forces = None;
             for axle in Axle::BOTH {
                 self.friction[axle].forget_shared_change();
             }
-            self.force_rate = Axles::default();
-            self.lateral_velocity_change = 0.0;
+            self.transients.reset();
             return self.held(raw);
         };
-        let previous = self.previous_forces.replace(s.forces).unwrap_or(s.forces);
-        let k = s.dt / (FORCE_RATE_SMOOTHING + s.dt);
-        for axle in Axle::BOTH {
-            let rate = (s.forces[axle] - previous[axle]) / s.dt;
-            self.force_rate[axle] += k * (rate - self.force_rate[axle]);
-        }
+        let transient = self.transients.step(&s);
         let p = &self.p;
         let alpha = self.front_end.slip_angles(p, &s);
         let loads = s.models.loads;
         let slip_sigma = self.front_end.slip_sigma(s.m.speed);
-        // The lateral velocity changes by a_y − ω V_x (its noise floor is the sensors'); the
-        // observer trails it by about its time constant.
-        // Its memory is the observer's: the error lasts a while after the change stops.
-        let m = &s.m;
-        let change = ((m.ay - m.yaw_rate * m.speed).abs() - UNSTEADY_NOISE).max(0.0);
-        let k = s.dt / (OBSERVER_LAG + s.dt);
-        self.lateral_velocity_change += k * (change - self.lateral_velocity_change);
-        let slip_transient = self.lateral_velocity_change.max(change) * OBSERVER_LAG / m.speed;
-        // The S-MHE takes the axles' sum from a_y and their split from the yaw equation,
-        // whose force prior (a random walk) trails a fast change, and the V_y observer ties both axles' slip angles
-        // together: so while either axle's force changes fast, both axles' samples are off
-        // (at the rear's peak in a 0.5 Hz slalom, by 10 % of the force and 0.25° of slip,
-        // while the front's force falls fast).
-        let car_force_rate = self.force_rate.front.abs().max(self.force_rate.rear.abs());
         let sample = |axle| AxleSample {
             slip_angle: alpha[axle],
             slip_sigma,
             force: s.forces[axle],
-            force_rate: car_force_rate,
-            slip_transient,
+            force_rate: transient.force_rate,
+            slip_transient: transient.slip,
             load: loads[axle],
             terms: s.models.terms[axle],
         };
@@ -216,13 +179,4 @@ fn disagreement(mu: Axles<f64>, sigma: Axles<f64>) -> f64 {
     } else {
         1.0
     }
-}
-
-/// The longitudinal acceleration the tires make: the measured one less what drag and rolling
-/// resistance do (they slow the car without the tires' friction).
-fn tire_ax(p: &EstimatorParams, m: &Measurement) -> f64 {
-    let v = &p.vehicle;
-    let resistance = v.drag_area * m.speed * m.speed.abs()
-        + v.rolling_resistance * v.mass * super::vehicle::GRAVITY;
-    m.ax + resistance / v.mass
 }

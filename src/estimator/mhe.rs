@@ -29,10 +29,14 @@ use std::collections::VecDeque;
 use nalgebra::{DMatrix, DVector, DVectorView};
 
 use super::axles::Axles;
-use super::friction::{Observability, sample_weight, shrunk, used_friction};
-use super::front_end::FrontEnd;
+use super::friction::{
+    Bounds, Deviation, Observability, bounds, is_valid, road_change_probability, sample_weight,
+    shrunk, used_friction,
+};
+use super::front_end::{FrontEnd, tire_ax};
 use super::mhe_qp::QpWorkspace;
 use super::tire::{AxleAtSlip, AxleTerms};
+use super::transients::Transients;
 use super::vehicle::GRAVITY;
 use super::{Estimate, EstimatorParams, FrictionEstimator, Measurement};
 
@@ -100,6 +104,16 @@ pub struct TraditionalMhe {
     arrival: f64,
     front_end: FrontEnd,
     observability: Observability,
+    /// The deviation of μ, as the hierarchical method keeps it per axle (see
+    /// [`super::friction`]), so that the two methods' bounds and validity mean the same.
+    deviation: Deviation,
+    transients: Transients,
+    /// μ smoothed over the excitation's time constant: what "within 10 %" is a share of.
+    smoothed_mu: Option<f64>,
+    /// Metres driven since the last informative sample.
+    quiet_distance: f64,
+    /// The last step's bounds, where the next step's search for them starts.
+    last_bounds: Option<Bounds>,
     sqp: Sqp,
     qp: QpWorkspace,
     iterations: u64,
@@ -300,6 +314,11 @@ impl TraditionalMhe {
             arrival: p.mhe.prior,
             front_end: FrontEnd::new(&p),
             observability: Observability::default(),
+            deviation: Deviation::default(),
+            transients: Transients::default(),
+            smoothed_mu: None,
+            quiet_distance: 0.0,
+            last_bounds: None,
             sqp: Sqp::new(n),
             qp: QpWorkspace::default(),
             iterations: 0,
@@ -321,13 +340,20 @@ impl TraditionalMhe {
         }
     }
 
-    fn held(&self, t: f64) -> Estimate {
+    fn held(&self, m: &Measurement) -> Estimate {
         let mu = self.mu();
+        let t = &self.p.friction;
+        let used = if m.is_plausible() {
+            used_friction(t, tire_ax(&self.p, m), m.ay)
+        } else {
+            0.0
+        };
+        let b = bounds(t, mu, f64::INFINITY, used, 1.0, None);
         Estimate {
-            t,
+            t: m.t,
             mu,
-            mu_lower: 0.0,
-            mu_upper: self.p.friction.mu_max,
+            mu_lower: b.lower,
+            mu_upper: b.upper,
             mu_front: mu,
             mu_rear: mu,
             valid: false,
@@ -432,8 +458,11 @@ impl FrictionEstimator for TraditionalMhe {
     fn step(&mut self, raw: &Measurement) -> Estimate {
         let Some(s) = self.front_end.begin(&self.p, raw) else {
             self.window.clear();
-            return self.held(raw.t);
+            self.transients.reset();
+            self.smoothed_mu = None;
+            return self.held(raw);
         };
+        let transient = self.transients.step(&s);
         let alpha = self.front_end.slip_angles(&self.p, &s);
         if let Some(last) = self.window.back_mut() {
             last.dt = s.dt;
@@ -457,16 +486,26 @@ impl FrictionEstimator for TraditionalMhe {
             dt: 0.0,
         });
         if self.window.len() < self.p.mhe.window() {
-            return self.held(raw.t); // the horizon is not full yet
+            return self.held(raw); // the horizon is not full yet
         }
         self.solve();
         let p = &self.p;
 
-        // Validity as for the hierarchical method: the excitation of the axle forces.
+        // Validity and bounds as for the hierarchical method: samples of loaded, excited,
+        // quasi-steady tires carry information, and the deviation is their statistics and the
+        // error they share.
         let mu = self.mu();
+        // The window is short (10 samples), so its μ scatters from step to step (by ±0.011
+        // at μ 0.4 on the hatchback's 2.5° ramp): what "within 10 %" is a share of is the
+        // smoothed μ, or validity would flicker with the scatter near the threshold.
+        let k = s.dt / (p.friction.excitation_smoothing + s.dt);
+        let smoothed = self.smoothed_mu.get_or_insert(mu);
+        *smoothed += k * (mu - *smoothed);
+        let reference_mu = *smoothed;
         let f = s.models.terms.front.force(alpha.front, mu);
         let r = s.models.terms.rear.force(alpha.rear, mu);
         let total = f.fy.abs() + r.fy.abs();
+        let sensitivity = f.dfy_dmu.abs() + r.dfy_dmu.abs();
         let slip_sigma = (self.front_end.slip_sigma(s.m.speed).powi(2)
             + p.friction.slip_uncertainty.powi(2))
         .sqrt();
@@ -476,30 +515,65 @@ impl FrictionEstimator for TraditionalMhe {
         let nonlinear = nonlinear_at(&s.models.terms.front, alpha.front, s.forces.front)
             || nonlinear_at(&s.models.terms.rear, alpha.rear, s.forces.rear);
         let excitation = if total > 1e-9 && nonlinear {
-            mu * (f.dfy_dmu.abs() + r.dfy_dmu.abs()) / total
+            mu * sensitivity / total
         } else {
             0.0
         };
         self.observability.advance(&p.friction, s.dt, excitation);
-        if excitation >= p.friction.excitation_min {
+        let excited = excitation >= p.friction.excitation_min;
+        let lag = p.friction.force_lag * transient.force_rate;
+        let slope = f.dfy_dalpha.abs() + r.dfy_dalpha.abs();
+        let quasi_steady = lag <= p.friction.transient_share_max * f.fy.abs().max(r.fy.abs());
+        if excited && quasi_steady {
             let weight = sample_weight(&p.friction, f.dfy_dmu, f.fy, f.dfy_dalpha * slip_sigma)
                 + sample_weight(&p.friction, r.dfy_dmu, r.fy, r.dfy_dalpha * slip_sigma);
             self.observability.add_information(weight);
+            // What the window's samples share: the tire model's relative error, and the slip
+            // angle's residual bias and its transient's error, through how both axles' force
+            // moves with μ. (The MHE fits the measured a_y and yaw rate, not the S-MHE's
+            // forces, so their lag is not in its quasi-steady samples; it counts below, while
+            // the forces change fast.)
+            let slip_error = p.friction.slip_bias.hypot(transient.slip);
+            let correlated = ((p.friction.mu_model_error * total).powi(2)
+                + (slope * slip_error).powi(2))
+                / sensitivity.powi(2);
+            self.deviation.settle(&self.observability, correlated);
+            self.quiet_distance = 0.0;
+        } else {
+            self.deviation.age(s.dt);
+            self.quiet_distance += s.m.speed.abs() * s.dt;
         }
         let confidence = self
             .observability
             .confidence(&p.friction, s.models.loads.front.max(s.models.loads.rear));
-        // The baseline carries no deviation of its μ: its bounds are only what the car uses
-        // and the search range.
-        let used = used_friction(&p.friction, s.m.ax, s.m.ay);
+        // The road carries what the car uses: an estimate below it owns the difference.
+        let used = used_friction(&p.friction, tire_ax(p, &s.m), s.m.ay);
+        // While the forces change fast the MHE's μ follows its window through the
+        // transient (the hierarchical method holds its mean): its error is the transient's
+        // now, the S-MHE's lag and the slip angle's, through ∂F/∂μ.
+        let transient_error = if quasi_steady {
+            0.0
+        } else {
+            lag.hypot(slope * transient.slip) / sensitivity
+        };
+        let sigma = self
+            .deviation
+            .sigma(&p.friction, mu)
+            .hypot(transient_error)
+            .hypot((used - mu).max(0.0));
+        let changed = road_change_probability(&p.friction, self.quiet_distance);
+        let b = bounds(&p.friction, mu, sigma, used, changed, self.last_bounds);
+        self.last_bounds = Some(b);
         Estimate {
             t: raw.t,
             mu,
-            mu_lower: used.min(p.friction.mu_max),
-            mu_upper: p.friction.mu_max,
+            mu_lower: b.lower,
+            mu_upper: b.upper,
             mu_front: mu,
             mu_rear: mu,
-            valid: confidence >= p.friction.valid_confidence,
+            // Not valid while not quasi-steady (in a 0.5 Hz slalom on μ 0.3 it read 0.27 and
+            // less, confidently, before this gate and the slip transient in its deviation).
+            valid: quasi_steady && is_valid(&p.friction, reference_mu, sigma),
             confidence,
             fy_front: f.fy,
             fy_rear: r.fy,

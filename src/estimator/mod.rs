@@ -13,6 +13,8 @@
 //! - [`longitudinal`]: μ from braking and traction with wheel speeds (slip ratio, inverse
 //!   longitudinal MF 5.2), fused with the lateral path by information;
 //! - [`friction`]: lower layer, the inverse tire model per axle, its filter and the fusion;
+//! - [`front_end`] and [`transients`]: what both methods share, the inputs prepared for a
+//!   step and how far the car is from a steady state;
 //! - [`hierarchical`]: the paper's method, the layers put together;
 //! - [`mhe`]: the paper's baseline, a traditional MHE on μ with horizon 10.
 //!
@@ -30,6 +32,7 @@ mod mhe_qp;
 pub mod offsets;
 pub mod smhe;
 pub mod tire;
+pub mod transients;
 pub mod vehicle;
 
 pub use axles::{Axle, Axles};
