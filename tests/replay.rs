@@ -264,3 +264,127 @@ fn replay_stats_score_the_drive_against_its_truth() {
         "{scored}"
     );
 }
+
+/// One estimator step of `replay --csv`.
+struct Step {
+    /// From the log's first step, s.
+    t: f64,
+    mu: f64,
+    lower: f64,
+    upper: f64,
+    valid: bool,
+}
+
+fn replayed_steps(log: &std::path::Path, csv: &std::path::Path) -> Vec<Step> {
+    let s = frictiond()
+        .arg("replay")
+        .arg(log)
+        .args([
+            "--config",
+            "examples/frictiond.toml",
+            "--interface",
+            "any",
+            "--csv",
+        ])
+        .arg(csv)
+        .output()
+        .expect("frictiond replay");
+    assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
+    let text = std::fs::read_to_string(csv).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let [t, mu, lower, upper, valid] = ["t", "mu", "mu_lower", "mu_upper", "valid"]
+        .map(|c| header.iter().position(|&h| h == c).expect(c));
+    let rows: Vec<Vec<f64>> = (text.lines().skip(1))
+        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+        .collect();
+    let t0 = rows[0][t];
+    (rows.iter())
+        .map(|r| Step {
+            t: r[t] - t0,
+            mu: r[mu],
+            lower: r[lower],
+            upper: r[upper],
+            valid: r[valid] == 1.0,
+        })
+        .collect()
+}
+
+/// `log` with the frames of 5.0 s ≤ t < 6.0 s cut, and each 10 ms group of frames (one
+/// sample) arriving as a loaded box reads them: with `stalls`, 5 % of the groups block the
+/// reader for 10–50 ms, and what queued meanwhile comes at once (a small LCG from `seed`: the
+/// same stalls every run).
+fn with_a_gap(log: &str, stalls: bool, seed: u64) -> String {
+    let start: f64 = log[1..log.find(')').unwrap()].parse().unwrap();
+    let (mut state, mut arrival, mut blocked) = (seed, 0.0f64, 0.0f64);
+    let mut group = f64::NAN;
+    let mut out = String::new();
+    for line in log.lines() {
+        let close = line.find(')').unwrap();
+        let t: f64 = line[1..close].parse().unwrap();
+        if (5.0..6.0).contains(&(t - start)) {
+            continue;
+        }
+        if t != group {
+            group = t;
+            state = (state.wrapping_mul(6364136223846793005)).wrapping_add(1442695040888963407);
+            let u = (state >> 33) as f64 / (1u64 << 31) as f64;
+            if stalls && u < 0.05 {
+                blocked = t + 0.01 + 0.04 * u / 0.05;
+            }
+        }
+        arrival = arrival.max(t).max(blocked);
+        out += &format!("({arrival:.6}){}\n", &line[close + 1..]);
+    }
+    out
+}
+
+/// After a second without inputs in a turn at the limit (μ 0.4) the estimator restarts its
+/// lateral velocity and its S-MHE mid-turn. It must not settle on a wrong μ, nor claim one:
+/// valid again to the end from 7.3 s (1.3 s after the inputs return), valid only within 5 %,
+/// the truth within the bounds from 7.0 s; turning either way, with the frames on time or
+/// stalling, and on a capture of the bus in the test VM (`tests/data/vm-burst-gap.log`: the
+/// daemon's own frames left out, as its socket does not read them).
+#[test]
+fn a_gap_in_a_turn_at_the_limit_is_recovered_from_on_time_or_in_bursts_turning_either_way() {
+    let dir = temp_dir();
+    let mut cases = vec![("the VM capture".to_string(), dir.path().join("capture.log"))];
+    std::fs::copy("tests/data/vm-burst-gap.log", &cases[0].1).unwrap();
+    for steer in ["2.5", "-2.5"] {
+        let log = dir.path().join(format!("ramp{steer}.log"));
+        simulate_candump("ramp", 9, &["--steer-deg", steer], &log);
+        let text = std::fs::read_to_string(&log).unwrap();
+        for (stalls, seed) in [(false, 1), (true, 1), (true, 2), (true, 3)] {
+            let played = dir.path().join(format!("gap{steer}-{stalls}-{seed}.log"));
+            std::fs::write(&played, with_a_gap(&text, stalls, seed)).unwrap();
+            cases.push((
+                format!("steer {steer}°, stalls {stalls} (seed {seed})"),
+                played,
+            ));
+        }
+    }
+    for (case, log) in &cases {
+        let steps = replayed_steps(log, &dir.path().join("steps.csv"));
+        let after: Vec<&Step> = steps.iter().filter(|s| s.t >= 6.0).collect();
+        let last_invalid = after.iter().rev().find(|s| !s.valid).map_or(6.0, |s| s.t);
+        let recovered = after.iter().find(|s| s.t > last_invalid).map(|s| s.t);
+        eprintln!("{case}: valid again from {recovered:?} s to the end");
+        // Measured: 6.01–6.98 s, and 6.62 s on the capture; before the observer kept its μ
+        // and the S-MHE restarted at the turn's forces, 7.40–8.26 s, and 7.27 s.
+        assert!(recovered.is_some_and(|t| t <= 7.3), "{case}: {recovered:?}");
+        for s in &after {
+            assert!(
+                !s.valid || (s.mu - 0.4).abs() <= 0.02,
+                "{case}: valid at {} at {} s",
+                s.mu,
+                s.t
+            );
+            assert!(
+                s.t < 7.0 || (s.lower..=s.upper).contains(&0.4),
+                "{case}: the truth outside [{}, {}] at {} s",
+                s.lower,
+                s.upper,
+                s.t
+            );
+        }
+    }
+}

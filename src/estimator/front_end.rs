@@ -65,8 +65,20 @@ impl FrontEnd {
         let dt = previous.map(|prev| raw.t - prev.t).unwrap_or(0.0);
         let usable = previous.is_some() && dt > 0.0 && dt <= p.max_gap;
         if !usable || raw.speed < p.min_speed {
-            self.vy.reset();
-            self.forces = Axles::default();
+            match previous {
+                Some(_) => self.vy.restart(dt),
+                None => self.vy.reset(),
+            }
+            // The S-MHE's force prior restarts where a steady turn at this a_y would have it
+            // (the axles' split by the moments about the CG), not at zero: from zero, the
+            // forces of a restart mid-turn trail the real ones for ~0.1 s.
+            let v = &p.vehicle;
+            let total = v.mass * raw.corrected(&self.offsets).ay;
+            let wheelbase = v.lf + v.lr;
+            self.forces = Axles {
+                front: total * v.lr / wheelbase,
+                rear: total * v.lf / wheelbase,
+            };
             self.model_yaw_rate = None;
             return None;
         }

@@ -225,7 +225,22 @@ impl LateralVelocityObserver {
         }
     }
 
-    /// Forgets the state, e.g. after a gap in the input.
+    /// Starts again after `elapsed` s without a step (a gap in the input, a stop): `V_y` from
+    /// zero, as at the start, but the road keeps its μ, whose variance has grown by the random
+    /// walk over the gap. Forgetting μ too sends the filter in a turn back along the ridge
+    /// where a larger slip at a lower μ gives the same forces, from its initial μ: after a
+    /// 1 s gap at the limit of a μ 0.4 turn it settled at 0.5 (the front's μ with it).
+    pub fn restart(&mut self, elapsed: f64) {
+        let t = &self.tuning;
+        let mu = self.x[MU];
+        let mu_variance = (self.p[(MU, MU)] + t.mu_process_noise.powi(2) * elapsed.max(0.0))
+            .min(t.mu_uncertainty.powi(2));
+        self.reset();
+        self.x[MU] = mu;
+        self.p[(MU, MU)] = mu_variance;
+    }
+
+    /// Forgets the state: at the start, and after a fault.
     pub fn reset(&mut self) {
         self.x = Vector2::new(0.0, self.tuning.mu_initial);
         self.p = Matrix2::from_diagonal(&Vector2::new(0.01, self.tuning.mu_uncertainty.powi(2)));
