@@ -369,7 +369,8 @@ fn a_gap_in_a_turn_at_the_limit_is_recovered_from_on_time_or_in_bursts_turning_e
         let recovered = after.iter().find(|s| s.t > last_invalid).map(|s| s.t);
         eprintln!("{case}: valid again from {recovered:?} s to the end");
         // Measured: 6.01–6.98 s, and 6.62 s on the capture; before the observer kept its μ
-        // and the S-MHE restarted at the turn's forces, 7.40–8.26 s, and 7.27 s.
+        // and the S-MHE restarted at the turn's forces, 7.40–8.26 s on the simulated drives,
+        // which fail here, and 7.27 s on the capture, which guards against regressions only.
         assert!(recovered.is_some_and(|t| t <= 7.3), "{case}: {recovered:?}");
         for s in &after {
             assert!(

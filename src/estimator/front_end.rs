@@ -66,7 +66,8 @@ impl FrontEnd {
         let usable = previous.is_some() && dt > 0.0 && dt <= p.max_gap;
         if !usable || raw.speed < p.min_speed {
             match previous {
-                Some(_) => self.vy.restart(dt),
+                // Time going backwards: how long the gap was is unknown.
+                Some(_) => self.vy.restart(if dt > 0.0 { dt } else { f64::INFINITY }),
                 None => self.vy.reset(),
             }
             // The S-MHE's force prior restarts where a steady turn at this a_y would have it

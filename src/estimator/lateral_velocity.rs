@@ -225,16 +225,17 @@ impl LateralVelocityObserver {
         }
     }
 
-    /// Starts again after `elapsed` s without a step (a gap in the input, a stop): `V_y` from
-    /// zero, as at the start, but the road keeps its μ, whose variance has grown by the random
-    /// walk over the gap. Forgetting μ too sends the filter in a turn back along the ridge
-    /// where a larger slip at a lower μ gives the same forces, from its initial μ: after a
-    /// 1 s gap at the limit of a μ 0.4 turn it settled at 0.5 (the front's μ with it).
+    /// Starts again after `elapsed` s without a step (a gap in the input, a stop; infinite
+    /// when unknown): `V_y` from zero, as at the start, but the road keeps its μ, whose
+    /// variance has grown by the random walk over the gap, up to the initial uncertainty.
+    /// Forgetting μ too sends the filter, restarted in a turn, back along the ridge where a
+    /// larger slip at a lower μ gives the same forces, from its initial μ: after a 1 s gap at
+    /// the limit of a μ 0.4 turn it settled at 0.5, and the front axle's estimate with it.
     pub fn restart(&mut self, elapsed: f64) {
         let t = &self.tuning;
         let mu = self.x[MU];
-        let mu_variance = (self.p[(MU, MU)] + t.mu_process_noise.powi(2) * elapsed.max(0.0))
-            .min(t.mu_uncertainty.powi(2));
+        let grown = self.p[(MU, MU)] + t.mu_process_noise.powi(2) * elapsed.max(0.0);
+        let mu_variance = grown.min(t.mu_uncertainty.powi(2));
         self.reset();
         self.x[MU] = mu;
         self.p[(MU, MU)] = mu_variance;
@@ -253,6 +254,27 @@ impl LateralVelocityObserver {
 mod tests {
     use super::*;
     use crate::estimator::tire::TireParams;
+
+    #[test]
+    fn a_restart_keeps_mu_with_the_random_walk_of_the_gap_and_forgets_vy() {
+        let tuning = LateralVelocityTuning::default();
+        let mut o = LateralVelocityObserver::new(tuning);
+        o.x = Vector2::new(-0.3, 0.4);
+        o.p = Matrix2::from_diagonal(&Vector2::new(1e-4, 1e-4));
+        o.restart(1.0);
+        assert_eq!(o.vy(), 0.0);
+        assert_eq!(o.mu(), 0.4);
+        let grown = 1e-4 + tuning.mu_process_noise.powi(2);
+        assert!((o.p[(MU, MU)] - grown).abs() < 1e-15, "{}", o.p[(MU, MU)]);
+        // A gap of unknown length (time went backwards), or a long one: the whole initial
+        // uncertainty, but still the same road's μ.
+        o.restart(f64::INFINITY);
+        assert_eq!(o.p[(MU, MU)], tuning.mu_uncertainty.powi(2));
+        assert_eq!(o.mu(), 0.4);
+        // A fresh start forgets μ.
+        o.reset();
+        assert_eq!(o.mu(), tuning.mu_initial);
+    }
 
     /// Forces from the estimator's own model at a known (V_y, μ): the filter must find both,
     /// starting from the wrong friction, with the kinematics held still.
