@@ -290,6 +290,11 @@ fn replayed_steps(log: &std::path::Path, csv: &std::path::Path) -> Vec<Step> {
         .output()
         .expect("frictiond replay");
     assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
+    steps_of(csv)
+}
+
+/// The steps of an estimates CSV (`replay --csv`, `estimate --csv`).
+fn steps_of(csv: &std::path::Path) -> Vec<Step> {
     let text = std::fs::read_to_string(csv).unwrap();
     let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
     let [t, mu, lower, upper, valid] = ["t", "mu", "mu_lower", "mu_upper", "valid"]
@@ -307,6 +312,31 @@ fn replayed_steps(log: &std::path::Path, csv: &std::path::Path) -> Vec<Step> {
             valid: r[valid] == 1.0,
         })
         .collect()
+}
+
+/// After the inputs return at 6.0 s on a road of μ 0.4: valid to the end from `by` s on,
+/// valid only within 5 %, and the truth within the bounds from 7.0 s.
+fn assert_recovers_from_the_gap(case: &str, steps: &[Step], by: f64) {
+    let after: Vec<&Step> = steps.iter().filter(|s| s.t >= 6.0).collect();
+    let last_invalid = after.iter().rev().find(|s| !s.valid).map_or(6.0, |s| s.t);
+    let recovered = after.iter().find(|s| s.t > last_invalid).map(|s| s.t);
+    eprintln!("{case}: valid again from {recovered:?} s to the end");
+    assert!(recovered.is_some_and(|t| t <= by), "{case}: {recovered:?}");
+    for s in &after {
+        assert!(
+            !s.valid || (s.mu - 0.4).abs() <= 0.02,
+            "{case}: valid at {} at {} s",
+            s.mu,
+            s.t
+        );
+        assert!(
+            s.t < 7.0 || (s.lower..=s.upper).contains(&0.4),
+            "{case}: the truth outside [{}, {}] at {} s",
+            s.lower,
+            s.upper,
+            s.t
+        );
+    }
 }
 
 /// `log` with the frames of 5.0 s ≤ t < 6.0 s cut, and each 10 ms group of frames (one
@@ -364,28 +394,63 @@ fn a_gap_in_a_turn_at_the_limit_is_recovered_from_on_time_or_in_bursts_turning_e
     }
     for (case, log) in &cases {
         let steps = replayed_steps(log, &dir.path().join("steps.csv"));
-        let after: Vec<&Step> = steps.iter().filter(|s| s.t >= 6.0).collect();
-        let last_invalid = after.iter().rev().find(|s| !s.valid).map_or(6.0, |s| s.t);
-        let recovered = after.iter().find(|s| s.t > last_invalid).map(|s| s.t);
-        eprintln!("{case}: valid again from {recovered:?} s to the end");
         // Measured: 6.01–6.98 s, and 6.62 s on the capture; before the observer kept its μ
         // and the S-MHE restarted at the turn's forces, 7.40–8.26 s on the simulated drives,
         // which fail here, and 7.27 s on the capture, which guards against regressions only.
-        assert!(recovered.is_some_and(|t| t <= 7.3), "{case}: {recovered:?}");
-        for s in &after {
-            assert!(
-                !s.valid || (s.mu - 0.4).abs() <= 0.02,
-                "{case}: valid at {} at {} s",
-                s.mu,
-                s.t
-            );
-            assert!(
-                s.t < 7.0 || (s.lower..=s.upper).contains(&0.4),
-                "{case}: the truth outside [{}, {}] at {} s",
-                s.lower,
-                s.upper,
-                s.t
-            );
+        assert_recovers_from_the_gap(case, &steps, 7.3);
+    }
+}
+
+/// The same gap on each simulated car with its own parameters (`estimate --vehicle`), turning
+/// either way on the 3° ramp at μ 0.4 (the hatchback is not valid at 2.5°): valid again to the
+/// end within 0.6 s of the inputs' return, only within 5 %, the truth within the bounds from
+/// 1 s after. Measured 0.01–0.41 s; before the restart kept μ and the turn's forces,
+/// 0.66–1.18 s.
+#[test]
+fn a_gap_in_a_turn_at_the_limit_is_recovered_from_on_every_car_turning_either_way() {
+    let dir = temp_dir();
+    for car in ["paper", "hatchback", "suv"] {
+        for steer in ["3", "-3"] {
+            let case = format!("{car}, steer {steer}°");
+            let drive = dir.path().join("drive.csv");
+            let s = frictiond()
+                .args([
+                    "simulate",
+                    "--scenario",
+                    "ramp",
+                    "--vehicle",
+                    car,
+                    "--steer-deg",
+                    steer,
+                ])
+                .args(["--duration", "9", "--csv"])
+                .arg(&drive)
+                .output()
+                .expect("frictiond simulate");
+            assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
+            // The samples of 5.0 s ≤ t < 6.0 s cut.
+            let text = std::fs::read_to_string(&drive).unwrap();
+            let kept: Vec<&str> = (text.lines().enumerate())
+                .filter(|&(i, l)| {
+                    i == 0
+                        || !(5.0..6.0)
+                            .contains(&l.split(',').next().unwrap().parse::<f64>().unwrap())
+                })
+                .map(|(_, l)| l)
+                .collect();
+            let gap = dir.path().join("gap.csv");
+            std::fs::write(&gap, kept.join("\n") + "\n").unwrap();
+            let estimates = dir.path().join("estimates.csv");
+            let s = frictiond()
+                .arg("estimate")
+                .arg(&gap)
+                .args(["--vehicle", car, "--csv"])
+                .arg(&estimates)
+                .output()
+                .expect("frictiond estimate");
+            assert!(s.status.success(), "{}", String::from_utf8_lossy(&s.stderr));
+            let steps = steps_of(&estimates);
+            assert_recovers_from_the_gap(&case, &steps, 6.6);
         }
     }
 }

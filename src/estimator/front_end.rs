@@ -67,7 +67,7 @@ impl FrontEnd {
         if !usable || raw.speed < p.min_speed {
             match previous {
                 // Time going backwards: how long the gap was is unknown.
-                Some(_) => self.vy.restart(if dt > 0.0 { dt } else { f64::INFINITY }),
+                Some(_) => self.vy.restart(if dt >= 0.0 { dt } else { f64::INFINITY }),
                 None => self.vy.reset(),
             }
             // The S-MHE's force prior restarts where a steady turn at this a_y would have it

@@ -230,7 +230,8 @@ impl LateralVelocityObserver {
     /// variance has grown by the random walk over the gap, up to the initial uncertainty.
     /// Forgetting μ too sends the filter, restarted in a turn, back along the ridge where a
     /// larger slip at a lower μ gives the same forces, from its initial μ: after a 1 s gap at
-    /// the limit of a μ 0.4 turn it settled at 0.5, and the front axle's estimate with it.
+    /// the limit of a μ 0.4 turn it took 1.4–2.3 s to be valid again, and on one replay of a
+    /// VM's bus it settled at 0.5 (the front axle's estimate with it).
     pub fn restart(&mut self, elapsed: f64) {
         let t = &self.tuning;
         let mu = self.x[MU];
