@@ -37,6 +37,13 @@
 //! ([`Daemon::status_line`]: μ, valid or why not, frames in and out, rejections), which
 //! `systemctl status` shows, and once a minute the counters are logged at info level. Both
 //! allocate a little, once a second at most, never per frame.
+//!
+//! A box too slow or too loaded for `estimator.rate_hz` shows as ticks that come late: the
+//! pipeline steps once at a late tick and passes over the step times it missed, which are
+//! counted (`steps_skipped`, beside `steps`). Once a second the tick checks the share passed
+//! over: above 10 % it warns once (a slower estimator is valid less often), and it says so
+//! again when the share is back under 2 % (apart, so that a loaded box does not toggle it);
+//! meanwhile the status line says "behind rate_hz".
 
 use std::future::Future;
 use std::time::{Duration, Instant};
@@ -66,6 +73,11 @@ pub struct Counters {
     /// Output frames that are not a valid CAN frame (an ID or length out of range), not sent.
     pub output_unbuildable: u64,
     pub reopened: u64,
+    /// Estimator steps run (those on fresh inputs; a step with stale inputs is no step).
+    pub steps: u64,
+    /// Step times passed over because the tick came more than a step period late: the box
+    /// too slow or too loaded for `estimator.rate_hz` (see [`Pipeline::steps_skipped`]).
+    pub steps_skipped: u64,
 }
 
 /// Something that happens repeatedly and is logged once per episode.
@@ -105,6 +117,11 @@ const COUNTERS_LOGGED_EVERY: Duration = Duration::from_secs(60);
 /// stamps: the two drift apart by NTP's slew, at most 0.5 ms a second.
 const STAMPS_RENEWED_EVERY: Duration = Duration::from_millis(100);
 
+/// The share of a second's step times passed over that starts a "falling behind" episode,
+/// and the share under which it ends: apart, so that a loaded box does not toggle it.
+const BEHIND_FROM: f64 = 0.10;
+const BEHIND_UNTIL: f64 = 0.02;
+
 /// How often a converged calibration is saved while the daemon runs.
 pub const CALIBRATION_SAVE_PERIOD: Duration = Duration::from_secs(300);
 /// A calibration is saved only once each value is known to this share of itself.
@@ -141,6 +158,10 @@ pub struct Daemon {
     unbuildable: Episode,
     /// No trigger frame (`[output] step_on`): outputs go out without a step.
     trigger_silent: Episode,
+    /// The tick falling behind `estimator.rate_hz` (a second at a time).
+    behind: Episode,
+    /// When the step rate was last checked, and the steps skipped then.
+    rate_checked: Option<(Instant, u64)>,
     rejected_logged: u64,
     /// The systemd watchdog's interval, when it is on.
     watchdog: Option<Duration>,
@@ -182,6 +203,8 @@ impl Daemon {
             bus_errors: Episode::default(),
             unbuildable: Episode::default(),
             trigger_silent: Episode::default(),
+            behind: Episode::default(),
+            rate_checked: None,
             rejected_logged: 0,
             watchdog: sd_notify::watchdog_enabled(),
             last_ping: now,
@@ -453,7 +476,10 @@ impl Daemon {
     fn advance(&mut self, t: f64) {
         let mut due = std::mem::take(&mut self.due);
         due.clear();
-        self.pipeline.advance(t, &mut due);
+        if self.pipeline.advance(t, &mut due) {
+            self.counters.steps += 1;
+        }
+        self.counters.steps_skipped = self.pipeline.steps_skipped();
         if !due.is_empty() {
             self.note_trigger();
         }
@@ -533,11 +559,57 @@ impl Daemon {
         if c.send_dropped > 0 {
             line.push_str(&format!(" | send dropped {}", c.send_dropped));
         }
+        if self.behind.active {
+            line.push_str(&format!(
+                " | behind rate_hz, steps skipped {}",
+                c.steps_skipped
+            ));
+        }
         line
+    }
+
+    /// Once a second, on the tick: whether the step times passed over in the second since the
+    /// last check start or end a "falling behind" episode, logged once each way. Not with
+    /// `[output] step_on`, where the trigger frames set the steps.
+    fn check_step_rate(&mut self, now: Instant) {
+        let skipped = self.counters.steps_skipped;
+        let Some((checked, skipped_then)) = self.rate_checked else {
+            self.rate_checked = Some((now, skipped));
+            return;
+        };
+        let elapsed = now.saturating_duration_since(checked).as_secs_f64();
+        if elapsed < STATUS_EVERY.as_secs_f64() || self.pipeline.trigger_message().is_some() {
+            return;
+        }
+        self.rate_checked = Some((now, skipped));
+        let period = self.pipeline.step_period();
+        let due = elapsed / period;
+        let share = (skipped - skipped_then) as f64 / due;
+        let configured = 1.0 / period;
+        let kept = (due - (skipped - skipped_then) as f64).max(0.0) / elapsed;
+        if share > BEHIND_FROM {
+            if self.behind.hit() {
+                warn!(
+                    rate_hz = format!("{kept:.0}"),
+                    configured_hz = configured,
+                    "the estimator falls behind estimator.rate_hz (a slow or loaded box): it steps less often, and is valid less often; step times passed over are counted (steps_skipped)"
+                );
+            }
+        } else if share < BEHIND_UNTIL
+            && let Some(seconds) = self.behind.clear()
+        {
+            info!(
+                rate_hz = format!("{kept:.0}"),
+                seconds,
+                steps_skipped = skipped,
+                "the estimator keeps estimator.rate_hz again"
+            );
+        }
     }
 
     /// Sends the status line once a second and logs the counters once a minute.
     fn report(&mut self, now: Instant) {
+        self.check_step_rate(now);
         if self
             .status_sent
             .is_none_or(|sent| now.saturating_duration_since(sent) >= STATUS_EVERY)
@@ -715,6 +787,64 @@ mod tests {
         assert_eq!(sample.status, crate::gateway::pipeline::Status::InputStale);
         assert!(sample.time > 1.7e9, "wall-clock time: {}", sample.time);
         assert!(rx.try_recv().is_err());
+    }
+
+    /// Ticks from `from` every `every` for `seconds`, each after a fresh set of inputs;
+    /// returns when the next would be. Each is late as a timer is, by 0.5 ms and 1 µs more
+    /// each tick: not on the pipeline's step times exactly, which would be a tie that the
+    /// sum of periods breaks either way.
+    fn tick_with_inputs(
+        daemon: &mut Daemon,
+        from: Instant,
+        every: Duration,
+        seconds: f64,
+    ) -> Instant {
+        for k in 0.. {
+            let due = from + every * k;
+            if due.saturating_duration_since(from).as_secs_f64() >= seconds {
+                return due;
+            }
+            let now = due + Duration::from_micros(500 + u64::from(k));
+            let t = daemon.clock(now);
+            for id in [0x101, 0x102, 0x104] {
+                daemon.on_frame_at(data_frame(id, &[0; 8]), t);
+            }
+            daemon.tick_at(now);
+        }
+        unreachable!()
+    }
+
+    #[test]
+    fn a_tick_that_falls_behind_the_step_rate_is_counted_and_is_an_episode() {
+        let mut daemon = unopened_daemon();
+        let on_time = Duration::from_millis(10);
+        let started = daemon.started;
+        // The first step sets the step times: every 10 ms from 0.
+        daemon.tick_at(started);
+        let now = tick_with_inputs(&mut daemon, started + on_time, on_time, 1.5);
+        let c = daemon.counters();
+        assert_eq!((c.steps, c.steps_skipped), (150, 0), "a step a tick: {c:?}");
+        assert!(!daemon.behind.active);
+
+        // A tick every 35 ms: 2 step times of 3.5 passed over at each but the first.
+        let now = tick_with_inputs(&mut daemon, now, Duration::from_millis(35), 2.0);
+        let c = daemon.counters();
+        assert!(daemon.behind.active, "falling behind: {c:?}");
+        assert_eq!((c.steps, c.steps_skipped), (150 + 58, 2 * 57), "{c:?}");
+        assert!(
+            daemon
+                .status_line()
+                .ends_with(&format!("| behind rate_hz, steps skipped {}", 2 * 57)),
+            "{}",
+            daemon.status_line()
+        );
+
+        // Back on time: the episode ends at the next check, a second on at most.
+        tick_with_inputs(&mut daemon, now, on_time, 2.5);
+        assert!(!daemon.behind.active);
+        let skipped_at_return = 2 * 57 + 2;
+        assert_eq!(daemon.counters().steps_skipped, skipped_at_return);
+        assert!(!daemon.status_line().contains("behind"));
     }
 
     #[test]

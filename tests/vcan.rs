@@ -527,7 +527,9 @@ fn drive_in_process(extra: &[&str]) -> Drive {
 }
 
 /// Every input frame decoded, every output frame sent and seen, nothing else counted. Each
-/// FRICTION_ESTIMATE seen came with its FRICTION_BOUNDS.
+/// FRICTION_ESTIMATE seen came with its FRICTION_BOUNDS. The estimator stepped at
+/// `rate_hz` (100 Hz) while the 7 s of inputs were fresh, 5 % of the step times passed over
+/// at most (a tick a whole period late: 7 and 13 of about 720 in a VM run under emulation).
 fn assert_clean_counters(drive: &Drive) {
     let c = drive.counters;
     assert_eq!(
@@ -536,9 +538,16 @@ fn assert_clean_counters(drive: &Drive) {
             received: drive.input_frames,
             decoded: drive.input_frames,
             sent: 2 * drive.outputs.len() as u64,
+            steps: c.steps,
+            steps_skipped: c.steps_skipped,
             ..Counters::default()
         },
         "the counters of a clean drive"
+    );
+    eprintln!("steps {}, skipped {}", c.steps, c.steps_skipped);
+    assert!(
+        (690..=760).contains(&(c.steps + c.steps_skipped)) && c.steps_skipped <= 36,
+        "100 Hz for 7 s, 5 % skipped at most: {c:?}"
     );
 }
 

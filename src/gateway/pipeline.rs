@@ -423,6 +423,8 @@ pub struct Pipeline {
     calibrator: Option<Calibrator>,
     step_period: f64,
     next_step: Option<f64>,
+    /// Step times passed over because [`Pipeline::advance`] came more than a period late.
+    steps_skipped: u64,
     last: Option<Estimate>,
     output: Output,
     next_output: Option<f64>,
@@ -589,6 +591,7 @@ impl Pipeline {
             held: PerQuantity::default(),
             rejections: PerQuantity::default(),
             next_step: None,
+            steps_skipped: 0,
             last: None,
             output,
             next_output: None,
@@ -633,6 +636,13 @@ impl Pipeline {
             None => self.step_period,
             Some(_) => self.output.period / 2.0,
         }
+    }
+
+    /// Step times passed over so far because [`Pipeline::advance`] was called more than a
+    /// step period late (a daemon whose tick falls behind, a replay with a gap in its log),
+    /// each step once. Always 0 with `[output] step_on`, whose steps come with the frames.
+    pub fn steps_skipped(&self) -> u64 {
+        self.steps_skipped
     }
 
     /// Frames rejected by counter and checksum checks so far.
@@ -763,9 +773,11 @@ impl Pipeline {
         let next = *self.next_step.get_or_insert(time);
         if time >= next {
             stepped = self.step(time);
-            // Catch up without a burst of steps after a gap: the next step is one period on.
+            // Catch up without a burst of steps after a gap: the next step is one period on,
+            // and the step times passed over are counted.
             let mut n = next + self.step_period;
             if n <= time {
+                self.steps_skipped += ((time - next) / self.step_period) as u64;
                 n = time + self.step_period;
             }
             self.next_step = Some(n);
@@ -1146,6 +1158,24 @@ mod tests {
         assert!(!p.advance(0.015, &mut out), "the next step is 10 ms on");
         assert!(p.advance(0.020, &mut out));
         assert_eq!(p.step_period(), 0.01);
+        assert_eq!(p.steps_skipped(), 0, "every step on time");
+    }
+
+    #[test]
+    fn step_times_passed_over_by_a_late_advance_are_counted() {
+        let mut p = pipeline();
+        let mut out = Vec::new();
+        p.advance(0.0, &mut out);
+        p.advance(0.0102, &mut out);
+        assert_eq!(p.steps_skipped(), 0, "0.2 ms late passes over no step");
+        // Due at 0.020, 0.030, 0.040 and 0.050: one runs at 0.0555, three are passed over.
+        p.advance(0.0555, &mut out);
+        assert_eq!(p.steps_skipped(), 3);
+        // The next is one period on, at 0.0655.
+        assert!(!p.advance(0.065, &mut out));
+        p.advance(0.0655, &mut out);
+        p.advance(0.0756, &mut out);
+        assert_eq!(p.steps_skipped(), 3, "on time again");
     }
 
     /// The example with `[output] step_on = "yaw_rate"` (VEHICLE_DYNAMICS, 0x101) and `period`.
