@@ -3,7 +3,8 @@
 //! - exact: random sample streams and their mirror images, with a tire that is itself
 //!   symmetric (`p_Ey3 = 0`), give mirrored forces and lateral velocity and the same μ;
 //! - on the truth simulator, with the paper's asymmetric tire and unmirrored sensor biases:
-//!   the paper's tests agree left and right (asserted in `tests/paper.rs`);
+//!   the paper's tests agree left and right (asserted in `tests/paper.rs`); with every car's
+//!   tire made symmetric, its mu-steps agree to the step, sensor biases and all;
 //! - the real-car path: both directions as CAN traffic through `replay` (`tests/replay.rs`)
 //!   and through the daemon on vcan (`tests/vcan.rs`).
 
@@ -140,4 +141,50 @@ fn the_asymmetric_tire_is_the_only_asymmetry_in_a_simulated_turn() {
         .expect("the right-hand sine is valid somewhere");
     assert!(mean < 0.03, "{mean}");
     assert!(r.valid_share() > 0.05, "{}", r.valid_share());
+}
+
+#[test]
+fn what_keeps_the_mu_steps_mirror_images_apart_is_the_tire_s_asymmetry() {
+    // mu-steps on every car, both methods, with sensor noise, quantization and the sensor
+    // biases (which the mirror does not flip): with each car's own asymmetric tire the
+    // valid shares left and right differ by up to 2.3 points (the MHE on the paper's car,
+    // whose p_Ey3 of -0.63 makes the curvature factor 1 ∓ p_Ey3 1.63 one way and 0.37 the
+    // other: a different curve). With that tire made symmetric (p_Ey3, r_By3, r_Hx1 zero), in
+    // the truth and in the estimator alike, they agree to the step (measured: the same share
+    // on every car, with both methods; 0.08 points with p_Ey3 alone zero), so no sign in the
+    // estimator is left to find. Nor do the biases matter: the offset learning takes them out
+    // (without them μ moves by 1e-11, and no valid step changes).
+    use frictiond::reproduce::{drive, run_on};
+    use frictiond::sim::cars::Car;
+    use frictiond::sim::scenario::{Overrides, Turn};
+    use frictiond::sim::{Scenario, ScenarioKind, SensorModel, simulate};
+    let sc = Scenario::new(ScenarioKind::MuSteps, &Overrides::default());
+    let sensors = SensorModel::default();
+    let mut report = Vec::new();
+    for car in Car::ALL {
+        let mut truth = car.truth();
+        for t in truth.tires.iter_mut() {
+            t.lateral.p_ey3 = 0.0;
+            t.lateral.r_by3 = 0.0;
+            t.combined.r_hx1 = 0.0;
+        }
+        for method in [Method::Hierarchical, Method::Mhe] {
+            let [left, right] = Turn::BOTH.map(|turn| {
+                let (sc, sensors) = drive(&sc, &sensors, turn);
+                let samples = simulate(&sc, &truth, &sensors);
+                run_on(method, samples, truth.estimator_params()).valid_share()
+            });
+            report.push(format!(
+                "{car} {method:?}: valid left {:.2} %, right {:.2} %",
+                100.0 * left,
+                100.0 * right
+            ));
+            assert!(left > 0.2, "{car} {method:?} is valid on mu-steps: {left}");
+            assert!(
+                (left - right).abs() <= 0.001,
+                "{car} {method:?}: left {left} right {right}"
+            );
+        }
+    }
+    eprintln!("{}", report.join("\n"));
 }

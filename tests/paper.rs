@@ -98,8 +98,10 @@ fn mirror_images_agree_on_every_car() {
             // paper's car while its yaw equation started from the measured yaw rate). With
             // the MHE 2.5: the paper's car is 2.3 (2.0 while the MHE was valid on a
             // confidence of 0.5, before its deviation counted the slip angle's transient).
-            // The sensor biases, which the mirror does not flip, make `a_y − ω V_x` larger
-            // in the right turn after each step, and the MHE's validity comes 0.1-0.2 s later.
+            // The MHE's validity comes 0.1-0.2 s later in the right turn after each step.
+            // That is the tire's asymmetry (p_Ey3 -0.63: a different curve each way), not the
+            // sensor biases: with the tire made symmetric the two agree to the step
+            // (tests/mirror.rs).
             let share_bound = match method {
                 Method::Hierarchical => 0.02,
                 Method::Mhe => 0.025,
