@@ -177,6 +177,7 @@ impl Tally {
 
 /// What [`measure`] found, per car and per scenario, and over all.
 pub struct AvailabilityReport {
+    pub method: Method,
     pub seeds: u64,
     pub by_car: Vec<(Car, Tally)>,
     pub by_scenario: Vec<(String, Tally)>,
@@ -269,7 +270,13 @@ struct DriveClock {
 }
 
 /// One drive's tally.
-fn tally(car: Car, scenario: &Scenario, sensors: &SensorModel, turn: Turn) -> Tally {
+fn tally(
+    method: Method,
+    car: Car,
+    scenario: &Scenario,
+    sensors: &SensorModel,
+    turn: Turn,
+) -> Tally {
     let (scenario, sensors) = drive(scenario, &sensors.with_wheel_speeds(), turn);
     // As a user who knows the car configures it: its drag and rolling resistance too.
     let truth = car.truth();
@@ -277,7 +284,7 @@ fn tally(car: Car, scenario: &Scenario, sensors: &SensorModel, turn: Turn) -> Ta
     params.vehicle.drag_area = truth.drag;
     params.vehicle.rolling_resistance = truth.rolling_resistance;
     let samples = simulate(&scenario, &truth, &sensors);
-    let run = run_on(Method::Hierarchical, samples, params);
+    let run = run_on(method, samples, params);
     let mut t = Tally::default();
     let mut clock = DriveClock::default();
     for (e, s) in run.estimates.iter().zip(&run.samples) {
@@ -289,9 +296,23 @@ fn tally(car: Car, scenario: &Scenario, sensors: &SensorModel, turn: Turn) -> Ta
 }
 
 /// Runs every scenario on every car of `cars`, both turns, for `seeds` sensor seeds (one
-/// thread per car).
+/// thread per car), with the hierarchical method.
 pub fn measure(cars: &[Car], seeds: u64) -> AvailabilityReport {
-    let scenarios = scenarios();
+    measure_with(Method::Hierarchical, cars, seeds, |_| true)
+}
+
+/// [`measure`] with `method`, on the scenarios whose names `keep` accepts (the MHE takes
+/// about 0.7 ms a step: its ten-minute normal drives would take minutes each).
+pub fn measure_with(
+    method: Method,
+    cars: &[Car],
+    seeds: u64,
+    keep: impl Fn(&str) -> bool,
+) -> AvailabilityReport {
+    let scenarios: Vec<_> = scenarios()
+        .into_iter()
+        .filter(|(name, _)| keep(name))
+        .collect();
     let per_car: Vec<(Car, Vec<Tally>)> = std::thread::scope(|scope| {
         let threads: Vec<_> = cars
             .iter()
@@ -308,7 +329,7 @@ pub fn measure(cars: &[Car], seeds: u64) -> AvailabilityReport {
                                     ..Default::default()
                                 };
                                 for turn in Turn::BOTH {
-                                    t.add(&tally(car, sc, &sensors, turn));
+                                    t.add(&tally(method, car, sc, &sensors, turn));
                                 }
                             }
                             t
@@ -339,6 +360,7 @@ pub fn measure(cars: &[Car], seeds: u64) -> AvailabilityReport {
         by_car.push((*car, car_total));
     }
     AvailabilityReport {
+        method,
         seeds,
         by_car,
         by_scenario,
@@ -363,9 +385,15 @@ impl fmt::Display for AvailabilityReport {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         writeln!(
             f,
-            "Availability and bounds, S-MHE + ITM ({} drives: every scenario below on every \
-             car, left and right, {} sensor seeds)",
-            self.total.drives, self.seeds
+            "Availability and bounds, {} ({} drives: every scenario below on every car, left \
+             and right, {} sensor seed{})",
+            match self.method {
+                Method::Hierarchical => "S-MHE + ITM",
+                Method::Mhe => "MHE",
+            },
+            self.total.drives,
+            self.seeds,
+            if self.seeds == 1 { "" } else { "s" }
         )?;
         writeln!(
             f,

@@ -115,3 +115,56 @@ fn valid_means_within_ten_percent() {
         }
     }
 }
+
+/// The MHE baseline's bounds, over the lateral manoeuvres (ramps, mu-steps, sines; on the
+/// others it is never excited and its bounds are all the range), one sensor seed: 54 drives.
+/// Its 0.7–1.5 ms a step makes more seeds a long test: `FRICTIOND_MHE_SEEDS=3` runs 162.
+/// Measured with 3 seeds over every manoeuvre (288 drives, 503 s): truth below the lower bound
+/// 0.5 %, above the upper 0.4 % (the worst, the 2° sine on μ 0.4: 5.6 % below), false valid
+/// 0.02 %, valid 20.6 %.
+#[test]
+fn the_mhe_s_bounds_cover_the_truth_as_they_claim() {
+    let seeds = std::env::var("FRICTIOND_MHE_SEEDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1);
+    let lateral = |name: &str| {
+        ["ramp", "mu-steps", "sine"]
+            .iter()
+            .any(|k| name.starts_with(k))
+    };
+    let r = frictiond::availability::measure_with(
+        frictiond::estimator::Method::Mhe,
+        &Car::ALL,
+        seeds,
+        lateral,
+    );
+    eprintln!("{r}");
+    let t = &r.total;
+    assert_eq!(t.drives, 54 * seeds, "{} drives", t.drives);
+    assert!(
+        t.below_lower_rate() <= 0.07,
+        "{:.3} below",
+        t.below_lower_rate()
+    );
+    assert!(
+        t.above_upper_rate() <= 0.07,
+        "{:.3} above",
+        t.above_upper_rate()
+    );
+    assert!(
+        t.false_valid_rate() <= 0.005,
+        "{:.4} false valid",
+        t.false_valid_rate()
+    );
+    // Valid where the hierarchical method is (the 3°, 4° and 6° ramps: 66.8–68.7 % over 288).
+    for (name, t) in &r.by_scenario {
+        if name.starts_with("ramp 3°") || name.starts_with("ramp 6°") {
+            assert!(
+                t.availability() > 0.5,
+                "{name}: {:.3} valid",
+                t.availability()
+            );
+        }
+    }
+}
