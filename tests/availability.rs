@@ -3,7 +3,7 @@
 
 use std::sync::LazyLock;
 
-use frictiond::availability::{AvailabilityReport, measure};
+use frictiond::availability::{AvailabilityReport, Tally, measure};
 use frictiond::sim::cars::Car;
 
 static REPORT: LazyLock<AvailabilityReport> = LazyLock::new(|| {
@@ -16,6 +16,21 @@ static REPORT: LazyLock<AvailabilityReport> = LazyLock::new(|| {
 /// others four to one.
 fn manoeuvre(name: &str) -> bool {
     name != "normal-drive"
+}
+
+/// The truth below the lower bound and above the upper one at most 7 % of the time each
+/// (5 % claimed, and a tolerance).
+fn assert_covered(what: &str, t: &Tally) {
+    assert!(
+        t.below_lower_rate() <= 0.07,
+        "{what}: {:.3} below",
+        t.below_lower_rate()
+    );
+    assert!(
+        t.above_upper_rate() <= 0.07,
+        "{what}: {:.3} above",
+        t.above_upper_rate()
+    );
 }
 
 /// Issue 11's claim, over all drives of all scenarios and cars, over the manoeuvres on their
@@ -41,16 +56,7 @@ fn the_bounds_cover_the_truth_as_they_claim_and_are_informative() {
         ("the manoeuvres", manoeuvres),
         ("the normal drive", &normal),
     ] {
-        assert!(
-            t.below_lower_rate() <= 0.07,
-            "{what}: {:.3} below",
-            t.below_lower_rate()
-        );
-        assert!(
-            t.above_upper_rate() <= 0.07,
-            "{what}: {:.3} above",
-            t.above_upper_rate()
-        );
+        assert_covered(what, t);
     }
     // A bound that is never informative does not count: on the normal drive the band is
     // 0.92 wide on average (a straight road's is 1.2). It was 0.79 while the SUV's rear and
@@ -142,16 +148,7 @@ fn the_mhe_s_bounds_cover_the_truth_as_they_claim() {
     eprintln!("{r}");
     let t = &r.total;
     assert_eq!(t.drives, 54 * seeds, "{} drives", t.drives);
-    assert!(
-        t.below_lower_rate() <= 0.07,
-        "{:.3} below",
-        t.below_lower_rate()
-    );
-    assert!(
-        t.above_upper_rate() <= 0.07,
-        "{:.3} above",
-        t.above_upper_rate()
-    );
+    assert_covered("the MHE's lateral manoeuvres", t);
     assert!(
         t.false_valid_rate() <= 0.005,
         "{:.4} false valid",

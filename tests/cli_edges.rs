@@ -159,3 +159,43 @@ fn a_config_that_does_not_fit_its_dbc_is_named_with_file_and_line() {
         "{err}"
     );
 }
+
+#[test]
+fn estimate_passes_over_a_repeated_time_and_names_the_lines_of_repeats_and_reversals() {
+    let dir = tempfile::tempdir().unwrap();
+    let (o, csv) = simulate(dir.path(), "drive.csv", &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines: Vec<&str> = text.lines().collect();
+    // Line 51 repeated (so lines 51 and 52 are the same sample), and lines 101 and 102
+    // swapped (line 102 goes back in time).
+    lines.insert(51, lines[50]);
+    lines.swap(100, 101);
+    let odd = dir.path().join("odd.csv");
+    std::fs::write(&odd, lines.join("\n") + "\n").unwrap();
+    let estimates = dir.path().join("estimates.csv");
+    let o = bin()
+        .arg("estimate")
+        .arg(&odd)
+        .arg("--csv")
+        .arg(&estimates)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(
+        err.contains(
+            "odd.csv: 1 sample at the time of the one before (the first on line 52) passed over"
+        ),
+        "{err}"
+    );
+    assert!(
+        err.contains("odd.csv: 1 sample earlier than the one before (the first on line 102)"),
+        "{err}"
+    );
+    // The repeat's estimate is the one at that time: rows 51 and 52 of the output agree.
+    let out = std::fs::read_to_string(&estimates).unwrap();
+    let rows: Vec<&str> = out.lines().collect();
+    assert_eq!(rows.len(), lines.len(), "a row a sample");
+    assert_eq!(rows[50], rows[51]);
+}

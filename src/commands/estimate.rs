@@ -50,6 +50,7 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         rows.push(EstimateRow::from(&e));
     }
     write_rows(csv, super::create(csv)?, &rows)?;
+    report_out_of_order(input, &samples);
     if a.stats {
         times.sort_unstable();
         let pick = |q: f64| {
@@ -71,4 +72,45 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         writeln!(std::io::stdout().lock(), "{out}")?;
     }
     Ok(())
+}
+
+/// Says on stderr how many samples came at the time of the one before (passed over: the
+/// estimate at that time stands) and before it (each a restart, the gap's length unknown),
+/// with the CSV line of the first of each.
+fn report_out_of_order(input: &std::path::Path, samples: &[frictiond::trace::SensorSample]) {
+    let mut repeated = (0, 0);
+    let mut backwards = (0, 0);
+    for (i, pair) in samples.windows(2).enumerate() {
+        // The header is line 1, the first sample line 2.
+        let line = i + 3;
+        let count = |(n, first): (usize, usize)| (n + 1, if n == 0 { line } else { first });
+        if pair[1].t == pair[0].t {
+            repeated = count(repeated);
+        } else if pair[1].t < pair[0].t {
+            backwards = count(backwards);
+        }
+    }
+    let name = input.display();
+    if repeated.0 > 0 {
+        eprintln!(
+            "frictiond: {name}: {} at the time of the one before (the first on line {}) passed over: the estimate at that time stands",
+            samples_counted(repeated.0),
+            repeated.1
+        );
+    }
+    if backwards.0 > 0 {
+        eprintln!(
+            "frictiond: {name}: {} earlier than the one before (the first on line {}): the estimator restarts at each",
+            samples_counted(backwards.0),
+            backwards.1
+        );
+    }
+}
+
+fn samples_counted(n: usize) -> String {
+    if n == 1 {
+        "1 sample".to_string()
+    } else {
+        format!("{n} samples")
+    }
 }

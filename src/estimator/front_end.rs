@@ -56,7 +56,8 @@ impl FrontEnd {
     /// Everything up to the forces. None when this sample cannot be used: values that are not
     /// finite or not plausible (see [`Measurement::is_plausible`]), the first sample, a gap or
     /// time going backwards, or a speed too low for slip angles. The dynamic states restart
-    /// after such a sample.
+    /// after such a sample. (A sample at the time of the one before never gets here: the
+    /// estimators [`super::build`] makes pass it over.)
     pub fn begin(&mut self, p: &EstimatorParams, raw: &Measurement) -> Option<Prepared> {
         if !raw.is_plausible() {
             return None;

@@ -71,6 +71,12 @@ pub struct LateralVelocityTuning {
     /// Share of its load an axle must carry before it corrects μ at all: below it the tire
     /// says nothing about any friction above that share, and the noise decides.
     pub mu_use_min: f64,
+    /// Standard deviation of `V_y` at a restart, m/s. Mid-turn the side slip is unknown, up
+    /// to what a turn at the limit has (3–4° at 20 m/s: about 1 m/s). With the start's
+    /// 0.1 m/s the observer trusted its restarted `V_y` of zero, and the MHE, refitting its
+    /// window from slip angles that small, was valid 10–12 % high 0.1–0.2 s after the inputs
+    /// returned, on 6 of 12 random gaps (`tests/gaps.rs`).
+    pub vy_restart_uncertainty: f64,
     /// Friction before anything is known, and its standard deviation (also the cap).
     pub mu_initial: f64,
     pub mu_uncertainty: f64,
@@ -90,6 +96,7 @@ impl Default for LateralVelocityTuning {
             mu_excitation_min: 0.2,
             mu_innovation_min: 5.0,
             mu_use_min: 0.1,
+            vy_restart_uncertainty: 1.0,
             mu_initial: 0.6,
             mu_uncertainty: 0.35,
             mu_min: 0.05,
@@ -226,7 +233,8 @@ impl LateralVelocityObserver {
     }
 
     /// Starts again after `elapsed` s without a step (a gap in the input, a stop; infinite
-    /// when unknown): `V_y` from zero, as at the start, but the road keeps its μ, whose
+    /// when unknown): `V_y` from zero, as at the start but as unknown as a turn's (see
+    /// [`LateralVelocityTuning::vy_restart_uncertainty`]), and the road keeps its μ, whose
     /// variance has grown by the random walk over the gap, up to the initial uncertainty.
     /// Forgetting μ too sends the filter, restarted in a turn, back along the ridge where a
     /// larger slip at a lower μ gives the same forces, from its initial μ: after a 1 s gap at
@@ -240,6 +248,7 @@ impl LateralVelocityObserver {
         self.reset();
         self.x[MU] = mu;
         self.p[(MU, MU)] = mu_variance;
+        self.p[(VY, VY)] = self.tuning.vy_restart_uncertainty.powi(2);
     }
 
     /// Forgets the state: at the start, and after a fault.
@@ -264,6 +273,11 @@ mod tests {
         o.p = Matrix2::from_diagonal(&Vector2::new(1e-4, 1e-4));
         o.restart(1.0);
         assert_eq!(o.vy(), 0.0);
+        assert_eq!(
+            o.vy_sigma(),
+            tuning.vy_restart_uncertainty,
+            "V_y as unknown as a turn's"
+        );
         assert_eq!(o.mu(), 0.4);
         let grown = 1e-4 + tuning.mu_process_noise.powi(2);
         assert!((o.p[(MU, MU)] - grown).abs() < 1e-15, "{}", o.p[(MU, MU)]);

@@ -287,8 +287,38 @@ pub trait FrictionEstimator {
 /// Builds the estimator for `method`.
 pub fn build(method: Method, params: EstimatorParams) -> Box<dyn FrictionEstimator + Send> {
     match method {
-        Method::Hierarchical => Box::new(Hierarchical::new(params)),
-        Method::Mhe => Box::new(TraditionalMhe::new(params)),
+        Method::Hierarchical => Box::new(RepeatsPassedOver::new(Hierarchical::new(params))),
+        Method::Mhe => Box::new(RepeatsPassedOver::new(TraditionalMhe::new(params))),
+    }
+}
+
+/// A sample at the time of the one before adds no time to integrate over: the estimate at
+/// that time stands, and the sample is passed over. (A CSV may repeat a row. Taken as a
+/// restart, a gap of 0 s, a repeat threw the lateral velocity and the MHE's window away
+/// mid-turn: with 2 % of the samples repeated, a turn at the limit was not valid at each
+/// repeat, and after a gap valid again to the end only 2–7 s later, not within 0.7 s.)
+struct RepeatsPassedOver<E> {
+    inner: E,
+    /// The time of the last sample stepped on, and its estimate.
+    last: Option<(f64, Estimate)>,
+}
+
+impl<E> RepeatsPassedOver<E> {
+    fn new(inner: E) -> Self {
+        RepeatsPassedOver { inner, last: None }
+    }
+}
+
+impl<E: FrictionEstimator> FrictionEstimator for RepeatsPassedOver<E> {
+    fn step(&mut self, m: &Measurement) -> Estimate {
+        if let Some((t, estimate)) = self.last
+            && t == m.t
+        {
+            return estimate;
+        }
+        let estimate = self.inner.step(m);
+        self.last = Some((m.t, estimate));
+        estimate
     }
 }
 
