@@ -302,7 +302,7 @@ pub fn measure(cars: &[Car], seeds: u64) -> AvailabilityReport {
 }
 
 /// [`measure`] with `method`, on the scenarios whose names `keep` accepts (the MHE takes
-/// about 0.7 ms a step: its ten-minute normal drives would take minutes each).
+/// 0.7–1.5 ms a step: its ten-minute normal drives would take minutes each).
 pub fn measure_with(
     method: Method,
     cars: &[Car],

@@ -40,10 +40,11 @@
 //!
 //! A box too slow or too loaded for `estimator.rate_hz` shows as ticks that come late: the
 //! pipeline steps once at a late tick and passes over the step times it missed, which are
-//! counted (`steps_skipped`, beside `steps`). Once a second the tick checks the share passed
-//! over: above 10 % it warns once (a slower estimator is valid less often), and it says so
-//! again when the share is back under 2 % (apart, so that a loaded box does not toggle it);
-//! meanwhile the status line says "behind rate_hz".
+//! counted (`steps_skipped`, beside `steps`). Once a second the tick checks the rate the
+//! estimator stepped at: more than 10 % under `rate_hz` it warns once (a slower estimator is
+//! valid less often), and it says so again when the rate is back within 2 % (apart, so that
+//! a loaded box does not toggle it); meanwhile the status line says "behind rate_hz". A
+//! reopened socket starts the step times again: the time it took was no lateness.
 
 use std::future::Future;
 use std::time::{Duration, Instant};
@@ -117,8 +118,8 @@ const COUNTERS_LOGGED_EVERY: Duration = Duration::from_secs(60);
 /// stamps: the two drift apart by NTP's slew, at most 0.5 ms a second.
 const STAMPS_RENEWED_EVERY: Duration = Duration::from_millis(100);
 
-/// The share of a second's step times passed over that starts a "falling behind" episode,
-/// and the share under which it ends: apart, so that a loaded box does not toggle it.
+/// The share of a second's step times missed that starts a "falling behind" episode, and
+/// the share under which it ends: apart, so that a loaded box does not toggle it.
 const BEHIND_FROM: f64 = 0.10;
 const BEHIND_UNTIL: f64 = 0.02;
 
@@ -158,9 +159,10 @@ pub struct Daemon {
     unbuildable: Episode,
     /// No trigger frame (`[output] step_on`): outputs go out without a step.
     trigger_silent: Episode,
-    /// The tick falling behind `estimator.rate_hz` (a second at a time).
+    /// The tick falling behind `estimator.rate_hz` (a second at a time), and since when.
     behind: Episode,
-    /// When the step rate was last checked, and the steps skipped then.
+    behind_since: Option<Instant>,
+    /// When the step rate was last checked, and the pipeline's step times reached then.
     rate_checked: Option<(Instant, u64)>,
     rejected_logged: u64,
     /// The systemd watchdog's interval, when it is on.
@@ -204,6 +206,7 @@ impl Daemon {
             unbuildable: Episode::default(),
             trigger_silent: Episode::default(),
             behind: Episode::default(),
+            behind_since: None,
             rate_checked: None,
             rejected_logged: 0,
             watchdog: sd_notify::watchdog_enabled(),
@@ -568,40 +571,40 @@ impl Daemon {
         line
     }
 
-    /// Once a second, on the tick: whether the step times passed over in the second since the
-    /// last check start or end a "falling behind" episode, logged once each way. Not with
-    /// `[output] step_on`, where the trigger frames set the steps.
+    /// Once a second, on the tick: the rate at which the estimator stepped since the last
+    /// check (its step times reached, with or without fresh inputs) against `rate_hz`. A
+    /// share missed above [`BEHIND_FROM`] starts a "falling behind" episode, one under
+    /// [`BEHIND_UNTIL`] ends it, each logged once. Not with `[output] step_on`, where the
+    /// trigger frames set the steps.
     fn check_step_rate(&mut self, now: Instant) {
-        let skipped = self.counters.steps_skipped;
-        let Some((checked, skipped_then)) = self.rate_checked else {
-            self.rate_checked = Some((now, skipped));
+        let due = self.pipeline.steps_due();
+        let Some((checked, due_then)) = self.rate_checked else {
+            self.rate_checked = Some((now, due));
             return;
         };
         let elapsed = now.saturating_duration_since(checked).as_secs_f64();
         if elapsed < STATUS_EVERY.as_secs_f64() || self.pipeline.trigger_message().is_some() {
             return;
         }
-        self.rate_checked = Some((now, skipped));
-        let period = self.pipeline.step_period();
-        let due = elapsed / period;
-        let share = (skipped - skipped_then) as f64 / due;
-        let configured = 1.0 / period;
-        let kept = (due - (skipped - skipped_then) as f64).max(0.0) / elapsed;
-        if share > BEHIND_FROM {
+        self.rate_checked = Some((now, due));
+        let configured = 1.0 / self.pipeline.step_period();
+        let rate = (due - due_then) as f64 / elapsed;
+        let missed = 1.0 - rate / configured;
+        if missed > BEHIND_FROM {
             if self.behind.hit() {
+                self.behind_since = Some(now);
                 warn!(
-                    rate_hz = format!("{kept:.0}"),
+                    rate_hz = format!("{rate:.0}"),
                     configured_hz = configured,
                     "the estimator falls behind estimator.rate_hz (a slow or loaded box): it steps less often, and is valid less often; step times passed over are counted (steps_skipped)"
                 );
             }
-        } else if share < BEHIND_UNTIL
-            && let Some(seconds) = self.behind.clear()
-        {
+        } else if missed < BEHIND_UNTIL && self.behind.clear().is_some() {
+            let since = self.behind_since.take().unwrap_or(now);
             info!(
-                rate_hz = format!("{kept:.0}"),
-                seconds,
-                steps_skipped = skipped,
+                rate_hz = format!("{rate:.0}"),
+                behind_s = format!("{:.0}", now.saturating_duration_since(since).as_secs_f64()),
+                steps_skipped = self.counters.steps_skipped,
                 "the estimator keeps estimator.rate_hz again"
             );
         }
@@ -681,6 +684,9 @@ impl Daemon {
             match BusSocket::open(&self.iface, &self.pipeline.input_ids(), trigger) {
                 Ok(s) => {
                     self.socket = Some(s);
+                    // No tick came while the socket was reopened: that was no lateness.
+                    self.pipeline.restart_step_times();
+                    self.rate_checked = None;
                     return;
                 }
                 Err(e) => {
@@ -839,7 +845,8 @@ mod tests {
             daemon.status_line()
         );
 
-        // Back on time: the episode ends at the next check, a second on at most.
+        // Back on time: the episode ends at the second check after the return (the first
+        // still covers 35 ms ticks), within 2 s.
         tick_with_inputs(&mut daemon, now, on_time, 2.5);
         assert!(!daemon.behind.active);
         let skipped_at_return = 2 * 57 + 2;

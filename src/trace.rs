@@ -133,27 +133,46 @@ pub enum TraceError {
 
 /// Reads sensor samples. Truth columns are optional; extra columns are ignored.
 pub fn read_samples(path: &Path, input: impl Read) -> Result<Vec<SensorSample>, TraceError> {
+    let lines = read_samples_with_lines(path, input)?;
+    Ok(lines.into_iter().map(|(_, s)| s).collect())
+}
+
+/// [`read_samples`], each sample with the line of the file it is on (blank lines are
+/// skipped, so the line is not the sample's index plus one).
+pub fn read_samples_with_lines(
+    path: &Path,
+    input: impl Read,
+) -> Result<Vec<(u64, SensorSample)>, TraceError> {
     let name = path.display().to_string();
+    let parse_error = |e: csv::Error, line: u64| {
+        let line = e.position().map_or(line, |p| p.line());
+        let message = match e.kind() {
+            csv::ErrorKind::Deserialize { err, .. } => err.to_string(),
+            _ => e.to_string(),
+        };
+        TraceError::Parse {
+            path: name.clone(),
+            line,
+            message,
+        }
+    };
     let mut reader = csv::ReaderBuilder::new()
         .trim(csv::Trim::All)
         .from_reader(input);
+    let headers = reader.headers().map_err(|e| parse_error(e, 1))?.clone();
+    let mut record = csv::StringRecord::new();
     let mut out = Vec::new();
-    for record in reader.deserialize::<SensorSample>() {
-        match record {
-            Ok(s) => out.push(s),
-            Err(e) => {
-                let line = e.position().map(|p| p.line()).unwrap_or(0);
-                let message = match e.kind() {
-                    csv::ErrorKind::Deserialize { err, .. } => err.to_string(),
-                    _ => e.to_string(),
-                };
-                return Err(TraceError::Parse {
-                    path: name,
-                    line,
-                    message,
-                });
-            }
+    loop {
+        match reader.read_record(&mut record) {
+            Ok(false) => break,
+            Ok(true) => {}
+            Err(e) => return Err(parse_error(e, 0)),
         }
+        let line = record.position().map_or(0, |p| p.line());
+        let sample = record
+            .deserialize::<SensorSample>(Some(&headers))
+            .map_err(|e| parse_error(e, line))?;
+        out.push((line, sample));
     }
     if out.is_empty() {
         return Err(TraceError::NoSamples { path: name });

@@ -156,7 +156,10 @@ fn the_mhe_s_bounds_cover_the_truth_as_they_claim() {
     );
     // Valid where the hierarchical method is (the 3°, 4° and 6° ramps: 66.8–68.7 % over 288).
     for (name, t) in &r.by_scenario {
-        if name.starts_with("ramp 3°") || name.starts_with("ramp 6°") {
+        if ["ramp 3°", "ramp 4°", "ramp 6°"]
+            .iter()
+            .any(|r| name.starts_with(r))
+        {
             assert!(
                 t.availability() > 0.5,
                 "{name}: {:.3} valid",

@@ -166,36 +166,50 @@ fn estimate_passes_over_a_repeated_time_and_names_the_lines_of_repeats_and_rever
     let (o, csv) = simulate(dir.path(), "drive.csv", &[]);
     assert!(o.status.success(), "{}", stderr(&o));
     let text = std::fs::read_to_string(&csv).unwrap();
-    let mut lines: Vec<&str> = text.lines().collect();
-    // Line 51 repeated (so lines 51 and 52 are the same sample), and lines 101 and 102
-    // swapped (line 102 goes back in time).
-    lines.insert(51, lines[50]);
-    lines.swap(100, 101);
-    let odd = dir.path().join("odd.csv");
-    std::fs::write(&odd, lines.join("\n") + "\n").unwrap();
-    let estimates = dir.path().join("estimates.csv");
-    let o = bin()
-        .arg("estimate")
-        .arg(&odd)
-        .arg("--csv")
-        .arg(&estimates)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", stderr(&o));
-    let err = stderr(&o);
+    let lines: Vec<&str> = text.lines().collect();
+    let estimate = |name: &str, lines: &[&str]| {
+        let input = dir.path().join(name);
+        std::fs::write(&input, lines.join("\n") + "\n").unwrap();
+        let output = dir.path().join(format!("{name}.estimates.csv"));
+        let o = bin()
+            .arg("estimate")
+            .arg(&input)
+            .arg("--csv")
+            .arg(&output)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+        let rows = std::fs::read_to_string(&output).unwrap();
+        (
+            stderr(&o),
+            rows.lines().map(String::from).collect::<Vec<_>>(),
+        )
+    };
+    let (quiet, original) = estimate("original.csv", &lines);
+    assert!(quiet.is_empty(), "{quiet}");
+
+    // Line 151 (t = 1.49 s, in the sine's first peak) twice: its estimate is the one at that
+    // time, and every other is the original's, as if the repeat were not there.
+    let mut repeated = lines.clone();
+    repeated.insert(151, lines[150]);
+    let (said, rows) = estimate("repeated.csv", &repeated);
     assert!(
-        err.contains(
-            "odd.csv: 1 sample at the time of the one before (the first on line 52) passed over"
-        ),
-        "{err}"
+        said.contains("repeated.csv: 1 sample at the time of the one before (the first on line 152) passed over"),
+        "{said}"
     );
+    assert_eq!(rows.len(), repeated.len(), "a row a sample");
+    assert_eq!(rows[..=150], original[..=150]);
+    assert_eq!(rows[151], original[150]);
+    assert_eq!(rows[152..], original[151..]);
+
+    // A blank line (skipped) before lines 101 and 102 swapped: line 103 of that file goes
+    // back in time.
+    let mut reversed = lines.clone();
+    reversed.swap(100, 101);
+    reversed.insert(60, "");
+    let (said, _) = estimate("reversed.csv", &reversed);
     assert!(
-        err.contains("odd.csv: 1 sample earlier than the one before (the first on line 102)"),
-        "{err}"
+        said.contains("reversed.csv: 1 sample earlier than the one before (the first on line 103)"),
+        "{said}"
     );
-    // The repeat's estimate is the one at that time: rows 51 and 52 of the output agree.
-    let out = std::fs::read_to_string(&estimates).unwrap();
-    let rows: Vec<&str> = out.lines().collect();
-    assert_eq!(rows.len(), lines.len(), "a row a sample");
-    assert_eq!(rows[50], rows[51]);
 }

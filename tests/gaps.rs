@@ -95,8 +95,8 @@ struct Outcome {
     valid_before: bool,
     /// From the inputs' return to the first step from which it is valid to the end, s.
     recovery: Option<f64>,
-    /// Valid steps, and those more than 10 % off the truth: in all, and in the second after
-    /// the inputs' return.
+    /// Valid estimates, and those more than 10 % off the truth: in all, and in the second
+    /// after the inputs' return (a repeated sample's estimate counts as one).
     valid: usize,
     false_valid: usize,
     false_valid_on_return: usize,
@@ -176,6 +176,11 @@ fn assert_gaps_recovered(method: Method, cases: u64, within: f64, false_valid_sh
             }
         }
     }
+    assert!(
+        !recoveries.is_empty(),
+        "no case valid before the gap: {}",
+        failures.join("\n")
+    );
     recoveries.sort_by(|a, b| a.0.total_cmp(&b.0));
     let quantile = |q: f64| recoveries[((recoveries.len() - 1) as f64 * q) as usize];
     eprintln!(

@@ -152,8 +152,8 @@ fn what_keeps_the_mu_steps_mirror_images_apart_is_the_tire_s_asymmetry() {
     // other: a different curve). With that tire made symmetric (p_Ey3, r_By3, r_Hx1 zero), in
     // the truth and in the estimator alike, they agree to the step (measured: the same share
     // on every car, with both methods; 0.08 points with p_Ey3 alone zero), so no sign in the
-    // estimator is left to find. Nor do the biases matter: the offset learning takes them out
-    // (without them μ moves by 1e-11, and no valid step changes).
+    // estimator is left to find. (Nor did the biases matter, measured once but not asserted
+    // here: without them μ moved by 1e-11, and no valid step changed.)
     use frictiond::reproduce::{drive, run_on};
     use frictiond::sim::cars::Car;
     use frictiond::sim::scenario::{Overrides, Turn};
@@ -180,10 +180,7 @@ fn what_keeps_the_mu_steps_mirror_images_apart_is_the_tire_s_asymmetry() {
                 100.0 * right
             ));
             assert!(left > 0.2, "{car} {method:?} is valid on mu-steps: {left}");
-            assert!(
-                (left - right).abs() <= 0.001,
-                "{car} {method:?}: left {left} right {right}"
-            );
+            assert_eq!(left, right, "{car} {method:?}: the same steps valid");
         }
     }
     eprintln!("{}", report.join("\n"));

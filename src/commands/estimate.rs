@@ -8,7 +8,7 @@ use std::time::Instant;
 use anyhow::Context;
 use frictiond::estimator::{self, Method};
 use frictiond::sim::cars::Car;
-use frictiond::trace::{EstimateRow, read_samples, write_rows};
+use frictiond::trace::{EstimateRow, SensorSample, read_samples_with_lines, write_rows};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -38,15 +38,20 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         None => a.vehicle.truth().estimator_params(),
     };
     let file = File::open(input).with_context(|| format!("cannot open {}", input.display()))?;
-    let samples = read_samples(input, std::io::BufReader::new(file))?;
+    let samples = read_samples_with_lines(input, std::io::BufReader::new(file))?;
     let mut est = estimator::build(method, params);
     let mut rows = Vec::with_capacity(samples.len());
     let mut times = Vec::with_capacity(samples.len());
-    for s in &samples {
+    let mut previous_t = None;
+    for (_, s) in &samples {
         let m = s.measurement();
         let start = Instant::now();
         let e = est.step(&m);
-        times.push(start.elapsed().as_nanos() as u64);
+        // A repeat of the time before is passed over, not a step: not timed.
+        if previous_t != Some(m.t) {
+            times.push(start.elapsed().as_nanos() as u64);
+        }
+        previous_t = Some(m.t);
         rows.push(EstimateRow::from(&e));
     }
     write_rows(csv, super::create(csv)?, &rows)?;
@@ -76,17 +81,16 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
 
 /// Says on stderr how many samples came at the time of the one before (passed over: the
 /// estimate at that time stands) and before it (each a restart, the gap's length unknown),
-/// with the CSV line of the first of each.
-fn report_out_of_order(input: &std::path::Path, samples: &[frictiond::trace::SensorSample]) {
+/// with the line of the first of each.
+fn report_out_of_order(input: &std::path::Path, samples: &[(u64, SensorSample)]) {
     let mut repeated = (0, 0);
     let mut backwards = (0, 0);
-    for (i, pair) in samples.windows(2).enumerate() {
-        // The header is line 1, the first sample line 2.
-        let line = i + 3;
-        let count = |(n, first): (usize, usize)| (n + 1, if n == 0 { line } else { first });
-        if pair[1].t == pair[0].t {
+    for pair in samples.windows(2) {
+        let ((_, before), (line, s)) = (&pair[0], &pair[1]);
+        let count = |(n, first): (usize, u64)| (n + 1, if n == 0 { *line } else { first });
+        if s.t == before.t {
             repeated = count(repeated);
-        } else if pair[1].t < pair[0].t {
+        } else if s.t < before.t {
             backwards = count(backwards);
         }
     }

@@ -423,7 +423,9 @@ pub struct Pipeline {
     calibrator: Option<Calibrator>,
     step_period: f64,
     next_step: Option<f64>,
-    /// Step times passed over because [`Pipeline::advance`] came more than a period late.
+    /// Step times reached (a step run, or none for stale inputs), and those passed over
+    /// because [`Pipeline::advance`] came more than a period late.
+    steps_due: u64,
     steps_skipped: u64,
     last: Option<Estimate>,
     output: Output,
@@ -591,6 +593,7 @@ impl Pipeline {
             held: PerQuantity::default(),
             rejections: PerQuantity::default(),
             next_step: None,
+            steps_due: 0,
             steps_skipped: 0,
             last: None,
             output,
@@ -643,6 +646,19 @@ impl Pipeline {
     /// each step once. Always 0 with `[output] step_on`, whose steps come with the frames.
     pub fn steps_skipped(&self) -> u64 {
         self.steps_skipped
+    }
+
+    /// Step times reached so far with the fixed tick (a step run, or none for stale inputs):
+    /// over a second, the rate at which the estimator can step.
+    pub fn steps_due(&self) -> u64 {
+        self.steps_due
+    }
+
+    /// The step times start again at the next [`Pipeline::advance`]: after a time without
+    /// calls that was no lateness (the daemon reopening its socket), so that none is counted
+    /// as passed over.
+    pub fn restart_step_times(&mut self) {
+        self.next_step = None;
     }
 
     /// Frames rejected by counter and checksum checks so far.
@@ -772,6 +788,7 @@ impl Pipeline {
         let mut stepped = false;
         let next = *self.next_step.get_or_insert(time);
         if time >= next {
+            self.steps_due += 1;
             stepped = self.step(time);
             // Catch up without a burst of steps after a gap: the next step is one period on,
             // and the step times passed over are counted.
@@ -1176,6 +1193,11 @@ mod tests {
         p.advance(0.0655, &mut out);
         p.advance(0.0756, &mut out);
         assert_eq!(p.steps_skipped(), 3, "on time again");
+        assert_eq!(p.steps_due(), 5, "at 0, 0.0102, 0.0555, 0.0655 and 0.0756");
+        // After a restart of the step times, a call a second later passes over none.
+        p.restart_step_times();
+        p.advance(1.0756, &mut out);
+        assert_eq!((p.steps_due(), p.steps_skipped()), (6, 3));
     }
 
     /// The example with `[output] step_on = "yaw_rate"` (VEHICLE_DYNAMICS, 0x101) and `period`.
