@@ -302,7 +302,8 @@ pub fn measure(cars: &[Car], seeds: u64) -> AvailabilityReport {
 }
 
 /// [`measure`] with `method`, on the scenarios whose names `keep` accepts (the MHE takes
-/// 0.7–1.5 ms a step: its ten-minute normal drives would take minutes each).
+/// 0.65–0.76 ms a step, reproduce's median: its ten-minute normal drives would take minutes
+/// each).
 pub fn measure_with(
     method: Method,
     cars: &[Car],

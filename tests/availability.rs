@@ -124,7 +124,8 @@ fn valid_means_within_ten_percent() {
 
 /// The MHE baseline's bounds, over the lateral manoeuvres (ramps, mu-steps, sines; on the
 /// others it is never excited and its bounds are all the range), one sensor seed: 54 drives.
-/// Its 0.7–1.5 ms a step makes more seeds a long test: `FRICTIOND_MHE_SEEDS=3` runs 162.
+/// Its 0.65–0.76 ms a step (reproduce's median) makes more seeds a long test:
+/// `FRICTIOND_MHE_SEEDS=3` runs 162.
 /// Measured with 3 seeds over every manoeuvre (288 drives, 503 s): truth below the lower bound
 /// 0.5 %, above the upper 0.4 % (the worst, the 2° sine on μ 0.4: 5.6 % below), false valid
 /// 0.02 %, valid 20.6 %.
