@@ -119,7 +119,22 @@ fn valid_means_within_ten_percent() {
                 t.availability()
             );
         }
+        // A road that changes under a car at the limit: not valid on the old road once the
+        // front wheels are on the new one (0 %; 1.15 % while the mean was held valid through
+        // the sudden drop of force, `Transient::is_checkable`).
+        if name.starts_with("mu-steps") {
+            assert_no_valid_on_the_old_road(name, t);
+        }
     }
+}
+
+/// Mu-steps' false-valid rate: its only false-valid steps were those on the old road.
+fn assert_no_valid_on_the_old_road(name: &str, t: &Tally) {
+    assert!(
+        t.false_valid_rate() <= 0.001,
+        "{name}: {:.4} of the valid steps more than 10 % off",
+        t.false_valid_rate()
+    );
 }
 
 /// The MHE baseline's bounds, over the lateral manoeuvres (ramps, mu-steps, sines; on the
@@ -157,6 +172,9 @@ fn the_mhe_s_bounds_cover_the_truth_as_they_claim() {
     );
     // Valid where the hierarchical method is (the 3°, 4° and 6° ramps: 66.8–68.7 % over 288).
     for (name, t) in &r.by_scenario {
+        if name.starts_with("mu-steps") {
+            assert_no_valid_on_the_old_road(name, t);
+        }
         if ["ramp 3°", "ramp 4°", "ramp 6°"]
             .iter()
             .any(|r| name.starts_with(r))

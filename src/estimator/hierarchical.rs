@@ -151,6 +151,14 @@ impl FrictionEstimator for Hierarchical {
         let b = bounds(&p.friction, self.mu, sigma, used, changed, self.last_bounds);
         self.last_bounds = Some(b);
         let c = confidence.front.max(confidence.rear);
+        // In a quick or sudden transient no lateral sample is taken and nothing checks the
+        // held lateral μ against the tires (`Transient::is_checkable`): only the longitudinal
+        // path's deviation can make the estimate valid then.
+        let checkable_sigma = if transient.is_checkable(&p.friction, s.forces) {
+            sigma
+        } else {
+            sigma.max(longitudinal_sigma)
+        };
         Estimate {
             t: raw.t,
             mu: self.mu,
@@ -158,7 +166,7 @@ impl FrictionEstimator for Hierarchical {
             mu_upper: b.upper,
             mu_front: mu.front,
             mu_rear: mu.rear,
-            valid: is_valid(&p.friction, self.mu, sigma),
+            valid: is_valid(&p.friction, self.mu, checkable_sigma),
             confidence: c,
             fy_front: s.forces.front,
             fy_rear: s.forces.rear,

@@ -521,9 +521,13 @@ impl FrictionEstimator for TraditionalMhe {
         };
         self.observability.advance(&p.friction, s.dt, excitation);
         let excited = excitation >= p.friction.excitation_min;
-        let lag = p.friction.force_lag * transient.force_rate;
+        let lag = transient.force_lag(&p.friction);
         let slope = f.dfy_dalpha.abs() + r.dfy_dalpha.abs();
-        let quasi_steady = lag <= p.friction.transient_share_max * f.fy.abs().max(r.fy.abs());
+        let model_forces = Axles {
+            front: f.fy,
+            rear: r.fy,
+        };
+        let quasi_steady = transient.is_quasi_steady(&p.friction, model_forces);
         if excited && quasi_steady {
             let weight = sample_weight(&p.friction, f.dfy_dmu, f.fy, f.dfy_dalpha * slip_sigma)
                 + sample_weight(&p.friction, r.dfy_dmu, r.fy, r.dfy_dalpha * slip_sigma);
@@ -571,9 +575,10 @@ impl FrictionEstimator for TraditionalMhe {
             mu_upper: b.upper,
             mu_front: mu,
             mu_rear: mu,
-            // Not valid while not quasi-steady (in a 0.5 Hz slalom on μ 0.3 it read 0.27 and
-            // less, confidently, before this gate and the slip transient in its deviation).
-            valid: quasi_steady && is_valid(&p.friction, reference_mu, sigma),
+            // Not valid in a transient (in a 0.5 Hz slalom on μ 0.3 it read 0.27 and less,
+            // confidently, before this gate and the slip transient in its deviation).
+            valid: transient.is_checkable(&p.friction, model_forces)
+                && is_valid(&p.friction, reference_mu, sigma),
             confidence,
             fy_front: f.fy,
             fy_rear: r.fy,
