@@ -172,39 +172,61 @@ pub struct AxleSample {
     pub terms: AxleTerms,
 }
 
+/// What a step of `dt` does to a filter's memory: the information's forgetting factor and the
+/// excitation's smoothing factor. Every filter of an estimator steps by the same `dt`, so the
+/// estimator computes this once a step and hands it to each (two `exp` calls; a real log's
+/// sample period jitters, so no filter could keep it from the step before).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Decay {
+    pub dt: f64,
+    forget: f64,
+    smoothing: f64,
+}
+
+impl Decay {
+    pub fn new(t: &FrictionTuning, dt: f64) -> Self {
+        Decay {
+            dt,
+            forget: (-dt / t.memory).exp(),
+            smoothing: 1.0 - (-dt / t.excitation_smoothing).exp(),
+        }
+    }
+
+    /// This decay if it is of `dt` (a simulated drive's period never changes), else a new one.
+    pub fn at(self, t: &FrictionTuning, dt: f64) -> Self {
+        if self.dt == dt {
+            self
+        } else {
+            Decay::new(t, dt)
+        }
+    }
+}
+
 /// Smoothed excitation and information with forgetting: the two ingredients of a confidence.
 /// Shared by both methods so that their confidences mean the same thing.
 #[derive(Debug, Clone, Default)]
 pub struct Observability {
     excitation: f64,
     information: f64,
-    /// The last step's `dt` and its decay factors: the sample period rarely changes, and two
-    /// `exp` calls per axle per step are a noticeable share of the step.
-    decay: (f64, f64, f64),
+    /// The excitation's smoothing factor of the last step.
+    smoothing: f64,
 }
 
 impl Observability {
-    /// Ages the information by `dt` and smooths in this step's excitation.
-    pub fn advance(&mut self, t: &FrictionTuning, dt: f64, excitation: f64) {
-        if self.decay.0 != dt {
-            self.decay = (
-                dt,
-                (-dt / t.memory).exp(),
-                1.0 - (-dt / t.excitation_smoothing).exp(),
-            );
-        }
-        let (_, forget, smoothing) = self.decay;
-        self.information *= forget;
-        self.excitation += smoothing * (excitation.clamp(0.0, 1.0) - self.excitation);
+    /// Ages the information by a step and smooths in this step's excitation.
+    pub fn advance(&mut self, decay: &Decay, excitation: f64) {
+        self.smoothing = decay.smoothing;
+        self.information *= decay.forget;
+        self.excitation += decay.smoothing * (excitation.clamp(0.0, 1.0) - self.excitation);
     }
 
     pub fn information(&self) -> f64 {
         self.information
     }
 
-    /// The excitation's smoothing factor at the `dt` of the last [`Observability::advance`].
+    /// The excitation's smoothing factor of the last [`Observability::advance`].
     fn smoothing(&self) -> f64 {
-        self.decay.2
+        self.smoothing
     }
 
     pub fn add_information(&mut self, weight: f64) {
@@ -343,7 +365,7 @@ impl AxleFriction {
             s.terms
                 .solve_mu(s.slip_angle, s.force, self.mu, t.mu_min, t.mu_max)
         });
-        if let Some(error) = self.take(t, s, dt, solution) {
+        if let Some(error) = self.take(t, s, &Decay::new(t, dt), solution) {
             let smaller = s.terms.solve_mu_within(
                 error.smaller_slip,
                 s.force,
@@ -362,8 +384,9 @@ impl AxleFriction {
         axles: &mut Axles<AxleFriction>,
         t: &FrictionTuning,
         s: &Axles<AxleSample>,
-        dt: f64,
+        decay: &Decay,
     ) {
+        let dt = decay.dt;
         let (front, rear) = (&mut axles.front, &mut axles.rear);
         let (sf, sr) = (&s.front, &s.rear);
         let wanted = [
@@ -372,8 +395,8 @@ impl AxleFriction {
         ];
         let solutions = solve_axles(t, [sf, sr], wanted, MU_TOLERANCE);
         let errors = [
-            front.take(t, sf, dt, solutions[0]),
-            rear.take(t, sr, dt, solutions[1]),
+            front.take(t, sf, decay, solutions[0]),
+            rear.take(t, sr, decay, solutions[1]),
         ];
         let wanted = errors.map(|e| e.map(|e| (e.smaller_slip, e.start)));
         let smaller = solve_axles(t, [sf, sr], wanted, SLIP_ERROR_TOLERANCE);
@@ -428,12 +451,13 @@ impl AxleFriction {
         &mut self,
         t: &FrictionTuning,
         s: &AxleSample,
-        dt: f64,
+        decay: &Decay,
         solution: Option<MuSolution>,
     ) -> Option<SlipError> {
         self.detected = None;
+        let dt = decay.dt;
         let Some(sol) = solution else {
-            self.observability.advance(t, dt, 0.0);
+            self.observability.advance(decay, 0.0);
             self.deviation.age(dt);
             return None;
         };
@@ -446,7 +470,7 @@ impl AxleFriction {
         if s.force.abs() > 1e-9 && sol.bracketed && carries_its_grip {
             excitation = (sol.mu * sensitivity / s.force).clamp(0.0, 1.0);
         }
-        self.observability.advance(t, dt, excitation);
+        self.observability.advance(decay, excitation);
         if excitation < t.excitation_min {
             self.deviation.age(dt);
             return None;
@@ -854,7 +878,7 @@ mod tests {
             let s = Axles::new(sample(-3.5, 6000.0, mu), sample(rear_deg, 4500.0, mu));
             alone.front.step(&t, &s.front, 0.01);
             alone.rear.step(&t, &s.rear, 0.01);
-            AxleFriction::step_both(&mut paired, &t, &s, 0.01);
+            AxleFriction::step_both(&mut paired, &t, &s, &Decay::new(&t, 0.01));
             for axle in crate::estimator::Axle::BOTH {
                 let (a, p) = (&alone[axle], &paired[axle]);
                 assert_eq!(a.mu(), p.mu(), "{i} {axle:?}");

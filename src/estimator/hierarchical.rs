@@ -9,8 +9,8 @@
 
 use super::axles::{Axle, Axles};
 use super::friction::{
-    AxleFriction, AxleSample, Bounds, bounds, fuse, fuse_sigma, is_valid, road_change_probability,
-    used_friction,
+    AxleFriction, AxleSample, Bounds, Decay, bounds, fuse, fuse_sigma, is_valid,
+    road_change_probability, used_friction,
 };
 use super::front_end::{FrontEnd, tire_ax};
 use super::longitudinal::{AxleView, Longitudinal, merge};
@@ -30,6 +30,8 @@ pub struct Hierarchical {
     quiet_distance: f64,
     /// The last step's bounds, where the next step's search for them starts.
     last_bounds: Option<Bounds>,
+    /// The step's decay of the filters' memories, shared by the three filters.
+    decay: Decay,
 }
 
 impl Hierarchical {
@@ -42,6 +44,7 @@ impl Hierarchical {
             transients: Transients::default(),
             quiet_distance: 0.0,
             last_bounds: None,
+            decay: Decay::default(),
             p,
         }
     }
@@ -98,9 +101,10 @@ impl FrictionEstimator for Hierarchical {
             front: sample(Axle::Front),
             rear: sample(Axle::Rear),
         };
-        AxleFriction::step_both(&mut self.friction, &p.friction, &samples, s.dt);
-        self.longitudinal
-            .step(p, &s.m, alpha, self.front_end.vy(), s.forces.front, s.dt);
+        self.decay = self.decay.at(&p.friction, s.dt);
+        AxleFriction::step_both(&mut self.friction, &p.friction, &samples, &self.decay);
+        let vy = self.front_end.vy();
+        (self.longitudinal).step(p, &s.m, alpha, vy, s.forces.front, &self.decay);
         // Each axle's lateral and longitudinal paths by information: the lateral alone
         // without wheel speeds. The deviations combine the same way.
         let longitudinal = self

@@ -35,7 +35,7 @@
 //! bit for bit.
 
 use super::axles::Axles;
-use super::friction::{FrictionTuning, Observability};
+use super::friction::{Decay, FrictionTuning, Observability};
 use super::tire::TireParams;
 use super::vehicle::{GRAVITY, VehicleParams};
 use super::{EstimatorParams, Measurement};
@@ -464,10 +464,10 @@ impl Longitudinal {
         alpha: Axles<f64>,
         vy: f64,
         fy_front: f64,
-        dt: f64,
+        decay: &Decay,
     ) {
         let t = self.tuning;
-        let f = &p.friction;
+        let dt = decay.dt;
         self.sampled = false;
         let usable = m.wheel_speeds.is_some() && m.speed >= t.min_speed;
         self.speed = usable.then(|| match self.speed {
@@ -483,10 +483,10 @@ impl Longitudinal {
         };
         let filter = &mut self.filter;
         let Some(s) = sample(&t, p, m, alpha, vy, fy_front) else {
-            filter.observability.advance(f, dt, 0.0);
+            filter.observability.advance(decay, 0.0);
             return;
         };
-        filter.observability.advance(f, dt, s.excitation);
+        filter.observability.advance(decay, s.excitation);
         if s.weight.is_finite() && s.weight > 0.0 {
             filter.observability.add_information(s.weight);
             let info = filter.observability.information();

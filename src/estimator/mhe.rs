@@ -30,8 +30,8 @@ use nalgebra::{DMatrix, DVector, DVectorView};
 
 use super::axles::Axles;
 use super::friction::{
-    Bounds, Deviation, Observability, bounds, is_valid, road_change_probability, sample_weight,
-    shrunk, used_friction,
+    Bounds, Decay, Deviation, Observability, bounds, is_valid, road_change_probability,
+    sample_weight, shrunk, used_friction,
 };
 use super::front_end::{FrontEnd, tire_ax};
 use super::mhe_qp::QpWorkspace;
@@ -104,6 +104,8 @@ pub struct TraditionalMhe {
     arrival: f64,
     front_end: FrontEnd,
     observability: Observability,
+    /// The step's decay of the observability's memory (see [`Decay`]).
+    decay: Decay,
     /// The deviation of μ, as the hierarchical method keeps it per axle (see
     /// [`super::friction`]), so that the two methods' bounds and validity mean the same.
     deviation: Deviation,
@@ -314,6 +316,7 @@ impl TraditionalMhe {
             arrival: p.mhe.prior,
             front_end: FrontEnd::new(&p),
             observability: Observability::default(),
+            decay: Decay::default(),
             deviation: Deviation::default(),
             transients: Transients::default(),
             smoothed_mu: None,
@@ -519,7 +522,8 @@ impl FrictionEstimator for TraditionalMhe {
         } else {
             0.0
         };
-        self.observability.advance(&p.friction, s.dt, excitation);
+        self.decay = self.decay.at(&p.friction, s.dt);
+        self.observability.advance(&self.decay, excitation);
         let excited = excitation >= p.friction.excitation_min;
         let lag = transient.force_lag(&p.friction);
         let slope = f.dfy_dalpha.abs() + r.dfy_dalpha.abs();
