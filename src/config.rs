@@ -134,13 +134,19 @@ impl UplinkConfig {
     /// The first meaningless value: its key (under `uplink.`) and what is wrong with it.
     fn validate(&self) -> Result<(), (String, ValueProblem)> {
         let key = |k: &str| format!("uplink.{k}");
-        for (name, value) in [
-            ("max_rate_hz", self.max_rate_hz),
-            ("heartbeat_s", self.heartbeat_s),
-            ("reconnect_max_s", self.reconnect_max_s),
+        // Upper ends a day or a kHz away from any use, so that each is a `Duration` or a
+        // rate the uplink can hold.
+        for (name, value, hi) in [
+            ("max_rate_hz", self.max_rate_hz, 1000.0),
+            ("heartbeat_s", self.heartbeat_s, 86_400.0),
+            ("reconnect_max_s", self.reconnect_max_s, 86_400.0),
         ] {
             if !(value.is_finite() && value > 0.0) {
                 return Err((key(name), ValueProblem::NotPositive(value)));
+            }
+            if value > hi {
+                let (lo, got) = (0.0, value);
+                return Err((key(name), ValueProblem::OutOfRange { lo, hi, got }));
             }
         }
         if self.queue_max_records == 0 {
@@ -614,6 +620,20 @@ impl<T: fmt::Display> fmt::Display for Located<T> {
     }
 }
 
+/// A value as a user wrote it back: `1e300` in exponent form, not 301 digits.
+struct Number(f64);
+
+impl fmt::Display for Number {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let v = self.0;
+        if v.is_finite() && v != 0.0 && !(1e-4..1e9).contains(&v.abs()) {
+            write!(f, "{v:e}")
+        } else {
+            write!(f, "{v}")
+        }
+    }
+}
+
 /// What is wrong with a value; the key is printed before it.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ValueProblem {
@@ -621,9 +641,9 @@ pub enum ValueProblem {
     NotFinite(f64),
     #[error("must not be zero: the model divides by it")]
     Zero,
-    #[error("must be positive, got {0}")]
+    #[error("must be positive, got {}", Number(*.0))]
     NotPositive(f64),
-    #[error("must be {lo} to {hi}, got {got}")]
+    #[error("must be {lo} to {hi}, got {}", Number(*.got))]
     OutOfRange { lo: f64, hi: f64, got: f64 },
     #[error("must name at least one signal")]
     NoSignals,
@@ -970,6 +990,17 @@ fn validate_tire(t: &TireParams) -> Result<(), (&'static str, ValueProblem)> {
         ("r_ex1", t.r_ex1),
         ("r_ex2", t.r_ex2),
         ("r_hx1", t.r_hx1),
+        ("p_kx1", t.p_kx1),
+        ("p_kx2", t.p_kx2),
+        ("p_kx3", t.p_kx3),
+        ("r_by1", t.r_by1),
+        ("r_by2", t.r_by2),
+        ("r_by3", t.r_by3),
+        ("r_cy1", t.r_cy1),
+        ("r_ey1", t.r_ey1),
+        ("r_ey2", t.r_ey2),
+        ("r_hy1", t.r_hy1),
+        ("r_hy2", t.r_hy2),
     ];
     if let Some(&(key, value)) = all.iter().find(|(_, v)| !v.is_finite()) {
         return Err((key, ValueProblem::NotFinite(value)));
@@ -1011,6 +1042,19 @@ mod tests {
         let table4 = Config::parse("[tire]\n").unwrap().tire_params();
         assert_eq!(table4, TireParams::default());
         assert_eq!(table4.lambda_cy, 2.0);
+    }
+
+    #[test]
+    fn every_tire_key_must_be_finite() {
+        // Every key the [tire] table takes, from the struct itself, so that a parameter added
+        // later cannot be left out of the check (eleven were: p_Kx, r_By, r_Cy, r_Ey, r_Hy).
+        let keys = toml::Table::try_from(TireParams::default()).unwrap();
+        assert!(keys.len() > 50, "{} keys", keys.len());
+        for key in keys.keys() {
+            let err = Config::parse(&format!("[tire]\n{key} = nan\n"))
+                .expect_err(&format!("tire.{key} = nan is accepted"));
+            assert!(err.to_string().contains(key.as_str()), "{key}: {err}");
+        }
     }
 
     #[test]

@@ -172,6 +172,15 @@ pub fn read_samples_with_lines(
         let sample = record
             .deserialize::<SensorSample>(Some(&headers))
             .map_err(|e| parse_error(e, line))?;
+        // The other columns may be missing (NaN: the estimator holds); a row without a time
+        // cannot be placed at all.
+        if !sample.t.is_finite() {
+            return Err(TraceError::Parse {
+                path: name,
+                line,
+                message: format!("t = {}: the time must be a finite number", sample.t),
+            });
+        }
         out.push((line, sample));
     }
     if out.is_empty() {

@@ -213,3 +213,225 @@ fn estimate_passes_over_a_repeated_time_and_names_the_lines_of_repeats_and_rever
         "{said}"
     );
 }
+
+/// `simulate --candump` of a 2 s sine into `dir/name`.
+fn candump(dir: &Path, name: &str) -> PathBuf {
+    let log = dir.join(name);
+    let o = bin()
+        .args([
+            "simulate",
+            "--scenario",
+            "sine",
+            "--duration",
+            "2",
+            "--candump",
+        ])
+        .arg(&log)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    log
+}
+
+#[test]
+fn no_output_overwrites_an_input_however_its_path_is_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), |t| t);
+    let log = candump(dir.path(), "drive.log");
+    let before = std::fs::read(&log).unwrap();
+    // The log as `./drive.log` (from its folder) and as an absolute path: one file.
+    let o = bin()
+        .current_dir(dir.path())
+        .args(["replay", "drive.log", "--config"])
+        .arg(&cfg)
+        .args(["--csv", "./drive.log"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("would overwrite the log drive.log"),
+        "{}",
+        stderr(&o)
+    );
+    let o = bin()
+        .arg("replay")
+        .arg(&log)
+        .arg("--config")
+        .arg(&cfg)
+        .arg("--candump-out")
+        .arg(dir.path().join(".").join("drive.log"))
+        .output()
+        .unwrap();
+    assert!(!o.status.success(), "{}", stderr(&o));
+    // decode and estimate too.
+    let o = bin()
+        .current_dir(dir.path())
+        .args(["decode", "drive.log", "--dbc"])
+        .arg(format!("{}/dbc/frictiond.dbc", env!("CARGO_MANIFEST_DIR")))
+        .args(["--csv", "./drive.log"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("--csv would overwrite the input"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(std::fs::read(&log).unwrap(), before, "the log is untouched");
+    let (_, drive) = simulate(dir.path(), "drive.csv", &[]);
+    let o = bin()
+        .current_dir(dir.path())
+        .args(["estimate", "drive.csv", "--csv", "./drive.csv"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(std::fs::read_to_string(&drive).unwrap().lines().count() > 100);
+}
+
+#[test]
+fn calibrate_takes_every_log_after_the_one_before() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), |t| t);
+    let log = candump(dir.path(), "drive.log");
+    let steps = |n: usize| {
+        let o = bin()
+            .arg("calibrate")
+            .args(std::iter::repeat_n(&log, n))
+            .arg("--config")
+            .arg(&cfg)
+            .args(["--interface", "any"])
+            .output()
+            .unwrap();
+        let err = stderr(&o);
+        let at = err.find(" estimator steps").expect(&err);
+        let number = err[..at].rsplit(' ').next().unwrap();
+        number.parse::<u64>().unwrap()
+    };
+    let one = steps(1);
+    assert!(one > 100, "{one}");
+    // The third log was played on the second's times (going backwards) and lost.
+    assert_eq!(steps(3), 3 * one);
+}
+
+#[test]
+fn bad_input_is_an_error_naming_it_not_a_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let no_panic = |o: &Output| {
+        let err = stderr(o);
+        assert!(!o.status.success(), "{err}");
+        assert!(!err.contains("panicked"), "{err}");
+        err
+    };
+    // Durations no `Duration` holds.
+    for args in [
+        &["map", "--exit-after-idle-s=-1"][..],
+        &["map", "--write-every-s", "inf"],
+        &["map", "--exit-after-idle-s", "nan"],
+        &[
+            "simulate",
+            "--scenario",
+            "ramp",
+            "--steer-deg",
+            "nan",
+            "--csv",
+            "x.csv",
+        ],
+    ] {
+        let err = no_panic(&bin().args(args).output().unwrap());
+        assert!(err.contains("must be"), "{args:?}: {err}");
+    }
+    let queue = dir.path().join("queue");
+    let cfg = config(dir.path(), |t| {
+        t + &format!(
+            "\n[uplink]\nbroker_host = \"127.0.0.1\"\nvehicle_id = \"car1\"\n\
+             queue_dir = \"{}\"\nreconnect_max_s = 1e300\n",
+            queue.display()
+        )
+    });
+    let err = check(&cfg);
+    assert!(
+        err.contains("uplink.reconnect_max_s must be 0 to 86400, got 1e300"),
+        "{err}"
+    );
+    // A DBC signal whose start bit is far past any frame, and a tab after `BO_` before an ID
+    // that lacks the extended bit: errors with their lines.
+    let dbc = dir.path().join("bad.dbc");
+    let head = "VERSION \"\"\n\nNS_ :\n\nBS_:\n\nBU_: A\n\n";
+    for (body, expected) in [
+        (
+            "BO_ 256 M: 8 A\n SG_ X : 18446744073709551615|1@1+ (1,0) [0|1] \"\" A\n",
+            "line 9: message M (0x100), signal X",
+        ),
+        ("BO_\t65793 M: 8 A\n", "line 9: message ID 65793"),
+        (
+            "BO_ 257 M: 8 A\n SG_ X : 0|8@1+ (1,0) [0|1] \"\" A\n\nBO_ 257 N: 8 A\n",
+            "line 12: message N (0x101): the same ID as message M",
+        ),
+    ] {
+        std::fs::write(&dbc, format!("{head}{body}")).unwrap();
+        let log = dir.path().join("one.log");
+        std::fs::write(&log, "(0.000000) can0 100#0011223344556677\n").unwrap();
+        let o = bin()
+            .arg("decode")
+            .arg(&log)
+            .arg("--dbc")
+            .arg(&dbc)
+            .output()
+            .unwrap();
+        let err = no_panic(&o);
+        assert!(err.contains(expected), "{body}: {err}");
+    }
+}
+
+#[test]
+fn a_line_that_is_not_text_is_rejected_with_its_line_and_the_rest_is_read() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = candump(dir.path(), "drive.log");
+    let mut bytes = std::fs::read(&log).unwrap();
+    let third = 1 + bytes
+        .iter()
+        .enumerate()
+        .filter(|(_, b)| **b == b'\n')
+        .nth(1)
+        .unwrap()
+        .0;
+    bytes.splice(third..third, b"# \xff\xfe not text\n".iter().copied());
+    std::fs::write(&log, &bytes).unwrap();
+    let o = bin()
+        .arg("decode")
+        .arg(&log)
+        .arg("--dbc")
+        .arg(format!("{}/dbc/frictiond.dbc", env!("CARGO_MANIFEST_DIR")))
+        .output()
+        .unwrap();
+    let err = stderr(&o);
+    assert!(err.contains("drive.log:3: not UTF-8 text"), "{err}");
+    let lines = String::from_utf8_lossy(&o.stdout).lines().count();
+    let frames = bytes.iter().filter(|b| **b == b'\n').count() - 1;
+    assert_eq!(lines, frames, "every other line decoded");
+}
+
+#[test]
+fn a_looped_replay_names_a_bad_line_by_its_line_in_the_log() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), |t| t);
+    let log = candump(dir.path(), "drive.log");
+    let mut text = std::fs::read_to_string(&log).unwrap();
+    // A VEHICLE_DYNAMICS frame one byte long, on the log's own interface.
+    let interface = text.split_whitespace().nth(1).unwrap().to_string();
+    text.insert_str(0, &format!("(0.000000) {interface} 101#00\n"));
+    std::fs::write(&log, &text).unwrap();
+    let o = bin()
+        .arg("replay")
+        .arg(&log)
+        .arg("--config")
+        .arg(&cfg)
+        .args(["--loop", "2"])
+        .output()
+        .unwrap();
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    let named: Vec<_> = err.lines().filter(|l| l.contains("drive.log:")).collect();
+    assert_eq!(named.len(), 2, "{err}");
+    assert!(named.iter().all(|l| l.contains("drive.log:1: ")), "{err}");
+}

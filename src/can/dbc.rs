@@ -258,16 +258,19 @@ impl Database {
         let ids = scan_message_ids(text)?;
         let dbc = can_dbc::Dbc::try_from(text).map_err(|e| describe_parse_error(text, &e))?;
         let mut db = Database::default();
+        // How many messages of each raw ID came before: the n-th of an ID is on the n-th
+        // `BO_` line of it (a duplicate is named by its own line, not the first's).
+        let mut seen: HashMap<u32, usize> = HashMap::new();
         for m in &dbc.messages {
             let (id, extended) = match m.id {
                 MessageId::Standard(id) => (u32::from(id), false),
                 MessageId::Extended(id) => (id, true),
             };
-            let line = ids
-                .iter()
-                .find(|x| x.raw == m.id.raw())
-                .map(|x| x.line)
-                .unwrap_or(0);
+            let nth = seen.entry(m.id.raw()).or_default();
+            let line = (ids.iter().filter(|x| x.raw == m.id.raw()))
+                .nth(*nth)
+                .map_or(0, |x| x.line);
+            *nth += 1;
             let at = || MessageAt {
                 line,
                 name: m.name.clone(),
@@ -388,7 +391,7 @@ impl Database {
         self.messages
             .iter()
             .enumerate()
-            .find(|(_, m)| m.name == name || m.short_name.as_deref() == Some(name))
+            .find(|(_, m)| m.is_named(name))
     }
 }
 
@@ -497,12 +500,14 @@ fn validate_signal(s: &SignalDef, start: u64, size: u64, len: usize) -> Result<(
         _ => {}
     }
     let bits = 8 * len as u64;
-    let fits = if s.little_endian {
-        start + size <= bits
-    } else {
-        let msb = 8 * (start / 8) + 7 - start % 8;
-        start < bits && msb + size <= bits
-    };
+    // The start bit is any u64 can-dbc read: inside the payload before any sum.
+    let fits = start < bits
+        && if s.little_endian {
+            start + size <= bits
+        } else {
+            let msb = 8 * (start / 8) + 7 - start % 8;
+            msb + size <= bits
+        };
     if !fits {
         return Err(SignalProblem::PastTheEnd { start, size, len });
     }
@@ -519,7 +524,10 @@ struct ScannedId {
 fn scan_message_ids(text: &str) -> Result<Vec<ScannedId>, DbcParseError> {
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate() {
-        let Some(rest) = line.trim_start().strip_prefix("BO_ ") else {
+        // `BO_` and any blank after it (can-dbc takes a tab there as well as a space).
+        let Some(rest) =
+            (line.trim_start().strip_prefix("BO_")).filter(|rest| rest.starts_with([' ', '\t']))
+        else {
             continue;
         };
         let Some(token) = rest.split_whitespace().next() else {
@@ -791,6 +799,11 @@ fn store_word(word: u64, data: &mut [u8]) {
 }
 
 impl MessageDef {
+    /// Whether `name` is this message's name or, when that is the long one, the DBC's own.
+    pub fn is_named(&self, name: &str) -> bool {
+        self.name == name || self.short_name.as_deref() == Some(name)
+    }
+
     /// True when signal `index` is present in this payload: always, unless multiplexed; then
     /// when its multiplexor selects it, and that multiplexor is present itself.
     pub fn signal_present(&self, index: usize, data: &[u8]) -> bool {

@@ -7,11 +7,12 @@
 //! every value down to [`REQUIRED_SHARE`] says what it lacks and exits 1.
 
 use std::fs::File;
-use std::io::{self, BufReader, Write};
-use std::path::PathBuf;
+use std::io::{self, BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use frictiond::calibration_store::LearntKeys;
+use frictiond::can::log::{LogLine, parse_line};
 use frictiond::estimator::Estimate;
 use frictiond::estimator::calibration::{Calibration, CalibrationTuning};
 use frictiond::gateway::pipeline::OutputFrame;
@@ -47,6 +48,27 @@ impl ReplaySink for Discard {
     }
 }
 
+/// The timestamp of a log's first frame, as written (None if it has none).
+fn first_frame_time(log: &Path) -> anyhow::Result<Option<f64>> {
+    let file = File::open(log).with_context(|| format!("cannot open {}", log.display()))?;
+    let mut reader = BufReader::new(file);
+    let mut line = Vec::new();
+    loop {
+        line.clear();
+        let read = (reader.read_until(b'\n', &mut line))
+            .with_context(|| format!("reading {}", log.display()))?;
+        if read == 0 {
+            return Ok(None);
+        }
+        // A line that does not parse is the replay's to report.
+        if let Ok(text) = std::str::from_utf8(&line)
+            && let Ok(LogLine::Frame(frame)) = parse_line(text.trim_end())
+        {
+            return Ok(Some(frame.time));
+        }
+    }
+}
+
 pub fn run(a: &Args) -> anyhow::Result<()> {
     let (config, mut pipeline) = super::load_gateway(&a.config)?;
     pipeline.enable_calibration(config.estimator_params(), CalibrationTuning::default());
@@ -56,8 +78,14 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         None => config.can.as_ref().map(|c| c.interface.clone()),
     };
     let mut summary = ReplaySummary::default();
-    let mut offset = 0.0;
+    // Each log after the one before, 10 s after its end: a gap that restarts the dynamic
+    // states, whenever the logs were recorded.
+    let mut next_start = None;
     for log in &a.logs {
+        let offset = match (next_start, first_frame_time(log)?) {
+            (Some(start), Some(first)) => start - first,
+            _ => 0.0,
+        };
         let file = File::open(log).with_context(|| format!("cannot open {}", log.display()))?;
         replay(
             &mut pipeline,
@@ -68,12 +96,9 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
             &mut summary,
         )
         .with_context(|| format!("reading {}", log.display()))?;
-        // Each log after the last, with a gap that restarts the dynamic states.
         if let Some(last) = summary.last_time {
-            offset = last + 10.0 - summary.first_time.unwrap_or(last);
+            next_start = Some(last + 10.0);
         }
-        summary.first_time = None;
-        summary.last_time = None;
     }
     let logs = a
         .logs

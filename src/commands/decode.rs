@@ -7,7 +7,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use frictiond::can::dbc::Database;
-use frictiond::can::log::{LogLine, parse_line};
+use frictiond::can::log::{FrameKind, LogLine, parse_line};
 use frictiond::gateway::pipeline::{RejectReason, Rejected};
 
 #[derive(clap::Args)]
@@ -32,6 +32,10 @@ enum Output {
 }
 
 pub fn run(a: &Args) -> anyhow::Result<()> {
+    if let Some(csv) = &a.csv {
+        super::refuse_overwriting(&a.log, csv, "--csv")?;
+        super::refuse_overwriting(&a.dbc, csv, "--csv")?;
+    }
     let db = Database::load(&a.dbc)?;
     for name in &a.messages {
         anyhow::ensure!(
@@ -50,9 +54,24 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         None => Output::Text(BufWriter::new(std::io::stdout().lock())),
     };
     let (mut decoded, mut rejected) = (0u64, 0u64);
-    for (i, line) in BufReader::new(log).lines().enumerate() {
-        let line = line.with_context(|| format!("reading {}", a.log.display()))?;
-        let r = match parse_line(&line) {
+    let mut reader = BufReader::new(log);
+    let mut bytes = Vec::new();
+    for i in 0.. {
+        bytes.clear();
+        let read = (reader.read_until(b'\n', &mut bytes))
+            .with_context(|| format!("reading {}", a.log.display()))?;
+        if read == 0 {
+            break;
+        }
+        // A line that is not UTF-8 is rejected on its own, as replay does; the rest is read.
+        let Ok(line) = std::str::from_utf8(&bytes) else {
+            rejected += 1;
+            eprintln!("frictiond: {}:{}: not UTF-8 text", a.log.display(), i + 1);
+            continue;
+        };
+        let line = line.strip_suffix('\n').unwrap_or(line);
+        let line = line.strip_suffix('\r').unwrap_or(line);
+        let r = match parse_line(line) {
             Ok(LogLine::Frame(r)) => r,
             Ok(LogLine::NotAFrame) => continue,
             Err(e) => {
@@ -61,10 +80,14 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
                 continue;
             }
         };
+        // Remote, error and CAN XL frames carry no signals (replay passes over them too).
+        if !matches!(r.frame.kind, FrameKind::Data | FrameKind::Fd) {
+            continue;
+        }
         let Some(m) = db.message_by_id(r.frame.id, r.frame.extended) else {
             continue;
         };
-        if !a.messages.is_empty() && !a.messages.contains(&m.name) {
+        if !a.messages.is_empty() && !a.messages.iter().any(|name| m.is_named(name)) {
             continue;
         }
         let data = r.frame.data();

@@ -46,12 +46,12 @@ pub struct Args {
     #[arg(long, default_value_t = 8)]
     heading_buckets: u16,
     /// A record's weight halves with each half-life of age, s.
-    #[arg(long, default_value_t = 3600.0)]
+    #[arg(long, default_value_t = 3600.0, value_parser = super::seconds)]
     half_life_s: f64,
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 10.0, value_parser = super::seconds)]
     write_every_s: f64,
     /// Stop once no record has come for this long after the first (for batch runs and tests).
-    #[arg(long)]
+    #[arg(long, value_parser = super::seconds)]
     exit_after_idle_s: Option<f64>,
     /// Print a JSON summary on stdout at the end.
     #[arg(long)]

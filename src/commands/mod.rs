@@ -47,6 +47,47 @@ pub fn load_config(path: Option<&Path>) -> anyhow::Result<Config> {
     })
 }
 
+/// The file a path names, with `.`, `..` and symbolic links resolved (a file not created yet
+/// by its directory's): what tells whether an output would overwrite an input, which `./a.log`
+/// and `a.log` as text do not.
+pub fn file_identity(path: &Path) -> PathBuf {
+    if let Ok(p) = path.canonicalize() {
+        return p;
+    }
+    let parent = (path.parent())
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    match (parent.canonicalize(), path.file_name()) {
+        (Ok(dir), Some(name)) => dir.join(name),
+        _ => std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf()),
+    }
+}
+
+/// An error if `output` names the same file as `input`: creating it would empty the input
+/// before it is read.
+pub fn refuse_overwriting(input: &Path, output: &Path, what: &str) -> anyhow::Result<()> {
+    if file_identity(input) == file_identity(output) {
+        anyhow::bail!(
+            "{}: {what} would overwrite the input {}",
+            output.display(),
+            input.display()
+        );
+    }
+    Ok(())
+}
+
+/// A duration option in seconds (clap's `value_parser`): a finite number from 0 to a year,
+/// so that it is a `Duration` (`inf`, `nan` and negative values are errors, not panics).
+pub fn seconds(text: &str) -> Result<f64, String> {
+    const YEAR: f64 = 365.0 * 86_400.0;
+    let s: f64 = text.parse().map_err(|e| format!("{e}"))?;
+    if (0.0..=YEAR).contains(&s) {
+        Ok(s)
+    } else {
+        Err(format!("must be 0 to {YEAR} s, got {s}"))
+    }
+}
+
 pub fn create(path: &Path) -> anyhow::Result<BufWriter<File>> {
     let f = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
     Ok(BufWriter::new(f))

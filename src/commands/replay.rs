@@ -74,7 +74,7 @@ pub struct Args {
     uplink: bool,
     /// With --uplink: how long to wait at the end for the broker to acknowledge what is
     /// queued, s (what is left stays queued on disk for the next start).
-    #[arg(long, default_value_t = 30.0)]
+    #[arg(long, default_value_t = 30.0, value_parser = super::seconds)]
     uplink_drain_s: f64,
     /// How many logs to replay at once (default: the number of cores).
     #[arg(long)]
@@ -394,19 +394,23 @@ fn outputs_for(a: &Args, log: &Path) -> anyhow::Result<Outputs> {
     })
 }
 
-/// No two logs write the same file, and none writes over a log.
+/// No two logs write the same file, and none writes over a log: paths compared by the file
+/// they name (`./a.log`, `a.log` and its absolute path are one file), before any is created.
 fn check_distinct(a: &Args, outputs: &[Outputs]) -> anyhow::Result<()> {
-    let mut seen: HashMap<&Path, &Path> =
-        a.logs.iter().map(|l| (l.as_path(), l.as_path())).collect();
+    // The file a path names, and the log it belongs to (the log itself, or whose output).
+    let mut seen: HashMap<PathBuf, (&Path, bool)> = HashMap::new();
+    for log in &a.logs {
+        seen.insert(super::file_identity(log), (log.as_path(), true));
+    }
     for (log, o) in a.logs.iter().zip(outputs) {
         for path in [&o.csv, &o.candump, &o.plot].into_iter().flatten() {
-            if let Some(other) = seen.insert(path, log) {
+            if let Some((other, is_log)) = seen.insert(super::file_identity(path), (log, false)) {
                 anyhow::bail!(
                     "{}: the output of {} would overwrite {} (use --out DIR, or rename a log)",
                     path.display(),
                     log.display(),
-                    if other == path.as_path() {
-                        "that log".to_string()
+                    if is_log {
+                        format!("the log {}", other.display())
                     } else {
                         format!("that of {}", other.display())
                     }

@@ -65,17 +65,26 @@ struct ProfilePoint {
 fn read_profile(path: &std::path::Path) -> anyhow::Result<Steering> {
     let mut reader =
         csv::Reader::from_path(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let headers = (reader.headers())
+        .with_context(|| format!("{}:1", path.display()))?
+        .clone();
     let mut points = Vec::new();
-    for (i, row) in reader.deserialize::<ProfilePoint>().enumerate() {
-        let p = row.with_context(|| format!("{}:{}", path.display(), i + 2))?;
+    let mut record = csv::StringRecord::new();
+    // Each error names the row's own line (blank lines are skipped, so not its index + 2).
+    while reader
+        .read_record(&mut record)
+        .with_context(|| format!("reading {}", path.display()))?
+    {
+        let line = record.position().map_or(0, |p| p.line());
+        let p: ProfilePoint = (record.deserialize(Some(&headers)))
+            .with_context(|| format!("{}:{line}", path.display()))?;
         anyhow::ensure!(
             p.t.is_finite() && p.steer_deg.is_finite(),
-            "{}:{}: values must be finite",
+            "{}:{line}: values must be finite",
             path.display(),
-            i + 2
         );
         if let Some(&(last, _)) = points.last() {
-            anyhow::ensure!(p.t > last, "{}:{}: t must increase", path.display(), i + 2);
+            anyhow::ensure!(p.t > last, "{}:{line}: t must increase", path.display());
         }
         points.push((p.t, p.steer_deg.to_radians()));
     }
@@ -84,6 +93,19 @@ fn read_profile(path: &std::path::Path) -> anyhow::Result<Steering> {
 }
 
 pub fn run(a: &Args) -> anyhow::Result<()> {
+    if let Some(steer) = a.steer_deg {
+        anyhow::ensure!(
+            steer.is_finite() && steer.abs() <= 45.0,
+            "--steer-deg must be within ±45° (a front-wheel angle)"
+        );
+    }
+    for input in [&a.steer_profile, &a.config].into_iter().flatten() {
+        for (output, flag) in [(&a.csv, "--csv"), (&a.candump, "--candump")] {
+            if let Some(output) = output {
+                super::refuse_overwriting(input, output, flag)?;
+            }
+        }
+    }
     let config = super::load_config(a.config.as_deref())?;
     let overrides = Overrides {
         steer_deg: a.steer_deg,

@@ -245,6 +245,8 @@ pub enum PipelineError {
     OutputIdNotStandard(u32),
     #[error("output id {} collides with input message {input}", IdText(*.id, false))]
     OutputIdCollides { id: u32, input: String },
+    #[error("bounds id {} collides with {with}", IdText(*.id, false))]
+    BoundsIdCollides { id: u32, with: String },
     #[error("output.bounds_message {0} is not in the DBC (\"none\" sends no bounds)")]
     NoBoundsMessage(String),
     #[error("bounds message {message} has no signal {signal}")]
@@ -290,7 +292,9 @@ impl PipelineError {
             PipelineError::NoBoundsMessage(_) | PipelineError::NoBoundsSignal { .. } => {
                 "output.bounds_message".into()
             }
-            PipelineError::BoundsIdNotStandard(_) => "output.bounds_id".into(),
+            PipelineError::BoundsIdNotStandard(_) | PipelineError::BoundsIdCollides { .. } => {
+                "output.bounds_id".into()
+            }
             PipelineError::StepOnNotConfigured(_) => "output.step_on".into(),
         }
     }
@@ -546,16 +550,21 @@ impl Pipeline {
             }
         }
         let bounds = BoundsOutput::find(out, output_db.unwrap_or(&db))?;
-        for r in &inputs {
-            let m = db.message(r.message);
-            if let Some(b) = &bounds
-                && !m.extended
-                && (m.id == b.id || b.id == id)
-            {
-                return Err(PipelineError::OutputIdCollides {
-                    id: b.id,
-                    input: m.to_string(),
+        if let Some(b) = &bounds {
+            if b.id == id {
+                return Err(PipelineError::BoundsIdCollides {
+                    id,
+                    with: "the output message's id (output.id)".into(),
                 });
+            }
+            for r in &inputs {
+                let m = db.message(r.message);
+                if !m.extended && m.id == b.id {
+                    return Err(PipelineError::BoundsIdCollides {
+                        id: b.id,
+                        with: format!("input message {m}"),
+                    });
+                }
             }
         }
         let output = Output {

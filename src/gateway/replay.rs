@@ -86,6 +86,7 @@ pub fn replay(
         sink,
         last_time: summary.last_time.unwrap_or(f64::NEG_INFINITY),
         lines_to_progress: PROGRESS_EVERY - summary.counts.lines % PROGRESS_EVERY,
+        lines_before: summary.counts.lines,
         summary,
         due: Vec::new(),
         frame: LogFrame::EMPTY,
@@ -170,6 +171,9 @@ struct Replayer<'a, 'i> {
     /// Lines until the next multiple of [`PROGRESS_EVERY`] (a countdown is cheaper than a
     /// remainder a line).
     lines_to_progress: u64,
+    /// The summary's lines before this log's (a loop or an earlier log): a rejected line is
+    /// named by its line in this log.
+    lines_before: u64,
 }
 
 impl Replayer<'_, '_> {
@@ -196,7 +200,7 @@ impl Replayer<'_, '_> {
                 return Ok(());
             }
             Err(e) => {
-                counts.reject(counts.lines, e);
+                counts.reject(counts.lines - self.lines_before, e);
                 return Ok(());
             }
         };
@@ -209,7 +213,7 @@ impl Replayer<'_, '_> {
     fn frame_line(&mut self, time: f64, interface: &[u8]) -> io::Result<()> {
         let summary = &mut *self.summary;
         let counts = &mut summary.counts;
-        let n = counts.lines;
+        let n = counts.lines - self.lines_before;
         let frame = &self.frame;
         if self
             .interface
