@@ -221,12 +221,18 @@ impl Daemon {
     }
 
     /// Saves the pipeline's calibration into `dir` (see the module doc), as learnt for the
-    /// configured vehicle `learnt_for`. The pipeline must have its calibration enabled.
-    pub fn keeping_calibration(mut self, dir: std::path::PathBuf, learnt_for: LearntFor) -> Self {
+    /// configured vehicle `learnt_for`, once it has learnt from more than the `held_samples`
+    /// of the file there (0 without one). The pipeline must have its calibration enabled.
+    pub fn keeping_calibration(
+        mut self,
+        dir: std::path::PathBuf,
+        learnt_for: LearntFor,
+        held_samples: u64,
+    ) -> Self {
         self.calibration = Some(CalibrationKeeping {
             dir,
             learnt_for,
-            saved_samples: 0,
+            saved_samples: held_samples,
             last_save: Instant::now(),
         });
         self

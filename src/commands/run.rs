@@ -44,6 +44,8 @@ pub fn run(a: &super::RunArgs) -> anyhow::Result<()> {
         Some(PathBuf::from(first))
     });
     let learnt_for = LearntFor::of(&file.config.vehicle);
+    // What the stored calibration learnt from: a session replaces it only with more.
+    let mut held_samples = 0;
     if let Some(dir) = &state_dir {
         match calibration_store::load(dir, &file.config.vehicle) {
             Ok(Some(stored)) => {
@@ -57,6 +59,7 @@ pub fn run(a: &super::RunArgs) -> anyhow::Result<()> {
                     dir.join(calibration_store::FILE_NAME).display()
                 );
                 k.apply(&mut config.vehicle);
+                held_samples = k.samples;
             }
             Ok(None) => info!(dir = %dir.display(), "no calibration yet: learning from the drive"),
             Err(e) => warn!("{e}; learning again from the config"),
@@ -86,7 +89,7 @@ pub fn run(a: &super::RunArgs) -> anyhow::Result<()> {
         .transpose()?;
     let mut daemon = Daemon::new(&iface, pipeline);
     if let Some(dir) = state_dir {
-        daemon = daemon.keeping_calibration(dir, learnt_for);
+        daemon = daemon.keeping_calibration(dir, learnt_for, held_samples);
     }
     let uplink = uplink.map(|(handle, uplink)| {
         daemon.set_uplink(handle);

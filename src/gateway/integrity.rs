@@ -225,7 +225,10 @@ impl Checksum {
         match self.algorithm {
             ChecksumAlgorithm::Toyota => {
                 let (before, after) = others();
-                let sum = (id & 0xFF) + ((id >> 8) & 0xFF) + data.len() as u32;
+                // Every byte of the ID, as opendbc's toyota_checksum sums them (a 29-bit ID
+                // has four).
+                let id_bytes: u32 = id.to_le_bytes().iter().map(|&b| u32::from(b)).sum();
+                let sum = id_bytes + data.len() as u32;
                 let bytes: u32 = before.iter().chain(after).map(|&b| u32::from(b)).sum();
                 ((sum + bytes) & 0xFF) as u8
             }
@@ -513,6 +516,26 @@ mod tests {
                 .collect();
             assert_eq!(i.check(0xB4, &d), Ok(true), "{hex}");
         }
+    }
+
+    #[test]
+    fn a_toyota_checksum_sums_every_byte_of_a_29_bit_id() {
+        // opendbc's toyota_checksum: the length, each byte of the address, each data byte
+        // but the checksum's.
+        let reference = |address: u32, d: &[u8]| {
+            let (mut s, mut a) = (d.len() as u32, address);
+            while a != 0 {
+                s += a & 0xFF;
+                a >>= 8;
+            }
+            (s + d[..7].iter().map(|&b| u32::from(b)).sum::<u32>()) as u8
+        };
+        let mut i = integrity(false);
+        let mut d = [0, 0, 0, 0, 0, 0x1D, 0x0B, 0];
+        d[7] = reference(0x18DA_F110, &d);
+        assert_eq!(i.check(0x18DA_F110, &d), Ok(true));
+        d[7] = reference(0xB4, &d);
+        assert_eq!(i.check(0xB4, &d), Ok(true), "a standard ID as before");
     }
 
     #[test]

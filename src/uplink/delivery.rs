@@ -114,7 +114,10 @@ impl Delivery {
                     let drain = drain.unwrap_or(Duration::ZERO);
                     deadline = Some(tokio::time::Instant::now() + drain);
                 }
-                _ = sync.tick() => self.sync(),
+                _ = sync.tick() => {
+                    self.sync();
+                    self.pump();
+                }
                 _ = tokio::time::sleep_until(deadline.unwrap_or_else(tokio::time::Instant::now)), if deadline.is_some() => {}
             }
             self.publish_stats();
@@ -217,7 +220,11 @@ impl Delivery {
             return;
         }
         while self.unnumbered.len() + self.in_flight.len() < self.window {
-            let Some((seq, record)) = self.queue.pending(self.next) else {
+            // Only what is on disk durably (see `queue`): a record the broker has must not be
+            // lost with the page cache, or its number would be another record's after a restart.
+            let Some((seq, record)) =
+                (self.queue.pending(self.next)).filter(|&(seq, _)| seq < self.queue.durable_end())
+            else {
                 break;
             };
             // Never blocks: at most `window` requests are outstanding, and the request
@@ -315,7 +322,14 @@ mod tests {
             "not connected yet"
         );
         d.on_link(Link::Up);
-        // A window of three.
+        assert_eq!(
+            asked(&mut eventloop),
+            Vec::<u64>::new(),
+            "not fsynced yet: a power loss could give their numbers to other records"
+        );
+        // The loop's sync (once a second), then a window of three.
+        d.sync();
+        d.pump();
         assert_eq!(asked(&mut eventloop), vec![0, 1, 2]);
         d.on_link(Link::Sent(1));
         d.on_link(Link::Sent(2));

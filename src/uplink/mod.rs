@@ -238,6 +238,14 @@ impl Uplink {
         let (queue, recovered) =
             queue::DiskQueue::open(&settings.queue_dir, settings.queue_max_records)
                 .map_err(UplinkError::Queue)?;
+        if recovered.damaged_head || recovered.unreadable_segments > 0 {
+            warn!(
+                dir = %settings.queue_dir.display(),
+                damaged_head = recovered.damaged_head,
+                unreadable_segments = recovered.unreadable_segments,
+                "uplink: the queue was damaged (its head not a number, or a segment unreadable); passed over, what is on disk is sent again"
+            );
+        }
         if recovered.records > 0 || recovered.unreadable_lines > 0 {
             info!(
                 dir = %settings.queue_dir.display(),

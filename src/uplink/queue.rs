@@ -9,11 +9,18 @@
 //!   atomically (a temporary file, then rename).
 //!
 //! A segment is deleted once every record in it is behind the head. Durability: a record is
-//! written to its segment (one `write` call) before it is published, so it survives the process
-//! being killed (SIGKILL, a crash): the page cache keeps it. The segment is fsynced and the head
-//! written by [`DiskQueue::sync`], which the uplink calls once a second and at shutdown; a power
-//! loss can therefore lose the last second of records, and deliver again up to a second of
-//! records already acknowledged (at-least-once; duplicates carry the same `seq`).
+//! written to its segment (one `write` call) at once, so it survives the process being killed
+//! (SIGKILL, a crash): the page cache keeps it. The segment is fsynced and the head written by
+//! [`DiskQueue::sync`], which the uplink calls once a second and at shutdown, and a record is
+//! published only once it is fsynced ([`DiskQueue::durable_end`]): a power loss can lose the
+//! last second of records, but never one the broker has, so a restart never gives a number the
+//! broker has seen to another record (a consumer that deduplicates by `seq` would drop it). It
+//! can deliver again up to a second of records already acknowledged (at-least-once; duplicates
+//! carry the same `seq`). The cost is up to a second more before a record is published.
+//!
+//! A damaged `head` (not a number) or a segment that cannot be read is reported in
+//! [`Recovered`] and passed over, not fatal: the uplink is optional to the gateway, which must
+//! start anyway (with `head` lost, what is on disk is sent again: at-least-once).
 //!
 //! A restart reads the segments from the head on. A line that does not parse (the last one
 //! torn by a kill mid-write) is skipped and counted. New records go to a new segment.
@@ -37,6 +44,10 @@ pub struct Recovered {
     pub unreadable_lines: u64,
     /// Recovered records beyond `max_records`, dropped oldest first.
     pub dropped: u64,
+    /// `head` held no number (passed over: every record on disk is sent again).
+    pub damaged_head: bool,
+    /// Segment files that could not be read (passed over, left in place).
+    pub unreadable_segments: u64,
 }
 
 /// A bounded, persistent FIFO of records, addressed by sequence number.
@@ -60,6 +71,8 @@ pub struct DiskQueue {
     data_dirty: bool,
     /// Records dropped because the queue was full, since open.
     dropped: u64,
+    /// The records below this one are on disk durably (fsynced): the ones to publish.
+    durable_end: u64,
 }
 
 /// The part of a record the queue reads back.
@@ -73,14 +86,17 @@ impl DiskQueue {
     pub fn open(dir: &Path, max_records: usize) -> io::Result<(DiskQueue, Recovered)> {
         fs::create_dir_all(dir).map_err(|e| at(dir, e))?;
         let head_path = dir.join("head");
+        let mut recovered = Recovered::default();
         let head_file = match fs::read_to_string(&head_path) {
-            Ok(text) => text.trim().parse::<u64>().map_err(|_| {
-                at(
-                    &head_path,
-                    io::Error::new(io::ErrorKind::InvalidData, "not a sequence number"),
-                )
-            })?,
+            Ok(text) => text.trim().parse::<u64>().unwrap_or_else(|_| {
+                recovered.damaged_head = true;
+                0
+            }),
             Err(e) if e.kind() == io::ErrorKind::NotFound => 0,
+            Err(e) if e.kind() == io::ErrorKind::InvalidData => {
+                recovered.damaged_head = true;
+                0
+            }
             Err(e) => return Err(at(&head_path, e)),
         };
         let mut segments: Vec<u64> = Vec::new();
@@ -95,12 +111,21 @@ impl DiskQueue {
             }
         }
         segments.sort_unstable();
-        let mut recovered = Recovered::default();
         let mut records: VecDeque<(u64, Vec<u8>)> = VecDeque::new();
         let mut last_seq = None;
+        // A segment that cannot be read is left where it is, and out of the queue's keeping.
+        segments.retain(|&first| {
+            let readable = fs::File::open(segment_path(dir, first))
+                .and_then(|f| f.metadata())
+                .is_ok_and(|m| m.is_file());
+            recovered.unreadable_segments += u64::from(!readable);
+            readable
+        });
         for &first in &segments {
-            let path = segment_path(dir, first);
-            let bytes = fs::read(&path).map_err(|e| at(&path, e))?;
+            let Ok(bytes) = fs::read(segment_path(dir, first)) else {
+                recovered.unreadable_segments += 1;
+                continue;
+            };
             for line in bytes.split(|&b| b == b'\n').filter(|l| !l.is_empty()) {
                 match serde_json::from_slice::<Seq>(line) {
                     // Only increasing numbers: a repeated or older one is not ours to send again.
@@ -129,6 +154,8 @@ impl DiskQueue {
             head_dirty: head != head_file,
             data_dirty: false,
             dropped: 0,
+            // What an earlier run left was read back from the disk.
+            durable_end: next_seq,
         };
         // Keep the recovered sequence numbers; a number missing from the run (a torn line) is
         // delivered as nothing: an empty entry is skipped by `pending`.
@@ -151,6 +178,12 @@ impl DiskQueue {
     /// The sequence number the next pushed record must carry.
     pub fn next_seq(&self) -> u64 {
         self.next_seq
+    }
+
+    /// The records below this number are fsynced: only they are published (see the module
+    /// doc).
+    pub fn durable_end(&self) -> u64 {
+        self.durable_end
     }
 
     /// The first record not acknowledged or dropped.
@@ -232,6 +265,8 @@ impl DiskQueue {
             }
             self.data_dirty = false;
         }
+        // The segments before the current one were fsynced as they were closed.
+        self.durable_end = self.next_seq;
         if self.head_dirty {
             let path = self.dir.join("head");
             let tmp = self.dir.join("head.tmp");
@@ -386,6 +421,46 @@ mod tests {
         assert!(!segment_path(dir.path(), 0).exists());
         push_n(&mut q, 1);
         assert_eq!(q.len(), 801);
+    }
+
+    #[test]
+    fn a_record_is_published_only_once_on_disk_durably() {
+        let dir = tempfile::tempdir().unwrap();
+        let (mut q, _) = DiskQueue::open(dir.path(), 100).unwrap();
+        push_n(&mut q, 3);
+        assert_eq!(q.durable_end(), 0, "written, not yet fsynced");
+        q.sync().unwrap();
+        assert_eq!(q.durable_end(), 3);
+        push_n(&mut q, 2);
+        assert_eq!(q.durable_end(), 3);
+        drop(q);
+        // What a restart reads back is on disk.
+        let (q, _) = DiskQueue::open(dir.path(), 100).unwrap();
+        assert_eq!(q.durable_end(), 5);
+    }
+
+    #[test]
+    fn a_damaged_head_or_segment_is_passed_over_not_fatal() {
+        let dir = tempfile::tempdir().unwrap();
+        {
+            let (mut q, _) = DiskQueue::open(dir.path(), 100).unwrap();
+            push_n(&mut q, 5);
+            q.ack(0);
+            q.ack(1);
+            q.sync().unwrap();
+        }
+        assert_eq!(fs::read_to_string(dir.path().join("head")).unwrap(), "2\n");
+        fs::write(dir.path().join("head"), "").unwrap();
+        // A "segment" that is a directory cannot be read.
+        fs::create_dir(segment_path(dir.path(), 9000)).unwrap();
+        let (mut q, recovered) = DiskQueue::open(dir.path(), 100).unwrap();
+        assert!(recovered.damaged_head);
+        assert_eq!(recovered.unreadable_segments, 1);
+        // The head is lost: every record on disk is delivered again.
+        assert_eq!(seqs_pending(&q), vec![0, 1, 2, 3, 4]);
+        push_n(&mut q, 1);
+        assert_eq!(q.next_seq(), 6);
+        assert!(segment_path(dir.path(), 9000).is_dir(), "left where it was");
     }
 
     #[test]
