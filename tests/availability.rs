@@ -123,13 +123,14 @@ fn valid_means_within_ten_percent() {
         // front wheels are on the new one (0 %; 1.15 % while the mean was held valid through
         // the sudden drop of force, `Transient::is_checkable`).
         if name.starts_with("mu-steps") {
-            assert_no_valid_on_the_old_road(name, t);
+            assert_mu_steps_false_valid_at_most_a_tenth_of_a_percent(name, t);
         }
     }
 }
 
-/// Mu-steps' false-valid rate: its only false-valid steps were those on the old road.
-fn assert_no_valid_on_the_old_road(name: &str, t: &Tally) {
+/// Mu-steps' false-valid rate, whose steps were all on the old road before
+/// `Transient::is_checkable`.
+fn assert_mu_steps_false_valid_at_most_a_tenth_of_a_percent(name: &str, t: &Tally) {
     assert!(
         t.false_valid_rate() <= 0.001,
         "{name}: {:.4} of the valid steps more than 10 % off",
@@ -173,7 +174,7 @@ fn the_mhe_s_bounds_cover_the_truth_as_they_claim() {
     // Valid where the hierarchical method is (the 3°, 4° and 6° ramps: 66.8–68.7 % over 288).
     for (name, t) in &r.by_scenario {
         if name.starts_with("mu-steps") {
-            assert_no_valid_on_the_old_road(name, t);
+            assert_mu_steps_false_valid_at_most_a_tenth_of_a_percent(name, t);
         }
         if ["ramp 3°", "ramp 4°", "ramp 6°"]
             .iter()

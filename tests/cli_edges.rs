@@ -214,6 +214,18 @@ fn estimate_passes_over_a_repeated_time_and_names_the_lines_of_repeats_and_rever
     );
 }
 
+/// `frictiond replay LOG --config CFG ARGS…`.
+fn replay(log: &Path, cfg: &Path, args: &[&str]) -> Output {
+    bin()
+        .arg("replay")
+        .arg(log)
+        .arg("--config")
+        .arg(cfg)
+        .args(args)
+        .output()
+        .unwrap()
+}
+
 /// `simulate --candump` of a 2 s sine into `dir/name`.
 fn candump(dir: &Path, name: &str) -> PathBuf {
     let log = dir.join(name);
@@ -253,16 +265,24 @@ fn no_output_overwrites_an_input_however_its_path_is_written() {
         "{}",
         stderr(&o)
     );
-    let o = bin()
-        .arg("replay")
-        .arg(&log)
-        .arg("--config")
-        .arg(&cfg)
-        .arg("--candump-out")
-        .arg(dir.path().join(".").join("drive.log"))
-        .output()
-        .unwrap();
-    assert!(!o.status.success(), "{}", stderr(&o));
+    let dotted = dir.path().join(".").join("drive.log");
+    let o = replay(&log, &cfg, &["--candump-out", dotted.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("would overwrite the log"),
+        "{}",
+        stderr(&o)
+    );
+    // A hard link is the same file under another name.
+    let link = dir.path().join("link.log");
+    std::fs::hard_link(&log, &link).unwrap();
+    let o = replay(&log, &cfg, &["--csv", link.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("would overwrite the log"),
+        "{}",
+        stderr(&o)
+    );
     // decode and estimate too.
     let o = bin()
         .current_dir(dir.path())
@@ -279,13 +299,36 @@ fn no_output_overwrites_an_input_however_its_path_is_written() {
     );
     assert_eq!(std::fs::read(&log).unwrap(), before, "the log is untouched");
     let (_, drive) = simulate(dir.path(), "drive.csv", &[]);
+    let drive_before = std::fs::read(&drive).unwrap();
+    let cfg_before = std::fs::read(&cfg).unwrap();
+    for output in ["./drive.csv", "frictiond.toml"] {
+        let o = bin()
+            .current_dir(dir.path())
+            .args([
+                "estimate",
+                "drive.csv",
+                "--config",
+                "frictiond.toml",
+                "--csv",
+                output,
+            ])
+            .output()
+            .unwrap();
+        assert!(!o.status.success(), "{output}");
+        assert!(
+            stderr(&o).contains("would overwrite the input"),
+            "{}",
+            stderr(&o)
+        );
+    }
+    assert_eq!(std::fs::read(&drive).unwrap(), drive_before);
+    assert_eq!(std::fs::read(&cfg).unwrap(), cfg_before);
+    // Devices are not files an output could empty: /dev/null in and out is fine.
     let o = bin()
-        .current_dir(dir.path())
-        .args(["estimate", "drive.csv", "--csv", "./drive.csv"])
+        .args(["estimate", "/dev/null", "--csv", "/dev/null"])
         .output()
         .unwrap();
-    assert!(!o.status.success());
-    assert!(std::fs::read_to_string(&drive).unwrap().lines().count() > 100);
+    assert!(!stderr(&o).contains("would overwrite"), "{}", stderr(&o));
 }
 
 #[test]
@@ -311,6 +354,22 @@ fn calibrate_takes_every_log_after_the_one_before() {
     assert!(one > 100, "{one}");
     // The third log was played on the second's times (going backwards) and lost.
     assert_eq!(steps(3), 3 * one);
+    // A log from a pipe is read once: nothing of its start is lost to finding its first time.
+    let o = bin()
+        .arg("calibrate")
+        .arg("/dev/stdin")
+        .arg("--config")
+        .arg(&cfg)
+        .args(["--interface", "any"])
+        .stdin(std::fs::File::open(&log).unwrap())
+        .output()
+        .unwrap();
+    let lines = std::fs::read_to_string(&log).unwrap().lines().count();
+    assert!(
+        stderr(&o).contains(&format!(": {lines} lines, {lines} decoded")),
+        "{}",
+        stderr(&o)
+    );
 }
 
 #[test]
@@ -421,17 +480,32 @@ fn a_looped_replay_names_a_bad_line_by_its_line_in_the_log() {
     let interface = text.split_whitespace().nth(1).unwrap().to_string();
     text.insert_str(0, &format!("(0.000000) {interface} 101#00\n"));
     std::fs::write(&log, &text).unwrap();
-    let o = bin()
-        .arg("replay")
-        .arg(&log)
-        .arg("--config")
-        .arg(&cfg)
-        .args(["--loop", "2"])
-        .output()
-        .unwrap();
+    let o = replay(&log, &cfg, &["--loop", "2"]);
     let err = stderr(&o);
     assert!(o.status.success(), "{err}");
     let named: Vec<_> = err.lines().filter(|l| l.contains("drive.log:")).collect();
     assert_eq!(named.len(), 2, "{err}");
     assert!(named.iter().all(|l| l.contains("drive.log:1: ")), "{err}");
+}
+
+#[test]
+fn a_replay_whose_interface_passes_nothing_names_the_interfaces_it_passed_over() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), |t| t);
+    let log = candump(dir.path(), "drive.log");
+    let interface = std::fs::read_to_string(&log)
+        .unwrap()
+        .split_whitespace()
+        .nth(1)
+        .unwrap()
+        .to_string();
+    let o = replay(&log, &cfg, &["--interface", "can9"]);
+    let err = stderr(&o);
+    assert!(err.contains(" 0 decoded"), "{err}");
+    assert!(
+        err.contains(&format!(
+            "frames on other interfaces passed over: {interface} ("
+        )),
+        "{err}"
+    );
 }

@@ -7,7 +7,7 @@
 //! every value down to [`REQUIRED_SHARE`] says what it lacks and exits 1.
 
 use std::fs::File;
-use std::io::{self, BufRead, BufReader, Write};
+use std::io::{self, BufRead, BufReader, Read, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
@@ -48,23 +48,26 @@ impl ReplaySink for Discard {
     }
 }
 
-/// The timestamp of a log's first frame, as written (None if it has none).
-fn first_frame_time(log: &Path) -> anyhow::Result<Option<f64>> {
-    let file = File::open(log).with_context(|| format!("cannot open {}", log.display()))?;
-    let mut reader = BufReader::new(file);
-    let mut line = Vec::new();
+/// The timestamp of the log's first frame, as written (None if it has none), and the lines
+/// read to find it, which the replay then reads first: the log is read once, so a pipe
+/// (`<(zcat drive.log.gz)`) loses nothing.
+fn first_frame_time(
+    log: &Path,
+    reader: &mut impl BufRead,
+) -> anyhow::Result<(Option<f64>, Vec<u8>)> {
+    let mut read = Vec::new();
     loop {
-        line.clear();
-        let read = (reader.read_until(b'\n', &mut line))
+        let start = read.len();
+        let n = (reader.read_until(b'\n', &mut read))
             .with_context(|| format!("reading {}", log.display()))?;
-        if read == 0 {
-            return Ok(None);
+        if n == 0 {
+            return Ok((None, read));
         }
         // A line that does not parse is the replay's to report.
-        if let Ok(text) = std::str::from_utf8(&line)
+        if let Ok(text) = std::str::from_utf8(&read[start..])
             && let Ok(LogLine::Frame(frame)) = parse_line(text.trim_end())
         {
-            return Ok(Some(frame.time));
+            return Ok((Some(frame.time), read));
         }
     }
 }
@@ -82,14 +85,16 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
     // states, whenever the logs were recorded.
     let mut next_start = None;
     for log in &a.logs {
-        let offset = match (next_start, first_frame_time(log)?) {
+        let file = File::open(log).with_context(|| format!("cannot open {}", log.display()))?;
+        let mut reader = BufReader::new(file);
+        let (first, head) = first_frame_time(log, &mut reader)?;
+        let offset = match (next_start, first) {
             (Some(start), Some(first)) => start - first,
             _ => 0.0,
         };
-        let file = File::open(log).with_context(|| format!("cannot open {}", log.display()))?;
         replay(
             &mut pipeline,
-            BufReader::new(file),
+            BufReader::new(io::Cursor::new(head).chain(reader)),
             iface.as_deref(),
             offset,
             &mut Discard,

@@ -34,6 +34,9 @@ pub struct Args {
 pub fn run(a: &Args) -> anyhow::Result<()> {
     let (input, method, csv) = (&a.input, a.method, &a.csv);
     super::refuse_overwriting(input, csv, "--csv")?;
+    if let Some(config) = &a.config {
+        super::refuse_overwriting(config, csv, "--csv")?;
+    }
     let params = match &a.config {
         Some(path) => super::load_config(Some(path))?.estimator_params(),
         None => a.vehicle.truth().estimator_params(),

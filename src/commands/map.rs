@@ -130,7 +130,12 @@ async fn serve(a: &Args) -> anyhow::Result<()> {
     });
     let mut sigterm = signal(SignalKind::terminate())?;
     let mut sigint = signal(SignalKind::interrupt())?;
-    let mut write = tokio::time::interval(Duration::from_secs_f64(a.write_every_s.max(0.1)));
+    // The first write one period in: an interval's first tick is at once, which replaced the
+    // map of an earlier run with an empty one at every start.
+    let period = Duration::from_secs_f64(a.write_every_s.max(0.1));
+    let mut write = tokio::time::interval_at(tokio::time::Instant::now() + period, period);
+    // After an idle hour, one write, not one for every period missed.
+    write.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let mut processed = 0u64;
     let mut unreadable = 0u64;
     let mut first: Option<Instant> = None;
@@ -170,7 +175,7 @@ async fn serve(a: &Args) -> anyhow::Result<()> {
                 }
                 None => break,
             },
-            _ = write.tick() => write_maps(&a.out, &tiles)?,
+            _ = write.tick(), if tiles.used > 0 => write_maps(&a.out, &tiles)?,
             _ = sigterm.recv() => break,
             _ = sigint.recv() => break,
             _ = idle_check => {
@@ -182,7 +187,15 @@ async fn serve(a: &Args) -> anyhow::Result<()> {
             }
         }
     }
-    write_maps(&a.out, &tiles)?;
+    // Tiles live in memory only: a run that used no record leaves an earlier run's map alone.
+    if tiles.used > 0 {
+        write_maps(&a.out, &tiles)?;
+    } else {
+        eprintln!(
+            "frictiond: map: no record used; {} left as it was",
+            a.out.display()
+        );
+    }
     let _ = client.try_disconnect();
     // Throughput over the time records were coming (first to last), not the idle tail.
     let busy = first.map_or(0.0, |f| last.duration_since(f).as_secs_f64());

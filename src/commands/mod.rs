@@ -48,8 +48,8 @@ pub fn load_config(path: Option<&Path>) -> anyhow::Result<Config> {
 }
 
 /// The file a path names, with `.`, `..` and symbolic links resolved (a file not created yet
-/// by its directory's): what tells whether an output would overwrite an input, which `./a.log`
-/// and `a.log` as text do not.
+/// by its directory's): how two outputs not yet written are told apart, which `./a.csv` and
+/// `a.csv` as text are not.
 pub fn file_identity(path: &Path) -> PathBuf {
     if let Ok(p) = path.canonicalize() {
         return p;
@@ -63,10 +63,21 @@ pub fn file_identity(path: &Path) -> PathBuf {
     }
 }
 
-/// An error if `output` names the same file as `input`: creating it would empty the input
+/// Whether `a` and `b` are one existing regular file (the same device and inode: a symbolic
+/// or hard link, `./a.log` or an absolute path alike). Devices and pipes (`/dev/stdout`,
+/// `/dev/null`) are never, and a file not created yet cannot be an input.
+pub fn same_file(a: &Path, b: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    match (std::fs::metadata(a), std::fs::metadata(b)) {
+        (Ok(a), Ok(b)) => a.is_file() && b.is_file() && (a.dev(), a.ino()) == (b.dev(), b.ino()),
+        _ => false,
+    }
+}
+
+/// An error if `output` is the same file as `input`: creating it would empty the input
 /// before it is read.
 pub fn refuse_overwriting(input: &Path, output: &Path, what: &str) -> anyhow::Result<()> {
-    if file_identity(input) == file_identity(output) {
+    if same_file(input, output) {
         anyhow::bail!(
             "{}: {what} would overwrite the input {}",
             output.display(),

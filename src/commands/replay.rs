@@ -394,26 +394,28 @@ fn outputs_for(a: &Args, log: &Path) -> anyhow::Result<Outputs> {
     })
 }
 
-/// No two logs write the same file, and none writes over a log: paths compared by the file
-/// they name (`./a.log`, `a.log` and its absolute path are one file), before any is created.
+/// No two logs write the same file, and none writes over a log, before any is created: an
+/// output is compared with each log as a file (`super::same_file`: links and `./` alike), and
+/// with the other outputs by the path it resolves to.
 fn check_distinct(a: &Args, outputs: &[Outputs]) -> anyhow::Result<()> {
-    // The file a path names, and the log it belongs to (the log itself, or whose output).
-    let mut seen: HashMap<PathBuf, (&Path, bool)> = HashMap::new();
-    for log in &a.logs {
-        seen.insert(super::file_identity(log), (log.as_path(), true));
-    }
+    let mut seen: HashMap<PathBuf, &Path> = HashMap::new();
     for (log, o) in a.logs.iter().zip(outputs) {
         for path in [&o.csv, &o.candump, &o.plot].into_iter().flatten() {
-            if let Some((other, is_log)) = seen.insert(super::file_identity(path), (log, false)) {
+            let overwritten = (a.logs.iter()).find(|l| super::same_file(l, path) || *l == path);
+            if let Some(other) = overwritten {
                 anyhow::bail!(
-                    "{}: the output of {} would overwrite {} (use --out DIR, or rename a log)",
+                    "{}: the output of {} would overwrite the log {} (use --out DIR, or rename a log)",
                     path.display(),
                     log.display(),
-                    if is_log {
-                        format!("the log {}", other.display())
-                    } else {
-                        format!("that of {}", other.display())
-                    }
+                    other.display()
+                );
+            }
+            if let Some(other) = seen.insert(super::file_identity(path), log) {
+                anyhow::bail!(
+                    "{}: the output of {} would overwrite that of {} (use --out DIR, or rename a log)",
+                    path.display(),
+                    log.display(),
+                    other.display()
                 );
             }
         }
@@ -572,6 +574,13 @@ fn report(what: &str, log: &Path, summary: &ReplaySummary) {
          interfaces, remote/error frames, non-frame lines), {} rejected",
         c.lines, c.decoded, c.ignored, c.rejected
     );
+    if !summary.other_interfaces.is_empty() {
+        eprintln!(
+            "frictiond:   frames on other interfaces passed over: {} (--interface NAME picks \
+             one, `any` takes all)",
+            summary.other_interfaces.join(", ")
+        );
+    }
     for (line, why) in &c.first_rejections {
         eprintln!("frictiond:   {}:{line}: {why}", log.display());
     }

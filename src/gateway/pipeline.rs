@@ -947,10 +947,24 @@ impl Pipeline {
         }
     }
 
+    /// Whether a required input has not come for longer than its timeout by `time` (or has
+    /// never come): an output says "input stale" then, between steps too (with `rate_hz`
+    /// below the output rate, it said so only at the next step, up to a step period late).
+    fn aged_out(&self, time: f64) -> bool {
+        (self.inputs.iter())
+            .filter(|r| !r.quantity.optional())
+            .any(|r| {
+                self.held[r.quantity]
+                    .time
+                    .is_none_or(|t| time - t > r.timeout)
+            })
+    }
+
     fn output_frame(&mut self, time: f64) -> OutputFrame {
+        let stale = self.stale || self.aged_out(time);
         let o = &self.output;
         let faulted = self.checks.iter().flatten().any(Integrity::faulted);
-        let (status, e) = match (&self.last, self.stale) {
+        let (status, e) = match (&self.last, stale) {
             _ if faulted => (Status::Fault, self.last),
             (_, true) => (Status::InputStale, self.last),
             (Some(e), false) if e.valid => (Status::Ok, Some(*e)),
@@ -1159,6 +1173,43 @@ mod tests {
     fn quantities_follow_the_plausible_table() {
         let names: Vec<_> = Quantity::ALL.iter().map(|q| q.plausible().0).collect();
         assert_eq!(names, ["speed", "steer", "yaw_rate", "ay", "ax"]);
+    }
+
+    #[test]
+    fn an_output_between_steps_says_stale_once_an_input_has_timed_out() {
+        // Two steps a second, an output every 100 ms, VEHICLE_DYNAMICS's timeout 50 ms.
+        let text =
+            include_str!("../../examples/frictiond.toml").replace("rate_hz = 100", "rate_hz = 2");
+        let config = Config::parse(&text).unwrap();
+        let mut p =
+            Pipeline::new(&config, crate::gateway::project_database().clone(), None).unwrap();
+        let mut out = Vec::new();
+        for k in 0..=100 {
+            let t = k as f64 * 0.01;
+            inputs_at(&mut p, t);
+            p.advance(t, &mut out);
+        }
+        assert!(
+            out.iter()
+                .rev()
+                .take(3)
+                .all(|o| o.status != Status::InputStale)
+        );
+        out.clear();
+        // The inputs stop at 1.0 s; the next step is at 1.5 s.
+        for k in 1..=40 {
+            p.advance(1.0 + k as f64 * 0.01, &mut out);
+        }
+        let estimates: Vec<_> = out.iter().filter(|o| o.id == 0x3A0).collect();
+        assert!(estimates.len() >= 3, "{}", estimates.len());
+        assert!(
+            estimates.iter().all(|o| o.status == Status::InputStale),
+            "{:?}",
+            estimates
+                .iter()
+                .map(|o| (o.time, o.status))
+                .collect::<Vec<_>>()
+        );
     }
 
     #[test]

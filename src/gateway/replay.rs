@@ -57,7 +57,14 @@ pub struct ReplaySummary {
     /// Timestamp of the last frame used, s (with the offset applied).
     pub last_time: Option<f64>,
     pub first_time: Option<f64>,
+    /// The first few interfaces whose frames the interface filter passed over: what to say
+    /// when a log was recorded on another interface than the config's.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub other_interfaces: Vec<String>,
 }
+
+/// How many other interfaces [`ReplaySummary::other_interfaces`] names.
+const OTHER_INTERFACES_NAMED: usize = 4;
 
 /// Feeds every line of `log` to `pipeline`, with `time_offset` added to the log's timestamps
 /// (to play a log again after itself). Only frames from `interface` are used (None: any).
@@ -215,11 +222,19 @@ impl Replayer<'_, '_> {
         let counts = &mut summary.counts;
         let n = counts.lines - self.lines_before;
         let frame = &self.frame;
-        if self
-            .interface
-            .is_some_and(|w| other_interface(w, interface))
-            || !matches!(frame.kind, FrameKind::Data | FrameKind::Fd)
+        if let Some(wanted) = self.interface
+            && other_interface(wanted, interface)
         {
+            counts.ignored += 1;
+            let named = &mut summary.other_interfaces;
+            if named.len() < OTHER_INTERFACES_NAMED
+                && !named.iter().any(|n| n.as_bytes() == interface)
+            {
+                named.push(String::from_utf8_lossy(interface).into_owned());
+            }
+            return Ok(());
+        }
+        if !matches!(frame.kind, FrameKind::Data | FrameKind::Fd) {
             counts.ignored += 1;
             return Ok(());
         }

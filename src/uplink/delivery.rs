@@ -43,6 +43,8 @@ pub struct Delivery {
     in_flight: HashMap<u16, u64>,
     counters: UplinkCounters,
     queue_error_logged: bool,
+    /// The same for fsync, which fails apart from the writes (and holds the publishing up).
+    sync_error_logged: bool,
 }
 
 impl Delivery {
@@ -75,6 +77,7 @@ impl Delivery {
             in_flight: HashMap::new(),
             counters,
             queue_error_logged: false,
+            sync_error_logged: false,
         }
     }
 
@@ -111,6 +114,9 @@ impl Delivery {
                         self.on_sample(&s);
                     }
                     samples_open = false;
+                    // On disk now, so that it can go out within the drain.
+                    self.sync();
+                    self.pump();
                     let drain = drain.unwrap_or(Duration::ZERO);
                     deadline = Some(tokio::time::Instant::now() + drain);
                 }
@@ -247,10 +253,13 @@ impl Delivery {
     }
 
     fn sync(&mut self) {
-        if let Err(e) = self.queue.sync()
-            && !std::mem::replace(&mut self.queue_error_logged, true)
-        {
-            warn!(error = %e, "uplink: cannot sync the queue");
+        match self.queue.sync() {
+            Ok(()) => self.sync_error_logged = false,
+            Err(e) => {
+                if !std::mem::replace(&mut self.sync_error_logged, true) {
+                    warn!(error = %e, "uplink: cannot sync the queue (nothing new is published until it can)");
+                }
+            }
         }
     }
 

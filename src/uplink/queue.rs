@@ -20,7 +20,10 @@
 //!
 //! A damaged `head` (not a number) or a segment that cannot be read is reported in
 //! [`Recovered`] and passed over, not fatal: the uplink is optional to the gateway, which must
-//! start anyway (with `head` lost, what is on disk is sent again: at-least-once).
+//! start anyway (with `head` lost, what is on disk is sent again: at-least-once). Either way
+//! numbering goes on past every number the broker may have had: past each segment on disk,
+//! readable or not, and with `head` lost and no record on disk, from the time in
+//! milliseconds, past any count a queue reaches (a gap, as dropped records make).
 //!
 //! A restart reads the segments from the head on. A line that does not parse (the last one
 //! torn by a kill mid-write) is skipped and counted. New records go to a new segment.
@@ -73,6 +76,8 @@ pub struct DiskQueue {
     dropped: u64,
     /// The records below this one are on disk durably (fsynced): the ones to publish.
     durable_end: u64,
+    /// The entries of `records` that hold a record (the others are numbers without one).
+    stored: usize,
 }
 
 /// The part of a record the queue reads back.
@@ -114,18 +119,32 @@ impl DiskQueue {
         let mut records: VecDeque<(u64, Vec<u8>)> = VecDeque::new();
         let mut last_seq = None;
         // A segment that cannot be read is left where it is, and out of the queue's keeping.
+        let mut unreadable_floor = None;
         segments.retain(|&first| {
             let readable = fs::File::open(segment_path(dir, first))
                 .and_then(|f| f.metadata())
                 .is_ok_and(|m| m.is_file());
-            recovered.unreadable_segments += u64::from(!readable);
+            if !readable {
+                recovered.unreadable_segments += 1;
+                // Its records may have had any number from its first on.
+                unreadable_floor = unreadable_floor.max(Some(first + SEGMENT_RECORDS));
+            }
             readable
         });
+        // Numbers at or above every segment's first are taken, whether it can be read or not.
+        let mut floor = 0;
         for &first in &segments {
-            let Ok(bytes) = fs::read(segment_path(dir, first)) else {
+            floor = floor.max(first);
+            let path = segment_path(dir, first);
+            let Ok(bytes) = fs::read(&path) else {
                 recovered.unreadable_segments += 1;
                 continue;
             };
+            // What an earlier run wrote may be in the page cache only (a kill, not a power
+            // loss): on disk durably before any of it is published.
+            File::open(&path)
+                .and_then(|f| f.sync_data())
+                .map_err(|e| at(&path, e))?;
             for line in bytes.split(|&b| b == b'\n').filter(|l| !l.is_empty()) {
                 match serde_json::from_slice::<Seq>(line) {
                     // Only increasing numbers: a repeated or older one is not ours to send again.
@@ -141,7 +160,20 @@ impl DiskQueue {
         }
         // Records are contiguous from the head: a gap (a torn line) is filled by what follows.
         let head = records.front().map_or(head_file, |(s, _)| *s);
-        let next_seq = last_seq.map_or(head_file, |l| l + 1).max(head);
+        // Never a number the broker may have had: past every record and segment on disk, and
+        // with `head` lost and nothing on disk, past any count a queue could have reached (the
+        // time in milliseconds: a gap, which consumers take as dropped records).
+        let lost_count = if recovered.damaged_head && last_seq.is_none() {
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_millis() as u64)
+        } else {
+            0
+        };
+        let next_seq = (last_seq.map_or(head_file, |l| l + 1).max(head))
+            .max(floor)
+            .max(unreadable_floor.unwrap_or(0))
+            .max(lost_count);
         let mut queue = DiskQueue {
             dir: dir.to_path_buf(),
             max_records,
@@ -154,8 +186,9 @@ impl DiskQueue {
             head_dirty: head != head_file,
             data_dirty: false,
             dropped: 0,
-            // What an earlier run left was read back from the disk.
+            // What an earlier run left was fsynced above.
             durable_end: next_seq,
+            stored: 0,
         };
         // Keep the recovered sequence numbers; a number missing from the run (a torn line) is
         // delivered as nothing: an empty entry is skipped by `pending`.
@@ -168,7 +201,19 @@ impl DiskQueue {
             queue.records.push_back(line);
             expected += 1;
         }
-        recovered.records = queue.records.iter().filter(|r| !r.is_empty()).count() as u64;
+        // The records run from the head to the next number: past a damage, nothing is
+        // pending from where nothing was recovered, and the numbers skipped are empty.
+        if queue.records.is_empty() {
+            queue.head_dirty |= queue.head != next_seq;
+            queue.head = next_seq;
+        } else {
+            while expected < next_seq {
+                queue.records.push_back(Vec::new());
+                expected += 1;
+            }
+        }
+        queue.stored = queue.records.iter().filter(|r| !r.is_empty()).count();
+        recovered.records = queue.stored as u64;
         recovered.dropped = queue.enforce_bound();
         queue.dropped = 0;
         queue.delete_passed_segments()?;
@@ -191,13 +236,14 @@ impl DiskQueue {
         self.head
     }
 
-    /// Records waiting for their acknowledgement.
+    /// Records waiting for their acknowledgement (numbers with no record, from a torn line
+    /// or a damaged queue, are not counted).
     pub fn len(&self) -> usize {
-        self.records.len()
+        self.stored
     }
 
     pub fn is_empty(&self) -> bool {
-        self.records.is_empty()
+        self.stored == 0
     }
 
     /// Records dropped because the queue was full, since open.
@@ -222,6 +268,7 @@ impl DiskQueue {
         self.data_dirty = true;
         self.next_seq += 1;
         self.records.push_back(record);
+        self.stored += 1;
         let dropped = self.enforce_bound();
         self.dropped += dropped;
         Ok(dropped)
@@ -279,20 +326,22 @@ impl DiskQueue {
         self.delete_passed_segments()
     }
 
-    fn pop_front(&mut self) {
-        self.records.pop_front();
+    /// Removes the head's entry; true if it held a record.
+    fn pop_front(&mut self) -> bool {
+        let held = self.records.pop_front().is_some_and(|r| !r.is_empty());
+        self.stored -= usize::from(held);
         self.head += 1;
         self.head_dirty = true;
+        held
     }
 
     /// Drops the oldest records beyond the bound; returns how many.
     fn enforce_bound(&mut self) -> u64 {
         let mut dropped = 0;
-        while self.records.len() > self.max_records {
+        while self.stored > self.max_records {
             let seq = self.head;
             self.acked_ahead.remove(&seq);
-            self.pop_front();
-            dropped += 1;
+            dropped += u64::from(self.pop_front());
         }
         // Acknowledged ones now at the head leave too.
         while self.acked_ahead.remove(&self.head) {
@@ -456,11 +505,55 @@ mod tests {
         let (mut q, recovered) = DiskQueue::open(dir.path(), 100).unwrap();
         assert!(recovered.damaged_head);
         assert_eq!(recovered.unreadable_segments, 1);
-        // The head is lost: every record on disk is delivered again.
+        // The head is lost: every record on disk is delivered again; new numbers start past
+        // any the unreadable segment may have held, and the bound counts records only.
         assert_eq!(seqs_pending(&q), vec![0, 1, 2, 3, 4]);
         push_n(&mut q, 1);
-        assert_eq!(q.next_seq(), 6);
+        assert_eq!(seqs_pending(&q), vec![0, 1, 2, 3, 4, 10_000]);
+        assert_eq!(q.len(), 6);
         assert!(segment_path(dir.path(), 9000).is_dir(), "left where it was");
+    }
+
+    #[test]
+    fn a_damaged_queue_never_gives_out_a_number_the_broker_may_have() {
+        // The head lost and every segment gone (all acknowledged): numbering goes on past any
+        // count a queue could have reached, not from 0.
+        let dir = tempfile::tempdir().unwrap();
+        {
+            let (mut q, _) = DiskQueue::open(dir.path(), 100).unwrap();
+            push_n(&mut q, 1200);
+            for s in 0..1200 {
+                q.ack(s);
+            }
+            q.sync().unwrap();
+        }
+        // The segments gone too (removed by hand, say).
+        for entry in fs::read_dir(dir.path()).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_some_and(|e| e == "seg") {
+                fs::remove_file(path).unwrap();
+            }
+        }
+        fs::write(dir.path().join("head"), "garbage").unwrap();
+        let (mut q, recovered) = DiskQueue::open(dir.path(), 100).unwrap();
+        assert!(recovered.damaged_head);
+        let next = q.next_seq();
+        assert!(next > 1_600_000_000_000, "{next}");
+        assert!(q.is_empty());
+        push_n(&mut q, 2);
+        assert_eq!(seqs_pending(&q), vec![next, next + 1]);
+        // An unreadable last segment: past every number it may have held.
+        let dir = tempfile::tempdir().unwrap();
+        {
+            let (mut q, _) = DiskQueue::open(dir.path(), 10_000).unwrap();
+            push_n(&mut q, 3);
+            q.sync().unwrap();
+        }
+        fs::create_dir(segment_path(dir.path(), 1000)).unwrap();
+        let (mut q, _) = DiskQueue::open(dir.path(), 10_000).unwrap();
+        assert_eq!(q.next_seq(), 2000);
+        push_n(&mut q, 1);
+        assert_eq!(seqs_pending(&q), vec![0, 1, 2, 2000]);
     }
 
     #[test]
