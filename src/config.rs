@@ -145,8 +145,12 @@ impl UplinkConfig {
                 return Err((key(name), ValueProblem::NotPositive(value)));
             }
             if value > hi {
-                let (lo, got) = (0.0, value);
-                return Err((key(name), ValueProblem::OutOfRange { lo, hi, got }));
+                let problem = ValueProblem::OutOfRange {
+                    lo: 0.0,
+                    hi,
+                    got: value,
+                };
+                return Err((key(name), problem));
             }
         }
         if self.queue_max_records == 0 {

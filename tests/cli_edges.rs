@@ -15,6 +15,12 @@ fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
+/// The command failed, and its stderr says `text`.
+fn assert_fails_saying(o: &Output, text: &str) {
+    assert!(!o.status.success(), "{}", stderr(o));
+    assert!(stderr(o).contains(text), "{}", stderr(o));
+}
+
 fn simulate(dir: &Path, name: &str, args: &[&str]) -> (Output, PathBuf) {
     let csv = dir.join(name);
     let o = bin()
@@ -46,12 +52,7 @@ fn negative_numbers_are_option_values() {
 
     // A negative value reaches frictiond's own check, not clap's "unexpected argument".
     let (o, _) = simulate(dir.path(), "slow.csv", &["--speed-kph", "-5"]);
-    assert!(!o.status.success());
-    assert!(
-        stderr(&o).contains("--speed-kph must be in (0, 300)"),
-        "{}",
-        stderr(&o)
-    );
+    assert_fails_saying(&o, "--speed-kph must be in (0, 300)");
 }
 
 #[test]
@@ -259,30 +260,15 @@ fn no_output_overwrites_an_input_however_its_path_is_written() {
         .args(["--csv", "./drive.log"])
         .output()
         .unwrap();
-    assert!(!o.status.success());
-    assert!(
-        stderr(&o).contains("would overwrite the log drive.log"),
-        "{}",
-        stderr(&o)
-    );
+    assert_fails_saying(&o, "would overwrite the log drive.log");
     let dotted = dir.path().join(".").join("drive.log");
     let o = replay(&log, &cfg, &["--candump-out", dotted.to_str().unwrap()]);
-    assert!(!o.status.success());
-    assert!(
-        stderr(&o).contains("would overwrite the log"),
-        "{}",
-        stderr(&o)
-    );
+    assert_fails_saying(&o, "would overwrite the log");
     // A hard link is the same file under another name.
     let link = dir.path().join("link.log");
     std::fs::hard_link(&log, &link).unwrap();
     let o = replay(&log, &cfg, &["--csv", link.to_str().unwrap()]);
-    assert!(!o.status.success());
-    assert!(
-        stderr(&o).contains("would overwrite the log"),
-        "{}",
-        stderr(&o)
-    );
+    assert_fails_saying(&o, "would overwrite the log");
     // decode and estimate too.
     let o = bin()
         .current_dir(dir.path())
@@ -291,12 +277,7 @@ fn no_output_overwrites_an_input_however_its_path_is_written() {
         .args(["--csv", "./drive.log"])
         .output()
         .unwrap();
-    assert!(!o.status.success());
-    assert!(
-        stderr(&o).contains("--csv would overwrite the input"),
-        "{}",
-        stderr(&o)
-    );
+    assert_fails_saying(&o, "--csv would overwrite the input");
     assert_eq!(std::fs::read(&log).unwrap(), before, "the log is untouched");
     let (_, drive) = simulate(dir.path(), "drive.csv", &[]);
     let drive_before = std::fs::read(&drive).unwrap();
@@ -314,12 +295,7 @@ fn no_output_overwrites_an_input_however_its_path_is_written() {
             ])
             .output()
             .unwrap();
-        assert!(!o.status.success(), "{output}");
-        assert!(
-            stderr(&o).contains("would overwrite the input"),
-            "{}",
-            stderr(&o)
-        );
+        assert_fails_saying(&o, &format!("{output}: --csv would overwrite the input"));
     }
     assert_eq!(std::fs::read(&drive).unwrap(), drive_before);
     assert_eq!(std::fs::read(&cfg).unwrap(), cfg_before);

@@ -413,7 +413,7 @@ fn quick_frame(text: &[u8], frame: &mut LogFrame) -> bool {
 /// The point is that a replay need not search for each line's end before parsing it: the
 /// end is where the data's hex digits stop, which checking them finds anyway (the search
 /// cost about 80 instructions a line).
-#[inline]
+#[inline(always)]
 pub fn parse_common_line<'a>(
     buf: &'a [u8],
     frame: &mut LogFrame,

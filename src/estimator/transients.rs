@@ -116,44 +116,45 @@ mod tests {
     use super::*;
     use crate::estimator::{EstimatorParams, Measurement};
 
-    /// A steady turn at 100 Hz whose forces carry ±1 % of step-to-step noise (more than the
-    /// S-MHE's on the simulated drives), then a drop of 20 % in one step, as when the front
-    /// wheels reach a slipperier road at the limit.
+    /// A steady turn at 100 Hz, left and right, whose forces carry ±1 % of step-to-step noise
+    /// (more than the S-MHE's on the simulated drives), then a drop of 20 % in one step, as
+    /// when the front wheels reach a slipperier road at the limit.
     #[test]
     fn a_sudden_drop_of_force_is_not_checkable_at_once_while_noise_is() {
-        let p = EstimatorParams::default();
-        let m = Measurement {
-            speed: 20.0,
-            ay: 4.0,
-            yaw_rate: 0.2,
-            ..Default::default()
-        };
-        let step = |transients: &mut Transients, scale: f64| {
-            let forces = Axles {
-                front: 3300.0 * scale,
-                rear: 2200.0 * scale,
+        for turn in [1.0, -1.0] {
+            let p = EstimatorParams::default();
+            let m = Measurement {
+                speed: 20.0,
+                ay: 4.0 * turn,
+                yaw_rate: 0.2 * turn,
+                ..Default::default()
             };
-            let prepared = Prepared {
-                m,
-                dt: 0.01,
-                models: p.axle_models(&m, forces.front),
-                forces,
+            let step = |transients: &mut Transients, scale: f64| {
+                let forces = Axles {
+                    front: 3300.0 * scale * turn,
+                    rear: 2200.0 * scale * turn,
+                };
+                let prepared = Prepared {
+                    m,
+                    dt: 0.01,
+                    models: p.axle_models(&m, forces.front),
+                    forces,
+                };
+                (transients.step(&prepared), forces)
             };
-            let t = transients.step(&prepared);
-            (t, forces)
-        };
-        let mut transients = Transients::default();
-        for i in 0..300 {
-            let noise = if i % 2 == 0 { 1.01 } else { 0.99 };
-            let (t, forces) = step(&mut transients, noise);
-            assert!(t.is_quasi_steady(&p.friction, forces), "step {i}");
-            assert!(t.is_checkable(&p.friction, forces), "step {i}");
+            let mut transients = Transients::default();
+            for i in 0..300 {
+                let noise = if i % 2 == 0 { 1.01 } else { 0.99 };
+                let (t, forces) = step(&mut transients, noise);
+                assert!(t.is_quasi_steady(&p.friction, forces), "{turn} step {i}");
+                assert!(t.is_checkable(&p.friction, forces), "{turn} step {i}");
+            }
+            let (t, forces) = step(&mut transients, 0.8);
+            assert!(
+                t.is_quasi_steady(&p.friction, forces),
+                "{turn}: the 0.2 s rate does not show it yet"
+            );
+            assert!(!t.is_checkable(&p.friction, forces), "{turn}: {t:?}");
         }
-        let (t, forces) = step(&mut transients, 0.8);
-        assert!(
-            t.is_quasi_steady(&p.friction, forces),
-            "the 0.2 s rate does not show it yet"
-        );
-        assert!(!t.is_checkable(&p.friction, forces), "{t:?}");
     }
 }

@@ -57,14 +57,29 @@ pub struct ReplaySummary {
     /// Timestamp of the last frame used, s (with the offset applied).
     pub last_time: Option<f64>,
     pub first_time: Option<f64>,
-    /// The first few interfaces whose frames the interface filter passed over: what to say
-    /// when a log was recorded on another interface than the config's.
+    /// The first few interfaces whose frames the interface filter passed over (one line in
+    /// [`OTHER_INTERFACE_SAMPLING`] looked at): what to say when a log was recorded on another
+    /// interface than the config's.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub other_interfaces: Vec<String>,
 }
 
 /// How many other interfaces [`ReplaySummary::other_interfaces`] names.
 const OTHER_INTERFACES_NAMED: usize = 4;
+
+/// One in this many lines of another interface is looked at for its name (the first
+/// included): an interface with more lines than that is named, and the lines of the others
+/// cost a countdown, not a comparison of names (which cost 8 % of a replay's instructions).
+const OTHER_INTERFACE_SAMPLING: u32 = 64;
+
+/// Adds `interface` to `named` if it is new and there is room.
+#[cold]
+#[inline(never)]
+fn note_other_interface(named: &mut Vec<String>, interface: &[u8]) {
+    if named.len() < OTHER_INTERFACES_NAMED && !named.iter().any(|n| n.as_bytes() == interface) {
+        named.push(String::from_utf8_lossy(interface).into_owned());
+    }
+}
 
 /// Feeds every line of `log` to `pipeline`, with `time_offset` added to the log's timestamps
 /// (to play a log again after itself). Only frames from `interface` are used (None: any).
@@ -94,6 +109,7 @@ pub fn replay(
         last_time: summary.last_time.unwrap_or(f64::NEG_INFINITY),
         lines_to_progress: PROGRESS_EVERY - summary.counts.lines % PROGRESS_EVERY,
         lines_before: summary.counts.lines,
+        other_interface_countdown: 0,
         summary,
         due: Vec::new(),
         frame: LogFrame::EMPTY,
@@ -181,6 +197,8 @@ struct Replayer<'a, 'i> {
     /// The summary's lines before this log's (a loop or an earlier log): a rejected line is
     /// named by its line in this log.
     lines_before: u64,
+    /// Lines of other interfaces until the next one is looked at for its name.
+    other_interface_countdown: u32,
 }
 
 impl Replayer<'_, '_> {
@@ -216,7 +234,7 @@ impl Replayer<'_, '_> {
 
     /// The line just counted, a frame line read into `self.frame` with its time (as
     /// written) and interface.
-    #[inline]
+    #[inline(always)]
     fn frame_line(&mut self, time: f64, interface: &[u8]) -> io::Result<()> {
         let summary = &mut *self.summary;
         let counts = &mut summary.counts;
@@ -226,11 +244,12 @@ impl Replayer<'_, '_> {
             && other_interface(wanted, interface)
         {
             counts.ignored += 1;
-            let named = &mut summary.other_interfaces;
-            if named.len() < OTHER_INTERFACES_NAMED
-                && !named.iter().any(|n| n.as_bytes() == interface)
-            {
-                named.push(String::from_utf8_lossy(interface).into_owned());
+            // Every 64th such line is looked at for its name, off the hot path.
+            if self.other_interface_countdown == 0 {
+                self.other_interface_countdown = OTHER_INTERFACE_SAMPLING - 1;
+                note_other_interface(&mut summary.other_interfaces, interface);
+            } else {
+                self.other_interface_countdown -= 1;
             }
             return Ok(());
         }

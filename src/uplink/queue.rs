@@ -32,7 +32,7 @@
 
 use std::collections::{BTreeSet, VecDeque};
 use std::fs::{self, File, OpenOptions};
-use std::io::{self, Write};
+use std::io::{self, Read, Write};
 use std::path::{Path, PathBuf};
 
 /// Records per segment file.
@@ -118,33 +118,19 @@ impl DiskQueue {
         segments.sort_unstable();
         let mut records: VecDeque<(u64, Vec<u8>)> = VecDeque::new();
         let mut last_seq = None;
-        // A segment that cannot be read is left where it is, and out of the queue's keeping.
-        let mut unreadable_floor = None;
-        segments.retain(|&first| {
-            let readable = fs::File::open(segment_path(dir, first))
-                .and_then(|f| f.metadata())
-                .is_ok_and(|m| m.is_file());
-            if !readable {
-                recovered.unreadable_segments += 1;
-                // Its records may have had any number from its first on.
-                unreadable_floor = unreadable_floor.max(Some(first + SEGMENT_RECORDS));
-            }
-            readable
-        });
-        // Numbers at or above every segment's first are taken, whether it can be read or not.
+        // Numbers from every segment's first on are taken, whether it can be read or not: one
+        // that cannot is left where it is, out of the queue's keeping, and its records may
+        // have had any number up to the next segment's.
         let mut floor = 0;
+        let mut readable = Vec::with_capacity(segments.len());
         for &first in &segments {
-            floor = floor.max(first);
-            let path = segment_path(dir, first);
-            let Ok(bytes) = fs::read(&path) else {
+            let Ok(bytes) = read_segment(&segment_path(dir, first)) else {
                 recovered.unreadable_segments += 1;
+                floor = floor.max(first + SEGMENT_RECORDS);
                 continue;
             };
-            // What an earlier run wrote may be in the page cache only (a kill, not a power
-            // loss): on disk durably before any of it is published.
-            File::open(&path)
-                .and_then(|f| f.sync_data())
-                .map_err(|e| at(&path, e))?;
+            floor = floor.max(first);
+            readable.push(first);
             for line in bytes.split(|&b| b == b'\n').filter(|l| !l.is_empty()) {
                 match serde_json::from_slice::<Seq>(line) {
                     // Only increasing numbers: a repeated or older one is not ours to send again.
@@ -172,7 +158,6 @@ impl DiskQueue {
         };
         let next_seq = (last_seq.map_or(head_file, |l| l + 1).max(head))
             .max(floor)
-            .max(unreadable_floor.unwrap_or(0))
             .max(lost_count);
         let mut queue = DiskQueue {
             dir: dir.to_path_buf(),
@@ -181,7 +166,7 @@ impl DiskQueue {
             next_seq,
             records: VecDeque::new(),
             acked_ahead: BTreeSet::new(),
-            segments: segments.into(),
+            segments: readable.into(),
             current: None,
             head_dirty: head != head_file,
             data_dirty: false,
@@ -385,6 +370,20 @@ impl DiskQueue {
         }
         Ok(())
     }
+}
+
+/// A segment's bytes, fsynced first: what an earlier run wrote may be in the page cache only
+/// (after a kill, not a power loss), and it is published once read back. An error for
+/// anything but a regular file.
+fn read_segment(path: &Path) -> io::Result<Vec<u8>> {
+    let mut file = File::open(path)?;
+    if !file.metadata()?.is_file() {
+        return Err(io::Error::new(io::ErrorKind::InvalidInput, "not a file"));
+    }
+    file.sync_data()?;
+    let mut bytes = Vec::new();
+    file.read_to_end(&mut bytes)?;
+    Ok(bytes)
 }
 
 fn segment_path(dir: &Path, first: u64) -> PathBuf {
