@@ -57,9 +57,8 @@ pub struct ReplaySummary {
     /// Timestamp of the last frame used, s (with the offset applied).
     pub last_time: Option<f64>,
     pub first_time: Option<f64>,
-    /// The first few interfaces whose frames the interface filter passed over (one line in
-    /// [`OTHER_INTERFACE_SAMPLING`] looked at): what to say when a log was recorded on another
-    /// interface than the config's.
+    /// The first few interfaces whose frames the interface filter passed over (one line in 64
+    /// looked at): what to say when a log was recorded on another interface than the config's.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub other_interfaces: Vec<String>,
 }
