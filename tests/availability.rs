@@ -125,14 +125,24 @@ fn valid_means_within_ten_percent() {
         if name.starts_with("mu-steps") {
             assert_mu_steps_false_valid_at_most_a_tenth_of_a_percent(name, t);
         }
+        // A driven axle reaching a grippier road at its traction limit: its wheels stop
+        // slipping at the same force, and the longitudinal path's μ of the old road is not
+        // valid then (0.01 %; 0.15 % while it was, `Longitudinal::is_checkable`).
+        if name.starts_with("normal-drive") {
+            assert_false_valid_at_most(name, t, 0.0005);
+        }
     }
 }
 
 /// Mu-steps' false-valid rate, whose steps were all on the old road before
 /// `Transient::is_checkable`.
 fn assert_mu_steps_false_valid_at_most_a_tenth_of_a_percent(name: &str, t: &Tally) {
+    assert_false_valid_at_most(name, t, 0.001);
+}
+
+fn assert_false_valid_at_most(name: &str, t: &Tally, rate: f64) {
     assert!(
-        t.false_valid_rate() <= 0.001,
+        t.false_valid_rate() <= rate,
         "{name}: {:.4} of the valid steps more than 10 % off",
         t.false_valid_rate()
     );

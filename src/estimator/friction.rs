@@ -38,9 +38,11 @@
 //! model, so they are not averaged down), and [`bounds`] turns it into a 5 % lower and a 5 %
 //! upper bound. The lower bound never falls below the friction the car is using right now,
 //! `√(a_x² + a_y²)/g` less its noise: the road is carrying it. The estimate is valid when μ is
-//! within [`FrictionTuning::valid_error`] of the truth with 95 % probability, and the car is
-//! not in a quick or sudden transient, where no sample checks it
-//! ([`super::transients::Transient::is_checkable`]).
+//! within [`FrictionTuning::valid_error`] of the truth with 95 % probability. A path the
+//! tires do not check at a step does not count towards it: the lateral paths in a quick or
+//! sudden transient ([`super::transients::Transient::is_checkable`]), the hierarchical
+//! method's longitudinal path while the tires carry a strong force in their linear range
+//! ([`super::longitudinal::Longitudinal::is_checkable`]).
 
 use super::axles::Axles;
 use super::tire::{AxleTerms, MU_TOLERANCE, MuSolution};

@@ -120,28 +120,35 @@ impl FrictionEstimator for Hierarchical {
         } else {
             self.quiet_distance + s.m.speed.abs() * s.dt
         };
-        let merge_axle = |axle| {
-            let lateral = &self.friction[axle];
-            let sigma = lateral.sigma(&p.friction);
+        let lateral = self
+            .friction
+            .as_ref()
+            .zip(loads)
+            .map(|(friction, load)| Belief {
+                mu: friction.mu(),
+                confidence: friction.confidence(&p.friction, load),
+                sigma: friction.sigma(&p.friction),
+            });
+        let merged = lateral.map(|lateral| {
             let (mu, confidence) = merge(
                 AxleView {
-                    mu: lateral.mu(),
-                    confidence: lateral.confidence(&p.friction, loads[axle]),
-                    information: sigma.powi(-2),
+                    mu: lateral.mu,
+                    confidence: lateral.confidence,
+                    information: lateral.sigma.powi(-2),
                 },
                 longitudinal,
             );
             // 1/√ rather than `powf(-0.5)`: the same value, without a `pow` call a step.
-            let sigma = 1.0 / (sigma.powi(-2) + longitudinal_sigma.powi(-2)).sqrt();
-            (mu, confidence, sigma)
-        };
-        let merged = Axles {
-            front: merge_axle(Axle::Front),
-            rear: merge_axle(Axle::Rear),
-        };
-        let confidence = merged.map(|(_, c, _)| c);
-        let mu = merged.map(|(mu, _, _)| mu);
-        let sigma = merged.map(|(_, _, sigma)| sigma);
+            let sigma = 1.0 / (lateral.sigma.powi(-2) + longitudinal_sigma.powi(-2)).sqrt();
+            Belief {
+                mu,
+                confidence,
+                sigma,
+            }
+        });
+        let confidence = merged.map(|b| b.confidence);
+        let mu = merged.map(|b| b.mu);
+        let sigma = merged.map(|b| b.sigma);
         let used = used_friction(&p.friction, tire_ax(p, &s.m), s.m.ay);
         // The road carries what the car uses: the most probable value is not below it, and
         // an estimate the car is exceeding has been shown wrong by that much (the road
@@ -157,11 +164,17 @@ impl FrictionEstimator for Hierarchical {
         let c = confidence.front.max(confidence.rear);
         // In a quick or sudden transient no lateral sample is taken and nothing checks the
         // held lateral μ against the tires (`Transient::is_checkable`): only the longitudinal
-        // path's deviation can make the estimate valid then.
-        let checkable_sigma = if transient.is_checkable(&p.friction, s.forces) {
-            sigma
-        } else {
-            sigma.max(longitudinal_sigma)
+        // path's deviation can make the estimate valid then. And while the tires carry a
+        // strong force in their linear range, nothing checks the longitudinal path's held μ
+        // (`Longitudinal::is_checkable`): only the lateral paths' deviations can.
+        let checkable_sigma = match (
+            transient.is_checkable(&p.friction, s.forces),
+            self.longitudinal.is_checkable(),
+        ) {
+            (true, true) => sigma,
+            (false, true) => at_least(sigma, longitudinal_sigma),
+            (true, false) => at_least(sigma, lateral_deviation(&lateral, loads, self.mu)),
+            (false, false) => f64::INFINITY,
         };
         Estimate {
             t: raw.t,
@@ -176,6 +189,34 @@ impl FrictionEstimator for Hierarchical {
             fy_rear: s.forces.rear,
             vy: self.front_end.vy(),
         }
+    }
+}
+
+/// What one path, or the paths merged, believe of an axle's μ.
+#[derive(Debug, Clone, Copy)]
+struct Belief {
+    mu: f64,
+    confidence: f64,
+    sigma: f64,
+}
+
+/// The deviation of the estimate `mu` from what the lateral paths alone (`lateral`) say: their
+/// fused deviation, as the estimate's own is fused, and how far `mu` is from their fused μ.
+fn lateral_deviation(lateral: &Axles<Belief>, loads: Axles<f64>, mu: f64) -> f64 {
+    let confidence = lateral.map(|b| b.confidence);
+    let lateral_mu = lateral.map(|b| b.mu);
+    let sigma = lateral.map(|b| b.sigma);
+    let fused = fuse(lateral_mu, loads, confidence, mu);
+    (fuse_sigma(sigma, loads, confidence) * disagreement(lateral_mu, sigma)).hypot(mu - fused)
+}
+
+/// The larger of two deviations, infinite if either is not a number (`f64::max` would drop a
+/// NaN, which a fused deviation with an axle that never had a sample is).
+fn at_least(sigma: f64, other: f64) -> f64 {
+    if sigma.is_nan() || other.is_nan() {
+        f64::INFINITY
+    } else {
+        sigma.max(other)
     }
 }
 

@@ -15,7 +15,9 @@
 //! `1 − F_x/(K_x κ)` with κ shrunk by its noise, so that no estimate of μ enters it; its
 //! **weight** is its information `(∂F/∂μ)² / (σ_F² + (ε F)² + (∂F/∂κ σ_κ)²)`. A filter per axle
 //! forgets like the lateral one ([`Observability`]); [`merge`] then fuses each axle's two
-//! paths by information, which is the one place [`super::Hierarchical`] calls.
+//! paths by information. A strong force at a linear slip takes no sample and leaves the held
+//! μ unchecked ([`Longitudinal::is_checkable`]): the hierarchical method's validity then rests
+//! on the lateral paths alone.
 //!
 //! The inverse is solved for the **whole car** (the sum of both axles' forces at their own
 //! slips), not per axle: the IMU gives the sum well, but its split between the axles (the
@@ -406,6 +408,8 @@ pub struct Longitudinal {
     speed: Option<f64>,
     /// Whether the last step took a sample.
     sampled: bool,
+    /// Whether the last step's tires carried a strong force in their linear range.
+    linear_at_strong_force: bool,
 }
 
 /// One path's view of an axle, for [`merge`].
@@ -446,12 +450,23 @@ impl Longitudinal {
             },
             speed: None,
             sampled: false,
+            linear_at_strong_force: false,
         }
     }
 
     /// Whether the last [`Longitudinal::step`] took a sample: the road was observed then.
     pub fn sampled(&self) -> bool {
         self.sampled
+    }
+
+    /// Whether the path's held μ may be vouched for at the last step: not when the tires
+    /// carried a strong force in their linear range. The wheels of a driven axle that reach a
+    /// grippier road stop slipping at the same force (a front-drive car accelerating at its
+    /// limit on μ 0.3 onto 0.7: the slip from 8 % to 2 % in two steps), and the held μ of the
+    /// old road stayed valid for 3–8 steps, 0.15 % of the normal drive's valid steps more than
+    /// 10 % off. A foot easing off looks the same, so this costs availability, not accuracy.
+    pub fn is_checkable(&self) -> bool {
+        !self.linear_at_strong_force
     }
 
     /// One step: `m` is the offset-corrected measurement (with its wheel speeds), `alpha`
@@ -482,7 +497,9 @@ impl Longitudinal {
             ..*m
         };
         let filter = &mut self.filter;
-        let Some(s) = sample(&t, p, m, alpha, vy, fy_front) else {
+        let observation = sample(&t, p, m, alpha, vy, fy_front);
+        self.linear_at_strong_force = matches!(observation, Observation::LinearAtStrongForce);
+        let Observation::Sample(s) = observation else {
             filter.observability.advance(decay, 0.0);
             return;
         };
@@ -514,8 +531,19 @@ struct Sample {
     excitation: f64,
 }
 
-/// The sample `m` (its speed already filtered) gives, if any: none without usable wheel
-/// speeds, with too weak a force, or with the tires too near linear to tell μ.
+/// What one step's wheel speeds and force say about μ.
+enum Observation {
+    Sample(Sample),
+    /// A strong force with the tires too near linear to tell μ; also one with more force
+    /// than the slip can carry at any μ, or with force and slip of opposite signs.
+    LinearAtStrongForce,
+    /// Nothing: no usable wheel speeds, too weak a force, or no root in the search range
+    /// (rare past the checks above).
+    Nothing,
+}
+
+/// What the step `m` (its speed already filtered) gives: a sample, or why none (no usable
+/// wheel speeds, too weak a force, the tires too near linear to tell μ, no root).
 fn sample(
     t: &LongitudinalTuning,
     p: &EstimatorParams,
@@ -523,11 +551,14 @@ fn sample(
     alpha: Axles<f64>,
     vy: f64,
     fy_front: f64,
-) -> Option<Sample> {
+) -> Observation {
     let f = &p.friction;
-    let wheels = m
+    let Some(wheels) = m
         .wheel_speeds
-        .filter(|w| w.front.is_finite() && w.rear.is_finite() && m.speed >= t.min_speed)?;
+        .filter(|w| w.front.is_finite() && w.rear.is_finite() && m.speed >= t.min_speed)
+    else {
+        return Observation::Nothing;
+    };
     // The whole car, not each axle: the IMU measures the sum of the tire forces well,
     // but how it splits between the axles (brake balance, the wheels' own inertia while
     // ABS cycles them) is only known roughly.
@@ -538,7 +569,7 @@ fn sample(
     // nothing (issue 12). A NaN force is weak.
     let strong = total.abs() >= t.force_share_min * (loads.front + loads.rear);
     if !strong {
-        return None;
+        return Observation::Nothing;
     }
     let kappa = slip_ratios(&p.vehicle, m, wheels, vy);
     let model = CarModel {
@@ -555,9 +586,11 @@ fn sample(
     let nonlinearity = model.nonlinearity(shrunk, total);
     let nonlinear = nonlinearity >= t.nonlinearity_min;
     if !nonlinear {
-        return None;
+        return Observation::LinearAtStrongForce;
     }
-    let mu = model.solve_mu(total, f.mu_min, f.mu_max)?;
+    let Some(mu) = model.solve_mu(total, f.mu_min, f.mu_max) else {
+        return Observation::Nothing;
+    };
     let excitation = ((nonlinearity - t.nonlinearity_min)
         / (t.nonlinearity_full - t.nonlinearity_min))
         .clamp(0.0, 1.0);
@@ -568,7 +601,7 @@ fn sample(
         / (t.force_noise.powi(2)
             + (t.model_error * total).powi(2)
             + (slopes.per_kappa * t.slip_noise).powi(2));
-    Some(Sample {
+    Observation::Sample(Sample {
         mu,
         weight,
         excitation,
@@ -616,6 +649,39 @@ mod tests {
         // Linear range: the force hardly depends on μ, and it says so.
         let fx = a.force(0.002, 0.9);
         assert!(a.nonlinearity(0.002, fx) < 0.05);
+    }
+
+    /// A driven axle's wheels that stop slipping at the same force (onto a grippier road)
+    /// leave the held μ unchecked; a weak force does not, nor does a saturating one.
+    #[test]
+    fn a_strong_force_at_a_linear_slip_leaves_the_held_mu_unchecked() {
+        let p = EstimatorParams::default();
+        let decay = Decay::new(&p.friction, 0.01);
+        let mut path = Longitudinal::new(&p.friction);
+        let speed = 20.0;
+        let mut step = |ax: f64, slip: f64| {
+            let m = Measurement {
+                speed,
+                ax,
+                wheel_speeds: Some(Axles {
+                    front: speed * (1.0 + slip),
+                    rear: speed * (1.0 + slip),
+                }),
+                ..Default::default()
+            };
+            path.step(&p, &m, Axles::default(), 0.0, 0.0, &decay);
+            (path.sampled(), path.is_checkable())
+        };
+        // Wheel spin at the limit of a slippery road: sampled, and checked.
+        assert_eq!(step(2.0, 0.10), (true, true));
+        // The same force with the wheels gripping: nothing checks the μ of the spin.
+        assert_eq!(step(2.0, 0.01), (false, false));
+        // Coasting: nothing to check against, and nothing that says the road changed.
+        assert_eq!(step(0.1, 0.0), (false, true));
+        // Braking, the same both ways.
+        assert_eq!(step(-2.0, -0.10), (true, true));
+        assert_eq!(step(-2.0, -0.01), (false, false));
+        assert_eq!(step(-0.1, 0.0), (false, true));
     }
 
     #[test]

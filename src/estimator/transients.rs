@@ -54,8 +54,9 @@ impl Transient {
         self.force_lag(t) <= Self::share_limit(t, forces)
     }
 
-    /// Whether μ can be checked against the tires now, which neither method claims validity
-    /// without: quasi-steady, and no sudden change of force either. In a quick transient no
+    /// Whether the lateral μ can be checked against the tires now, without which no lateral
+    /// evidence makes a step valid (the hierarchical method's longitudinal path still may):
+    /// quasi-steady, and no sudden change of force either. In a quick transient no
     /// sample is taken (or the MHE's window trails it), so nothing checks μ, and a road that
     /// changes under a car at the limit looks just like one. (Before this gate the
     /// hierarchical method held its mean, valid, for 2–8 steps after the front wheels
