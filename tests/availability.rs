@@ -76,6 +76,16 @@ fn the_bounds_cover_the_truth_as_they_claim_and_are_informative() {
                 t.mean_width()
             );
         }
+        // On a gentle sine one axle often has evidence while the other has none yet: 0.41
+        // and 0.48 wide since that axle's evidence counts (0.87 and 1.09 while a never-sampled
+        // axle made the fused deviation NaN, `fuse_sigma`).
+        if name.starts_with("sine 2°") {
+            assert!(
+                t.mean_width() < 0.6,
+                "{name}: mean width {:.3}",
+                t.mean_width()
+            );
+        }
         if name.starts_with("straight") {
             assert!(
                 t.mean_width() > 1.0,

@@ -767,8 +767,10 @@ pub fn fuse_sigma(sigma: Axles<f64>, load: Axles<f64>, confidence: Axles<f64>) -
             }
         });
     let total = w.front + w.rear;
+    // An axle without evidence weighs 0, and `0 × ∞` would be NaN.
+    let part = |w: f64, sigma: f64| if w > 0.0 { w * sigma } else { 0.0 };
     if total > 1e-9 && total.is_finite() {
-        (w.front * sigma.front + w.rear * sigma.rear) / total
+        (part(w.front, sigma.front) + part(w.rear, sigma.rear)) / total
     } else {
         sigma.front.min(sigma.rear)
     }
@@ -929,6 +931,24 @@ mod tests {
             assert!(f.mu().is_finite());
             assert!(f.confidence(&t, 5000.0).is_finite());
         }
+    }
+
+    /// An axle without evidence (infinite deviation, no confidence) leaves the other's: the
+    /// bounds come down on one axle's samples (they stayed at the top of the range, a NaN,
+    /// until both axles had one).
+    #[test]
+    fn an_axle_without_evidence_leaves_the_others_deviation() {
+        let load = Axles::new(5000.0, 4000.0);
+        for (sigma, confidence, expected) in [
+            (Axles::new(0.03, f64::INFINITY), Axles::new(0.6, 0.0), 0.03),
+            (Axles::new(f64::INFINITY, 0.02), Axles::new(0.0, 0.4), 0.02),
+        ] {
+            assert_eq!(fuse_sigma(sigma, load, confidence), expected);
+        }
+        let both = fuse_sigma(Axles::new(0.03, 0.02), load, Axles::new(0.5, 0.5));
+        assert!((both - (5000.0 * 0.03 + 4000.0 * 0.02) / 9000.0).abs() < 1e-15);
+        let none = Axles::both(f64::INFINITY);
+        assert_eq!(fuse_sigma(none, load, Axles::both(0.0)), f64::INFINITY);
     }
 
     /// The bounds' claim, checked by drawing from the belief they describe: 5 % of the draws
