@@ -756,21 +756,21 @@ pub fn is_valid(t: &FrictionTuning, mu: f64, sigma: f64) -> bool {
 /// The fused deviation: load- and confidence-weighted like [`fuse`], not averaged down (the
 /// axles share the tire model's error); an axle without evidence does not count.
 pub fn fuse_sigma(sigma: Axles<f64>, load: Axles<f64>, confidence: Axles<f64>) -> f64 {
-    let w = load
+    // Each axle's weight and weighted deviation; an axle without evidence has neither
+    // (its weight times its infinite deviation would be NaN).
+    let parts = load
         .zip(confidence)
         .zip(sigma)
         .map(|((load, confidence), sigma)| {
             if sigma.is_finite() {
-                load * confidence
+                (load * confidence, load * confidence * sigma)
             } else {
-                0.0
+                (0.0, 0.0)
             }
         });
-    let total = w.front + w.rear;
-    // An axle without evidence weighs 0, and `0 × ∞` would be NaN.
-    let part = |w: f64, sigma: f64| if w > 0.0 { w * sigma } else { 0.0 };
+    let total = parts.front.0 + parts.rear.0;
     if total > 1e-9 && total.is_finite() {
-        (part(w.front, sigma.front) + part(w.rear, sigma.rear)) / total
+        (parts.front.1 + parts.rear.1) / total
     } else {
         sigma.front.min(sigma.rear)
     }
@@ -939,11 +939,14 @@ mod tests {
     #[test]
     fn an_axle_without_evidence_leaves_the_others_deviation() {
         let load = Axles::new(5000.0, 4000.0);
+        // Its deviation, not its confidence, takes it out.
         for (sigma, confidence, expected) in [
             (Axles::new(0.03, f64::INFINITY), Axles::new(0.6, 0.0), 0.03),
             (Axles::new(f64::INFINITY, 0.02), Axles::new(0.0, 0.4), 0.02),
+            (Axles::new(0.03, f64::INFINITY), Axles::new(0.6, 0.3), 0.03),
         ] {
-            assert_eq!(fuse_sigma(sigma, load, confidence), expected);
+            let fused = fuse_sigma(sigma, load, confidence);
+            assert!((fused - expected).abs() < 1e-15, "{fused}");
         }
         let both = fuse_sigma(Axles::new(0.03, 0.02), load, Axles::new(0.5, 0.5));
         assert!((both - (5000.0 * 0.03 + 4000.0 * 0.02) / 9000.0).abs() < 1e-15);

@@ -156,8 +156,7 @@ impl FrictionEstimator for Hierarchical {
         let fused = fuse(mu, loads, confidence, self.mu);
         self.mu = fused.max(used);
         let refuted_by = (used - fused).max(0.0);
-        let sigma =
-            (fuse_sigma(sigma, loads, confidence) * disagreement(mu, sigma)).hypot(refuted_by);
+        let sigma = fused_deviation(mu, sigma, loads, confidence).hypot(refuted_by);
         let changed = road_change_probability(&p.friction, self.quiet_distance);
         let b = bounds(&p.friction, self.mu, sigma, used, changed, self.last_bounds);
         self.last_bounds = Some(b);
@@ -207,11 +206,22 @@ fn lateral_deviation(lateral: &Axles<Belief>, loads: Axles<f64>, mu: f64) -> f64
     let lateral_mu = lateral.map(|b| b.mu);
     let sigma = lateral.map(|b| b.sigma);
     let fused = fuse(lateral_mu, loads, confidence, mu);
-    (fuse_sigma(sigma, loads, confidence) * disagreement(lateral_mu, sigma)).hypot(mu - fused)
+    fused_deviation(lateral_mu, sigma, loads, confidence).hypot(mu - fused)
 }
 
-/// The larger of two deviations, infinite if either is not a number (`f64::max` would drop a
-/// NaN, which a fused deviation with an axle that never had a sample is).
+/// The axles' deviations fused ([`fuse_sigma`]), times how far their μ disagree beyond them.
+fn fused_deviation(
+    mu: Axles<f64>,
+    sigma: Axles<f64>,
+    loads: Axles<f64>,
+    confidence: Axles<f64>,
+) -> f64 {
+    fuse_sigma(sigma, loads, confidence) * disagreement(mu, sigma)
+}
+
+/// The larger of two deviations, infinite if either is not a number: `f64::max` would drop a
+/// NaN, and a deviation that is not a number checks nothing. (None is reachable now; a fused
+/// deviation with an axle that never had a sample was one until `fuse_sigma` gave it no part.)
 fn at_least(sigma: f64, other: f64) -> f64 {
     if sigma.is_nan() || other.is_nan() {
         f64::INFINITY
