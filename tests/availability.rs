@@ -59,7 +59,7 @@ fn the_bounds_cover_the_truth_as_they_claim_and_are_informative() {
         assert_covered(what, t);
     }
     // A bound that is never informative does not count: on the normal drive the band is
-    // 0.92 wide on average (a straight road's is 1.2). It was 0.79 while the SUV's rear and
+    // 0.93 wide on average (a straight road's is 1.2). It was 0.79 while the SUV's rear and
     // its V_y observer read μ 0.3–0.35 on roads of 0.6–0.9: narrower, and 14.6 % above.
     assert!(
         normal.mean_width() < 0.95,
@@ -74,6 +74,18 @@ fn the_bounds_cover_the_truth_as_they_claim_and_are_informative() {
                 t.mean_width() < 0.45,
                 "{name}: mean width {:.3}",
                 t.mean_width()
+            );
+        }
+        // A steady turn at the limit with a little drive force: the longitudinal path has
+        // nothing to add there. Once its speed filter learnt the a_x offset, and before its
+        // combined-slip weights were doubted (`LongitudinalTuning::combined_slip_error`), it
+        // pulled the SUV's 6° ramp 5 % low, the truth above the upper bound in 0.5 % of the
+        // SUV's steps (0.17 % of the ramp's over the three cars).
+        if name.starts_with("ramp") {
+            assert!(
+                t.above_upper_rate() <= 0.001,
+                "{name}: truth above the upper bound {:.2} %",
+                100.0 * t.above_upper_rate()
             );
         }
         // On a gentle sine one axle often has evidence while the other has none yet: 0.41

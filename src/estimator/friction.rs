@@ -194,6 +194,11 @@ impl Decay {
         }
     }
 
+    /// The excitation's smoothing factor over this step.
+    pub fn smoothing(&self) -> f64 {
+        self.smoothing
+    }
+
     /// This decay if it is of `dt` (a simulated drive's period never changes), else a new one.
     pub fn at(self, t: &FrictionTuning, dt: f64) -> Self {
         if self.dt == dt {

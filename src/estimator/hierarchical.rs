@@ -80,6 +80,7 @@ impl FrictionEstimator for Hierarchical {
             for axle in Axle::BOTH {
                 self.friction[axle].forget_shared_change();
             }
+            self.longitudinal.restart();
             self.transients.reset();
             return self.held(raw);
         };
@@ -110,7 +111,7 @@ impl FrictionEstimator for Hierarchical {
         let longitudinal = self
             .longitudinal
             .view(&p.friction, loads.front + loads.rear);
-        let longitudinal_sigma = longitudinal.sigma();
+        let longitudinal_sigma = self.longitudinal.sigma(&longitudinal);
         let sampled = Axle::BOTH
             .into_iter()
             .any(|axle| self.friction[axle].evidence_age() == 0.0)

@@ -12,7 +12,9 @@
 //!
 //! As on the lateral side, a sample says something about μ only away from the linear range
 //! (`F_x ≈ K_x κ` does not depend on μ). Its **excitation** is the nonlinearity
-//! `1 − F_x/(K_x κ)` with κ shrunk by its noise, so that no estimate of μ enters it; its
+//! `1 − F_x/(K_x κ)` with κ shrunk by its noise, less what a turn's combined-slip weights
+//! could be wrong by ([`LongitudinalTuning::combined_slip_error`]), so that no estimate of μ
+//! enters it; its
 //! **weight** is its information `(∂F/∂μ)² / (σ_F² + (ε F)² + (∂F/∂κ σ_κ)²)`. A filter per axle
 //! forgets like the lateral one ([`Observability`]); [`merge`] then fuses each axle's two
 //! paths by information. A strong force at a linear slip takes no sample and leaves the held
@@ -24,14 +26,18 @@
 //! brake balance, and the wheels' own inertia while ABS cycles them) only roughly, and a
 //! per-axle inverse turned a 1 % error in the split into 10 % in μ near 0.8 μ g. The vehicle
 //! speed the slip is taken against goes through a complementary filter (a_x integrated,
-//! pulled towards the speed signal): white speed noise otherwise biases μ low, since a
-//! sample whose slip the noise made smaller looks more saturated and weighs more.
+//! pulled towards the speed signal, with a_x's offset learned): white speed noise otherwise
+//! biases μ low, since a sample whose slip the noise made smaller looks more saturated and
+//! weighs more. The force takes a_x as it is, and its deviation owns the offset a grade's
+//! pull cannot be told from ([`LongitudinalTuning::ax_offset`]).
 //!
 //! Known limits: on μ ≥ 0.5, brakings below about 0.8 μ g are not excited enough to be
 //! valid, and the held μ after a gentle braking (0.2 g) on μ 0.3–0.5 reads about 0.21 (not
 //! valid, but it becomes the most probable μ when the lateral path has nothing); the truth's
 //! drag and rolling resistance must be configured (`drag_area`, `rolling_resistance`), or
-//! every force, and μ, reads ~10 % off at low μ.
+//! every force, and μ, reads ~10 % off at low μ; an accelerometer offset beyond the
+//! 0.02 m/s² the deviation owns ([`LongitudinalTuning::ax_offset`]) can make wheel spin valid
+//! and wrong (±0.04 m/s²: up to 5.8 % of its valid steps more than 10 % off).
 //!
 //! Without wheel speeds nothing here runs and [`merge`] returns the lateral path unchanged,
 //! bit for bit.
@@ -61,12 +67,30 @@ pub struct LongitudinalTuning {
     pub force_share_min: f64,
     /// Below this speed (m/s) the slip ratio is meaningless.
     pub min_speed: f64,
-    /// Time constant (s) of the complementary filter on the vehicle speed (a_x integrated,
-    /// pulled towards the speed signal). Without it the speed noise alone (a few 0.001 of
-    /// slip) biases μ low: a sample whose slip the noise made smaller looks more saturated,
-    /// gives a lower μ and weighs more. Slip and force themselves are not smoothed: under
-    /// ABS they cycle, and the mean of a curve is not the curve of the mean.
+    /// Time constant (s) of the complementary filter on the vehicle speed (`SpeedFilter`:
+    /// a_x integrated, pulled towards the speed signal). Without it the speed noise alone (a
+    /// few 0.001 of slip) biases μ low: a sample whose slip the noise made smaller looks more
+    /// saturated, gives a lower μ and weighs more. Slip and force themselves are not
+    /// smoothed: under ABS they cycle, and the mean of a curve is not the curve of the mean.
     pub speed_smoothing: f64,
+    /// Offset of the longitudinal acceleration the estimator cannot take out, m/s² (one
+    /// standard deviation): the accelerometer's own and its mounting pitch, and the body's
+    /// pitch under a braking or a traction force. Every sample of a manoeuvre shares it, so
+    /// averaging does not remove it, and it costs the most where the force says the least
+    /// about μ: near the linear range a 1 % force error is several per cent of μ. In a
+    /// front-drive car's wheel spin on μ 0.2 (about 1 m/s²), 0.02 m/s² is 2 % of μ.
+    pub ax_offset: f64,
+    /// Relative error of what the combined-slip weights `G_xα` take from the tires'
+    /// longitudinal stiffness at their slip angles: a sample must look nonlinear by this
+    /// share of it more. Near the limit of a turn the weights keep 60–75 % of the stiffness,
+    /// and a small drive force there read 15–27 % "nonlinear" where the truth's tires (each
+    /// at its own slip angle and load) were not: the SUV's μ 0.16–0.2 on a μ 0.8 road in a
+    /// 6° ramp, which pulled its estimate 5 % low, the truth above the upper bound.
+    pub combined_slip_error: f64,
+    /// Integral time constant τ_b (s) with which the speed filter learns the offset of a_x
+    /// against the speed's rate (`SpeedFilter`): with `speed_smoothing` at 0.3 s, the offset
+    /// settles in 2–3 s.
+    pub ax_offset_learning: f64,
 }
 
 impl Default for LongitudinalTuning {
@@ -80,6 +104,9 @@ impl Default for LongitudinalTuning {
             force_share_min: 0.08,
             min_speed: 5.0,
             speed_smoothing: 0.3,
+            ax_offset: 0.02,
+            combined_slip_error: 0.3,
+            ax_offset_learning: 1.0,
         }
     }
 }
@@ -346,6 +373,29 @@ impl CarModel {
             + self.axles.rear.force_and_slopes(self.kappa.rear, mu)
     }
 
+    /// The share of their pure-slip stiffness the tires keep at their slip angles (the
+    /// combined-slip weights `G_xα`, weighted by each axle's stiffness and slip).
+    fn stiffness_share(&self, kappa: Axles<f64>) -> f64 {
+        let (f, r) = (&self.axles.front, &self.axles.rear);
+        let (kf, kr) = (kappa.front.abs(), kappa.rear.abs());
+        let pure = 2.0 * (f.tire.kx * kf + r.tire.kx * kr);
+        let kept = f.stiffness() * kf + r.stiffness() * kr;
+        if pure > f64::EPSILON {
+            kept / pure
+        } else {
+            1.0
+        }
+    }
+
+    /// How far the force `fx` at slips `kappa` is from the linear range, beyond what the
+    /// combined-slip weights could be wrong by: [`CarModel::nonlinearity`] less
+    /// `combined_slip_error` times what the weights take from the stiffness. In a straight
+    /// line the weights are 1 and this is the nonlinearity.
+    fn saturation(&self, t: &LongitudinalTuning, kappa: Axles<f64>, fx: f64) -> f64 {
+        let doubt = t.combined_slip_error * (1.0 - self.stiffness_share(kappa));
+        self.nonlinearity(kappa, fx) - doubt
+    }
+
     /// `1 − F/Σ(K_x κ)` at slips `kappa`, as [`AxleModel::nonlinearity`].
     fn nonlinearity(&self, kappa: Axles<f64>, fx: f64) -> f64 {
         let linear =
@@ -392,11 +442,84 @@ pub fn slip_ratios(v: &VehicleParams, m: &Measurement, wheels: Axles<f64>, vy: f
     wheels.zip(ground).map(|(w, g)| (w - g) / g.abs().max(1.0))
 }
 
+/// The vehicle speed the slip ratios are taken against: a_x integrated, pulled towards the
+/// speed signal (a complementary filter), with the offset of a_x against the speed's rate
+/// learned as it goes. Without that, the offset integrates into a lead of `offset × τ` over
+/// the speed signal: at 0.02 m/s² 6 mm/s, 0.06 % of slip at 10 m/s, which read μ about 4 %
+/// high in a front-drive car's wheel spin on μ 0.2 (−0.02 m/s²: 4 % low). What it learns is
+/// whatever a_x and the speed's rate differ by, a grade's gravity included: right for the
+/// speed, not for the force (a grade pulls on the tires too), which takes a_x as it is and
+/// owns its offset in the deviation ([`LongitudinalTuning::ax_offset`]).
+#[derive(Debug, Clone, Copy, Default)]
+struct SpeedFilter {
+    /// The filtered speed, None after a step without a usable speed.
+    speed: Option<f64>,
+    /// The learned offset of a_x, m/s². Kept through a restart: it is mostly the sensor's,
+    /// and a grade's part is learnt again within a few seconds.
+    ax_offset: f64,
+}
+
+impl SpeedFilter {
+    /// One step of `dt` with the speed signal `measured` (None: not usable now) and its rate
+    /// from the accelerometer, `rate` (`a_x + ω V_y`). The error dynamics are
+    /// `s² + s/τ + 1/(τ τ_b)` (τ the speed's smoothing, τ_b the offset's learning): at 0.3 s
+    /// and 1 s damped by ζ ≈ 0.9, with a time constant of 2τ = 0.6 s (settled in 2–3 s).
+    fn step(
+        &mut self,
+        t: &LongitudinalTuning,
+        measured: Option<f64>,
+        rate: f64,
+        dt: f64,
+    ) -> Option<f64> {
+        let Some(measured) = measured else {
+            self.restart();
+            return None;
+        };
+        let speed = match self.speed {
+            Some(v) => {
+                let predicted = v + (rate - self.ax_offset) * dt;
+                let error = measured - predicted;
+                if error.abs() > SPEED_JUMP {
+                    // A speed signal that jumps (a reference speed reset) says nothing about
+                    // the offset: start again from it.
+                    measured
+                } else {
+                    let learned =
+                        self.ax_offset - error * dt / (t.speed_smoothing * t.ax_offset_learning);
+                    self.ax_offset = learned.clamp(-AX_OFFSET_MAX, AX_OFFSET_MAX);
+                    predicted + (1.0 - (-dt / t.speed_smoothing).exp()) * error
+                }
+            }
+            None => measured,
+        };
+        self.speed = Some(speed);
+        Some(speed)
+    }
+
+    /// Starts the speed again from the next measurement (after a gap, or a step that could
+    /// not be used); the offset stays.
+    fn restart(&mut self) {
+        self.speed = None;
+    }
+}
+
+/// The largest a_x offset the speed filter learns, m/s²: a 5 % grade's.
+const AX_OFFSET_MAX: f64 = 0.5;
+
+/// A step's difference between the speed signal and the filter's prediction, m/s, beyond which
+/// the signal jumped: ten times its noise on a production car (0.03 m/s), where a step's
+/// prediction is off by the offset times 10 ms.
+const SPEED_JUMP: f64 = 0.3;
+
 /// The longitudinal filter.
 #[derive(Debug, Clone)]
 struct AxleFilter {
     mu: f64,
     observability: Observability,
+    /// The variance of μ that the accelerometer's offset puts into the recent samples,
+    /// smoothed like the lateral paths' shared error ([`super::friction::Deviation`]), from
+    /// the first sample's (infinite before one).
+    offset_variance: f64,
 }
 
 /// The longitudinal path of both axles.
@@ -404,8 +527,7 @@ struct AxleFilter {
 pub struct Longitudinal {
     tuning: LongitudinalTuning,
     filter: AxleFilter,
-    /// The filtered vehicle speed, None after a step without wheel speeds.
-    speed: Option<f64>,
+    speed: SpeedFilter,
     /// Whether the last step took a sample.
     sampled: bool,
     /// Whether the last step's tires carried a strong force in their linear range.
@@ -436,7 +558,7 @@ impl AxleView {
 
 /// The longitudinal path's relative error at full confidence. Its samples are not yet checked
 /// against the truth the way the lateral path's are (coverage); this makes it valid from a
-/// confidence of about 0.4 on, where tests/longitudinal.rs finds it within 5 % (11 % in wheel
+/// confidence of about 0.4 on, where tests/longitudinal.rs finds it within 5 % (8 % in wheel
 /// spin).
 pub const LONGITUDINAL_MODEL_ERROR: f64 = 0.02;
 
@@ -447,11 +569,19 @@ impl Longitudinal {
             filter: AxleFilter {
                 mu: friction.mu_initial,
                 observability: Observability::default(),
+                offset_variance: f64::INFINITY,
             },
-            speed: None,
+            speed: SpeedFilter::default(),
             sampled: false,
             linear_at_strong_force: false,
         }
+    }
+
+    /// The estimator did not step (a gap, a stop, an implausible sample): the speed starts
+    /// again from the next measurement, not from a prediction across the gap (whose first
+    /// error, metres a second, the offset would have learnt from).
+    pub fn restart(&mut self) {
+        self.speed.restart();
     }
 
     /// Whether the last [`Longitudinal::step`] took a sample: the road was observed then.
@@ -485,15 +615,12 @@ impl Longitudinal {
         let dt = decay.dt;
         self.sampled = false;
         let usable = m.wheel_speeds.is_some() && m.speed >= t.min_speed;
-        self.speed = usable.then(|| match self.speed {
-            Some(v) => {
-                let predicted = v + m.ax * dt;
-                predicted + (1.0 - (-dt / t.speed_smoothing).exp()) * (m.speed - predicted)
-            }
-            None => m.speed,
-        });
+        // The body's a_x is the speed's rate less the turn's `ω V_y` (a few tenths of a m/s²
+        // near the limit of a turn): the filter would learn that as an offset.
+        let speed_rate = m.ax + m.yaw_rate * vy;
+        let speed = (self.speed).step(&t, usable.then_some(m.speed), speed_rate, dt);
         let m = &Measurement {
-            speed: self.speed.unwrap_or(m.speed),
+            speed: speed.unwrap_or(m.speed),
             ..*m
         };
         let filter = &mut self.filter;
@@ -506,10 +633,22 @@ impl Longitudinal {
         filter.observability.advance(decay, s.excitation);
         if s.weight.is_finite() && s.weight > 0.0 {
             filter.observability.add_information(s.weight);
+            filter.offset_variance = if filter.offset_variance.is_finite() {
+                let k = decay.smoothing();
+                filter.offset_variance + k * (s.offset_variance - filter.offset_variance)
+            } else {
+                s.offset_variance
+            };
             let info = filter.observability.information();
             filter.mu += s.weight / info * (s.mu - filter.mu);
             self.sampled = true;
         }
+    }
+
+    /// The deviation of the path's μ: its view's ([`AxleView::sigma`]) and the error the
+    /// accelerometer's offset puts into its recent samples.
+    pub fn sigma(&self, view: &AxleView) -> f64 {
+        view.sigma().hypot(self.filter.offset_variance.sqrt())
     }
 
     /// What the path knows, for an axle: the car's μ, its confidence at the car's `weight`
@@ -529,6 +668,8 @@ struct Sample {
     mu: f64,
     weight: f64,
     excitation: f64,
+    /// The variance of `mu` from the accelerometer's offset.
+    offset_variance: f64,
 }
 
 /// What one step's wheel speeds and force say about μ.
@@ -583,7 +724,7 @@ fn sample(
         kappa,
     };
     let shrunk = kappa.map(|k| k.signum() * (k.abs() - t.slip_noise).max(0.0));
-    let nonlinearity = model.nonlinearity(shrunk, total);
+    let nonlinearity = model.saturation(t, shrunk, total);
     let nonlinear = nonlinearity >= t.nonlinearity_min;
     if !nonlinear {
         return Observation::LinearAtStrongForce;
@@ -601,10 +742,12 @@ fn sample(
         / (t.force_noise.powi(2)
             + (t.model_error * total).powi(2)
             + (slopes.per_kappa * t.slip_noise).powi(2));
+    let offset_variance = (p.vehicle.mass * t.ax_offset / slopes.per_mu).powi(2);
     Observation::Sample(Sample {
         mu,
         weight,
         excitation,
+        offset_variance,
     })
 }
 
@@ -682,6 +825,72 @@ mod tests {
         assert_eq!(step(-2.0, -0.10), (true, true));
         assert_eq!(step(-2.0, -0.01), (false, false));
         assert_eq!(step(-0.1, 0.0), (false, true));
+    }
+
+    /// An accelerometer offset of either sign: the filtered speed does not lead or trail the
+    /// speed signal by `offset × τ` (15 mm/s at 0.05 m/s², 0.15 % of slip at 10 m/s), and the
+    /// offset learned survives a restart of the speed.
+    #[test]
+    fn the_speed_filter_learns_the_accelerometer_offset_of_either_sign() {
+        let t = LongitudinalTuning::default();
+        let dt = 0.01;
+        for offset in [-0.05, 0.05] {
+            let mut filter = SpeedFilter::default();
+            let speed = |k: usize| 10.0 + 1.5 * k as f64 * dt;
+            let mut last = 0.0;
+            for k in 0..=500 {
+                last = filter.step(&t, Some(speed(k)), 1.5 + offset, dt).unwrap();
+            }
+            let lead = last - speed(500);
+            assert!(lead.abs() < 2e-4, "offset {offset}: {lead} m/s");
+            assert!(
+                (filter.ax_offset - offset).abs() < 2e-3,
+                "{}",
+                filter.ax_offset
+            );
+            // A step without a usable speed restarts the speed, not the offset; so does a
+            // speed signal that jumps.
+            assert_eq!(filter.step(&t, None, 0.0, dt), None);
+            assert_eq!(filter.step(&t, Some(12.0), 0.0, dt), Some(12.0));
+            assert_eq!(filter.step(&t, Some(15.0), 0.0, dt), Some(15.0));
+            assert!((filter.ax_offset - offset).abs() < 2e-3);
+        }
+    }
+
+    /// Near the limit of a turn the combined-slip weights take a third of the stiffness, and
+    /// a force 20 % below the linear one is within what they could be wrong by; in a
+    /// straight line the same force is saturation.
+    #[test]
+    fn a_turn_s_combined_slip_must_be_exceeded_before_a_sample_counts() {
+        let t = LongitudinalTuning::default();
+        let kappa = Axles::both(0.01);
+        for alpha in [0.0, 0.1] {
+            let axles = Axles::new(6000.0, 5000.0).map(|load| {
+                let tire = LongitudinalTire::new(&TireParams::default(), 0.5 * load);
+                AxleModel {
+                    weight: tire.g.weight(kappa.front, alpha),
+                    tire,
+                }
+            });
+            let car = CarModel { axles, kappa };
+            // Slips of opposite signs (one axle braking, one driving) weigh by their size.
+            let mixed = car.stiffness_share(Axles::new(0.01, -0.009));
+            let (low, high) = (axles.front.weight.min(axles.rear.weight), 1.0);
+            assert!(mixed >= low - 1e-12 && mixed <= high + 1e-12, "{mixed}");
+            let linear =
+                axles.front.stiffness() * kappa.front + axles.rear.stiffness() * kappa.rear;
+            let fx = 0.8 * linear;
+            let share = car.stiffness_share(kappa);
+            assert!((car.nonlinearity(kappa, fx) - 0.2).abs() < 1e-12);
+            let saturation = car.saturation(&t, kappa, fx);
+            if alpha == 0.0 {
+                assert!((share - 1.0).abs() < 1e-3, "{share}");
+                assert!(saturation >= t.nonlinearity_min, "{saturation}");
+            } else {
+                assert!(share < 0.75, "{share}");
+                assert!(saturation < t.nonlinearity_min, "{share} {saturation}");
+            }
+        }
     }
 
     #[test]
