@@ -181,6 +181,9 @@ pub struct AvailabilityReport {
     pub seeds: u64,
     pub by_car: Vec<(Car, Tally)>,
     pub by_scenario: Vec<(String, Tally)>,
+    /// Each car's tally of each scenario, in the order of `by_car` and `by_scenario`: a
+    /// scenario's pooled figure can hide one car's.
+    pub by_car_and_scenario: Vec<(Car, Vec<Tally>)>,
     pub total: Tally,
 }
 
@@ -365,6 +368,7 @@ pub fn measure_with(
         seeds,
         by_car,
         by_scenario,
+        by_car_and_scenario: per_car,
         total,
     }
 }

@@ -66,6 +66,22 @@ fn the_bounds_cover_the_truth_as_they_claim_and_are_informative() {
         "the normal drive: mean width {:.3}",
         normal.mean_width()
     );
+    // A steady turn at the limit with a little drive force: the longitudinal path has
+    // nothing to add there. Once its speed filter learnt the a_x offset, and before its
+    // combined-slip weights were doubted (`LongitudinalTuning::combined_slip_error`), it
+    // pulled the SUV's 6° ramp 5 % low, the truth above the upper bound in 0.5 % of the
+    // SUV's steps (0.17 % of the ramp's over the three cars): each car on its own.
+    for (car, tallies) in &REPORT.by_car_and_scenario {
+        for ((name, _), t) in REPORT.by_scenario.iter().zip(tallies) {
+            if name.starts_with("ramp") {
+                assert!(
+                    t.above_upper_rate() <= 0.001,
+                    "{car}, {name}: truth above the upper bound {:.2} %",
+                    100.0 * t.above_upper_rate()
+                );
+            }
+        }
+    }
     // Informative where the tires are excited; on a straight road all that is known is
     // [what the car uses, the top of the range].
     for (name, t) in &REPORT.by_scenario {
@@ -76,18 +92,7 @@ fn the_bounds_cover_the_truth_as_they_claim_and_are_informative() {
                 t.mean_width()
             );
         }
-        // A steady turn at the limit with a little drive force: the longitudinal path has
-        // nothing to add there. Once its speed filter learnt the a_x offset, and before its
-        // combined-slip weights were doubted (`LongitudinalTuning::combined_slip_error`), it
-        // pulled the SUV's 6° ramp 5 % low, the truth above the upper bound in 0.5 % of the
-        // SUV's steps (0.17 % of the ramp's over the three cars).
-        if name.starts_with("ramp") {
-            assert!(
-                t.above_upper_rate() <= 0.001,
-                "{name}: truth above the upper bound {:.2} %",
-                100.0 * t.above_upper_rate()
-            );
-        }
+
         // On a gentle sine one axle often has evidence while the other has none yet: 0.41
         // and 0.48 wide since that axle's evidence counts (0.87 and 1.09 while a never-sampled
         // axle made the fused deviation NaN, `fuse_sigma`).
