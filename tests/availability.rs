@@ -92,7 +92,6 @@ fn the_bounds_cover_the_truth_as_they_claim_and_are_informative() {
                 t.mean_width()
             );
         }
-
         // On a gentle sine one axle often has evidence while the other has none yet: 0.41
         // and 0.48 wide since that axle's evidence counts (0.87 and 1.09 while a never-sampled
         // axle made the fused deviation NaN, `fuse_sigma`).

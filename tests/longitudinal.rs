@@ -145,43 +145,50 @@ fn abs_on_ice_and_wheel_spin_on_snow_give_the_road_friction() {
 }
 
 /// An accelerometer offset of either sign, twice the 0.02 m/s² the estimator owns in its
-/// deviation (`LongitudinalTuning::ax_offset`), in wheel spin on μ 0.2 on every car and four
-/// sensor seeds. The offset used to integrate into the speed the slip is taken against (a lead
+/// deviation (`LongitudinalTuning::ax_offset`), in wheel spin on μ 0.2 and in ABS braking on
+/// μ 0.15, on every car and four sensor seeds. The offset used to integrate into the speed the slip is taken against (a lead
 /// of `offset × τ`): at −0.04 the paper's car read 12.5 % low on average, 79 % of its valid
 /// steps more than 10 % off. What remains is the force's own error (`m × offset`, which a
 /// grade's pull cannot be told from) and the seeds' scatter.
 #[test]
-fn an_accelerometer_offset_of_either_sign_does_not_carry_wheel_spin_off() {
-    let mu = 0.2;
-    for car in Car::ALL {
-        for offset in [-0.04, 0.04] {
-            let (mut valid, mut wrong, mut error) = (0, 0, 0.0);
-            for seed in 1..=4 {
-                let mut sensors = SensorModel {
-                    seed,
-                    ..Default::default()
+fn an_accelerometer_offset_of_either_sign_does_not_carry_traction_or_braking_off() {
+    for (kind, mu) in [(ScenarioKind::Accelerate, 0.2), (ScenarioKind::Abs, 0.15)] {
+        for car in Car::ALL {
+            for offset in [-0.04, 0.04] {
+                let (mut valid, mut wrong, mut error) = (0, 0, 0.0);
+                for seed in 1..=4 {
+                    let mut sensors = SensorModel {
+                        seed,
+                        ..Default::default()
+                    }
+                    .with_wheel_speeds();
+                    sensors.ax.bias = offset;
+                    let sc = Scenario::new(kind, &Overrides::default());
+                    let samples = simulate(&sc, &car.truth(), &sensors);
+                    let run = run_on(Method::Hierarchical, samples, params_of(car));
+                    for e in run.estimates.iter().filter(|e| e.valid) {
+                        valid += 1;
+                        error += e.mu / mu - 1.0;
+                        wrong += usize::from((e.mu - mu).abs() > 0.1 * mu);
+                    }
                 }
-                .with_wheel_speeds();
-                sensors.ax.bias = offset;
-                let sc = Scenario::new(ScenarioKind::Accelerate, &Overrides::default());
-                let samples = simulate(&sc, &car.truth(), &sensors);
-                let run = run_on(Method::Hierarchical, samples, params_of(car));
-                for e in run.estimates.iter().filter(|e| e.valid) {
-                    valid += 1;
-                    error += e.mu / mu - 1.0;
-                    wrong += usize::from((e.mu - mu).abs() > 0.1 * mu);
-                }
+                let mean = error / valid as f64;
+                let false_valid = wrong as f64 / valid as f64;
+                println!(
+                    "{car} {kind}, a_x offset {offset:+}: {valid} valid, mean error {:+.1} %, {:.1} % of them more than 10 % off",
+                    100.0 * mean,
+                    100.0 * false_valid
+                );
+                assert!(valid > 400, "{car} {kind} {offset}: {valid} valid");
+                assert!(
+                    mean.abs() <= 0.06,
+                    "{car} {kind} {offset}: mean error {mean:.3}"
+                );
+                assert!(
+                    false_valid <= 0.10,
+                    "{car} {kind} {offset}: {false_valid:.3}"
+                );
             }
-            let mean = error / valid as f64;
-            let false_valid = wrong as f64 / valid as f64;
-            println!(
-                "{car} a_x offset {offset:+}: {valid} valid, mean error {:+.1} %, {:.1} % of them more than 10 % off",
-                100.0 * mean,
-                100.0 * false_valid
-            );
-            assert!(valid > 400, "{car} {offset}: {valid} valid");
-            assert!(mean.abs() <= 0.06, "{car} {offset}: mean error {mean:.3}");
-            assert!(false_valid <= 0.10, "{car} {offset}: {false_valid:.3}");
         }
     }
 }

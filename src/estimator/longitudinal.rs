@@ -618,7 +618,9 @@ impl Longitudinal {
         // The body's a_x is the speed's rate less the turn's `ω V_y` (a few tenths of a m/s²
         // near the limit of a turn): the filter would learn that as an offset.
         let speed_rate = m.ax + m.yaw_rate * vy;
-        let speed = (self.speed).step(&t, usable.then_some(m.speed), speed_rate, dt);
+        let speed = self
+            .speed
+            .step(&t, usable.then_some(m.speed), speed_rate, dt);
         let m = &Measurement {
             speed: speed.unwrap_or(m.speed),
             ..*m
@@ -864,7 +866,8 @@ mod tests {
     fn a_turn_s_combined_slip_must_be_exceeded_before_a_sample_counts() {
         let t = LongitudinalTuning::default();
         let kappa = Axles::both(0.01);
-        for alpha in [0.0, 0.1] {
+        // Either turn: the weights are near even in α (`r_Hx1` shifts them a little).
+        for alpha in [0.0, 0.1, -0.1] {
             let axles = Axles::new(6000.0, 5000.0).map(|load| {
                 let tire = LongitudinalTire::new(&TireParams::default(), 0.5 * load);
                 AxleModel {
