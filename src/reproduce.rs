@@ -354,7 +354,13 @@ pub const TRUE_MU_RAMP: f64 = 0.4;
 pub fn drive(scenario: &Scenario, sensors: &SensorModel, turn: Turn) -> (Scenario, SensorModel) {
     match turn {
         Turn::Left => (scenario.clone(), sensors.clone()),
-        Turn::Right if scenario.kind.is_straight_line() => (scenario.clone(), sensors.mirrored()),
+        Turn::Right if scenario.kind.is_straight_line() => (
+            Scenario {
+                slopes: scenario.slopes.mirrored(),
+                ..scenario.clone()
+            },
+            sensors.mirrored(),
+        ),
         Turn::Right => (
             scenario.turning(turn),
             sensors.with_mirrored_lateral_noise(),

@@ -371,6 +371,23 @@ fn bad_input_is_an_error_naming_it_not_a_panic() {
             "--csv",
             "x.csv",
         ],
+        &[
+            "simulate",
+            "--scenario",
+            "ramp",
+            "--bank-pct",
+            "40",
+            "--csv",
+            "x.csv",
+        ],
+        &[
+            "simulate",
+            "--scenario",
+            "ramp",
+            "--grade-pct=-inf",
+            "--csv",
+            "x.csv",
+        ],
     ] {
         let err = no_panic(&bin().args(args).output().unwrap());
         assert!(err.contains("must be"), "{args:?}: {err}");

@@ -28,6 +28,14 @@ pub struct Args {
     /// The braking (`brake`, `abs`) or the acceleration (`accelerate`) asked for, in g.
     #[arg(long, allow_negative_numbers = true)]
     accel_g: Option<f64>,
+    /// The road's grade all along it, per cent (positive uphill). The accelerometer does not
+    /// read gravity along the road, the speed does.
+    #[arg(long, allow_negative_numbers = true)]
+    grade_pct: Option<f64>,
+    /// The road's bank (cross slope) all along it, per cent: positive where it falls to the
+    /// left, banking a left curve into the turn.
+    #[arg(long, allow_negative_numbers = true)]
+    bank_pct: Option<f64>,
     /// Seed of the sensor noise.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -114,7 +122,17 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         duration: a.duration,
         steering: a.steer_profile.as_deref().map(read_profile).transpose()?,
         accel_g: a.accel_g,
+        grade_pct: a.grade_pct,
+        bank_pct: a.bank_pct,
     };
+    for (slope, flag) in [(a.grade_pct, "--grade-pct"), (a.bank_pct, "--bank-pct")] {
+        if let Some(pct) = slope {
+            anyhow::ensure!(
+                pct.is_finite() && pct.abs() <= 30.0,
+                "{flag} must be within ±30 (per cent)"
+            );
+        }
+    }
     if let Some(g) = a.accel_g {
         anyhow::ensure!(
             g.is_finite() && g > 0.0 && g <= 1.5,

@@ -133,6 +133,49 @@ impl Road {
     }
 }
 
+/// The road's slopes as functions of distance, each a fraction (rise over run: 0.04 is 4 %)
+/// interpolated linearly through `(distance, slope)` points and held beyond the ends (none:
+/// level). `grade` is positive uphill; `bank` positive where the road falls to the left, as
+/// a left curve is banked into the turn (negative there: an adverse camber).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Slopes {
+    pub grade: Vec<(f64, f64)>,
+    pub bank: Vec<(f64, f64)>,
+}
+
+impl Slopes {
+    /// The same slopes all along the road.
+    pub fn uniform(grade: f64, bank: f64) -> Self {
+        let everywhere = |slope: f64| {
+            if slope == 0.0 {
+                Vec::new()
+            } else {
+                vec![(0.0, slope)]
+            }
+        };
+        Slopes {
+            grade: everywhere(grade),
+            bank: everywhere(bank),
+        }
+    }
+
+    /// Grade and bank at `distance`, as angles (rad).
+    pub fn angles_at(&self, distance: f64) -> (f64, f64) {
+        (
+            interpolate(&self.grade, distance).atan(),
+            interpolate(&self.bank, distance).atan(),
+        )
+    }
+
+    /// The slopes of the mirror image of a drive: the bank falls the other way.
+    pub fn mirrored(&self) -> Slopes {
+        Slopes {
+            grade: self.grade.clone(),
+            bank: self.bank.iter().map(|&(s, b)| (s, -b)).collect(),
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum ScenarioKind {
     Ramp,
@@ -183,6 +226,8 @@ pub struct Scenario {
     pub duration: f64,
     pub steering: Steering,
     pub road: Road,
+    /// Level unless a test or `--grade-pct`/`--bank-pct` says otherwise.
+    pub slopes: Slopes,
     /// Where a driver's pedal replaces the speed controller; between them the controller
     /// holds the speed the car has.
     pub pedal: Vec<PedalPhase>,
@@ -224,6 +269,9 @@ pub struct Overrides {
     pub steering: Option<Steering>,
     /// The braking or acceleration of `brake`, `accelerate` and `abs`, in g (its magnitude).
     pub accel_g: Option<f64>,
+    /// A grade and a bank all along the road, per cent (see [`Slopes`]).
+    pub grade_pct: Option<f64>,
+    pub bank_pct: Option<f64>,
 }
 
 impl Scenario {
@@ -309,6 +357,10 @@ impl Scenario {
             duration: o.duration.unwrap_or(duration),
             steering,
             road,
+            slopes: Slopes::uniform(
+                o.grade_pct.unwrap_or(0.0) / 100.0,
+                o.bank_pct.unwrap_or(0.0) / 100.0,
+            ),
             slip_control: !pedal.is_empty(),
             pedal,
         }
@@ -415,6 +467,7 @@ impl Scenario {
             Turn::Left => self.clone(),
             Turn::Right => Scenario {
                 steering: self.steering.mirrored(),
+                slopes: self.slopes.mirrored(),
                 ..self.clone()
             },
         }
@@ -463,6 +516,29 @@ mod tests {
         assert_eq!(sc.road.mu_at(80.0), 0.5);
         assert_eq!(sc.road.mu_at(1000.0), 0.6);
         assert_eq!(sc.road.steps().count(), 3);
+    }
+
+    #[test]
+    fn slopes_are_linear_in_distance_level_by_default_and_mirror_their_bank() {
+        let level = Scenario::new(ScenarioKind::Ramp, &Overrides::default()).slopes;
+        assert_eq!(level.angles_at(123.0), (0.0, 0.0));
+        let o = Overrides {
+            grade_pct: Some(6.0),
+            bank_pct: Some(-3.0),
+            ..Default::default()
+        };
+        let sloped = Scenario::new(ScenarioKind::Ramp, &o);
+        let (grade, bank) = sloped.slopes.angles_at(50.0);
+        assert!((grade - 0.06_f64.atan()).abs() < 1e-15 && (bank + 0.03_f64.atan()).abs() < 1e-15);
+        let mirror = sloped.turning(Turn::Right).slopes;
+        assert_eq!(mirror.angles_at(50.0), (grade, -bank));
+        let curve = Slopes {
+            grade: Vec::new(),
+            bank: vec![(10.0, 0.0), (30.0, 0.06)],
+        };
+        assert_eq!(curve.angles_at(0.0).1, 0.0);
+        assert!((curve.angles_at(20.0).1 - 0.03_f64.atan()).abs() < 1e-15);
+        assert!((curve.angles_at(99.0).1 - 0.06_f64.atan()).abs() < 1e-15);
     }
 
     #[test]

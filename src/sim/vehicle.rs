@@ -15,7 +15,10 @@
 //!   (by a brake balance); the wheels spin up or slow down against their tire's force, and
 //!   the longitudinal slip that follows sets that force (combined with the lateral one);
 //! - aerodynamic drag and rolling resistance;
-//! - road friction as a function of distance travelled, seen by each wheel where it is.
+//! - road friction as a function of distance travelled, seen by each wheel where it is;
+//! - the road's grade and bank under the car: gravity along and across it, which the
+//!   accelerometers do not read (they measure the tires' and the air's forces) but the
+//!   speed and the lateral velocity follow.
 //!
 //! Integrated with classic RK4 at a fixed step (1 ms by default).
 
@@ -132,6 +135,10 @@ pub struct Inputs {
     /// What the slip control ([`SlipControl`]: ABS and traction control) leaves of each
     /// wheel's drive or brake torque, FL FR RL RR, 0 to 1.
     pub torque_scale: [f64; 4],
+    /// The road's slope under the car, rad: `grade` positive uphill, `bank` positive where
+    /// the road falls to the left (gravity pulls the car left, into a left curve).
+    pub grade: f64,
+    pub bank: f64,
 }
 
 impl Inputs {
@@ -142,6 +149,8 @@ impl Inputs {
             speed_target,
             pedal: None,
             torque_scale: [1.0; 4],
+            grade: 0.0,
+            bank: 0.0,
         }
     }
 }
@@ -272,10 +281,10 @@ impl TruthParams {
         [(v.lf, half), (v.lf, -half), (-v.lr, half), (-v.lr, -half)]
     }
 
-    fn wheel_loads(&self, s: &State) -> [f64; 4] {
+    /// Loads for the weight's component normal to the road, `weight`, N.
+    fn wheel_loads(&self, s: &State, weight: f64) -> [f64; 4] {
         let v = &self.vehicle;
         let l = v.wheelbase();
-        let weight = v.mass * GRAVITY;
         let long = v.mass * s.ax_lagged * v.cg_height / l;
         let lat = v.mass * s.ay_lagged * v.cg_height / v.track_width;
         let front = 0.5 * (weight * v.lr / l - long);
@@ -350,11 +359,15 @@ impl TruthParams {
         road: &dyn Fn(f64) -> f64,
     ) -> ([f64; STATES], Outputs) {
         let v = &self.vehicle;
-        let loads = self.wheel_loads(s);
+        // The load transfer and the roll follow the accelerometers' reading (the forces at
+        // the ground), which a slope does not change; the weight on the road does.
+        let weight = v.mass * GRAVITY;
+        let normal_weight = weight * input.grade.cos() * input.bank.cos();
+        let loads = self.wheel_loads(s, normal_weight);
         let cambers = self.cambers(s);
         let speed_error = input.speed_target - s.vx;
-        let resist = self.drag * s.vx * s.vx.abs() + self.rolling_resistance * v.mass * GRAVITY;
-        let weight = v.mass * GRAVITY;
+        let resist = self.drag * s.vx * s.vx.abs()
+            + self.rolling_resistance * v.mass * GRAVITY * input.grade.cos() * input.bank.cos();
         // A pedal can ask for more braking than the speed controller ever does.
         let demand = match input.pedal {
             Some(ax) => (v.mass * ax + resist).clamp(-1.2 * weight, 0.5 * weight),
@@ -420,10 +433,13 @@ impl TruthParams {
         } else {
             road(s.distance)
         };
+        // Gravity along the road and across it, in the body's frame.
+        let gravity_x = -GRAVITY * input.grade.sin();
+        let gravity_y = GRAVITY * input.grade.cos() * input.bank.sin();
         let derivative = [
             s.vx,
-            o.ax + s.yaw_rate * s.vy,
-            o.ay - s.yaw_rate * s.vx,
+            o.ax + s.yaw_rate * s.vy + gravity_x,
+            o.ay - s.yaw_rate * s.vx + gravity_y,
             moment / v.yaw_inertia,
             d_alpha[0],
             d_alpha[1],
@@ -522,6 +538,52 @@ mod tests {
         // signs on the two sides: a pull of 1e-7 rad/s, which no sensor resolves.
         assert!(s.vy.abs() < 1e-5 && s.yaw_rate.abs() < 1e-5, "{s:?}");
         assert!(o.ay.abs() < 1e-5, "{}", o.ay);
+    }
+
+    /// The accelerometers read what the tires and the air do, not gravity along or across
+    /// the road: climbing at a steady speed they read the climb's `g sin θ`, and in a steady
+    /// turn on a bank the lateral one reads `ω V_x` less the bank's `g sin φ`.
+    #[test]
+    fn on_slopes_the_accelerometers_read_the_tires_not_gravity() {
+        let p = TruthParams::default();
+        let road = |_: f64| 0.8;
+        for (grade, bank, steer) in [
+            (0.06, 0.0, 0.0),
+            (-0.06, 0.0, 0.0),
+            (0.0, 0.06, 0.03),
+            (0.0, -0.06, 0.03),
+        ] {
+            let (grade, bank) = (f64::atan(grade), f64::atan(bank));
+            let input = Inputs {
+                grade,
+                bank,
+                ..Inputs::cruise(steer, 20.0)
+            };
+            let mut s = State::rolling(&p, 20.0);
+            for _ in 0..10_000 {
+                s = p.step(&s, &input, &road, 1e-3);
+            }
+            let o = p.outputs(&s, &input, &road);
+            assert!((s.vx - 20.0).abs() < 0.05, "{grade} {bank}: {}", s.vx);
+            // Steady: `V̇_x = a_x + ω V_y − g sin θ = 0` (the drag is in `a_x`: the air pushes).
+            let climb = GRAVITY * grade.sin();
+            assert!(
+                (o.ax + s.yaw_rate * s.vy - climb).abs() < 0.01,
+                "{grade}: a_x {} ({climb})",
+                o.ax
+            );
+            let turn = s.yaw_rate * s.vx;
+            let lean = GRAVITY * bank.sin();
+            assert!(
+                (o.ay - (turn - lean)).abs() < 0.01,
+                "{bank}: a_y {} (turn {turn}, lean {lean})",
+                o.ay
+            );
+            // The weight on the road carries the slopes' cosines.
+            let total: f64 = o.loads.iter().sum();
+            let normal = p.vehicle.mass * GRAVITY * grade.cos() * bank.cos();
+            assert!((total - normal).abs() < 1.0, "{total} {normal}");
+        }
     }
 
     #[test]
