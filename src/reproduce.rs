@@ -354,13 +354,9 @@ pub const TRUE_MU_RAMP: f64 = 0.4;
 pub fn drive(scenario: &Scenario, sensors: &SensorModel, turn: Turn) -> (Scenario, SensorModel) {
     match turn {
         Turn::Left => (scenario.clone(), sensors.clone()),
-        Turn::Right if scenario.kind.is_straight_line() => (
-            Scenario {
-                slopes: scenario.slopes.mirrored(),
-                ..scenario.clone()
-            },
-            sensors.mirrored(),
-        ),
+        // The same road, bank and all: the biases meet it with the other sign (the world's
+        // mirror with the biases negated too would be the left run again, noise apart).
+        Turn::Right if scenario.kind.is_straight_line() => (scenario.clone(), sensors.mirrored()),
         Turn::Right => (
             scenario.turning(turn),
             sensors.with_mirrored_lateral_noise(),

@@ -28,12 +28,12 @@ pub struct Args {
     /// The braking (`brake`, `abs`) or the acceleration (`accelerate`) asked for, in g.
     #[arg(long, allow_negative_numbers = true)]
     accel_g: Option<f64>,
-    /// The road's grade all along it, per cent (positive uphill). The accelerometer does not
-    /// read gravity along the road, the speed does.
+    /// The road's grade all along it, per cent (rise over run × 100, positive uphill; within
+    /// ±30).
     #[arg(long, allow_negative_numbers = true)]
     grade_pct: Option<f64>,
-    /// The road's bank (cross slope) all along it, per cent: positive where it falls to the
-    /// left, banking a left curve into the turn.
+    /// The road's bank (cross slope) all along it, per cent (positive where it falls to the
+    /// left, banking a left curve into the turn; within ±30).
     #[arg(long, allow_negative_numbers = true)]
     bank_pct: Option<f64>,
     /// Seed of the sensor noise.

@@ -39,7 +39,7 @@ pub fn simulate(
     for k in 0..=steps {
         let t = k as f64 * TRUTH_STEP;
         let pedal = PedalPhase::at(&scenario.pedal, t, state.vx);
-        let (grade, bank) = scenario.slopes.angles_at(state.distance);
+        let (grade_angle, bank_angle) = scenario.slopes.angles_at(state.distance);
         if pedal.is_some() {
             // After the pedal, the controller holds the speed the driver left the car at.
             speed_target = state.vx;
@@ -47,8 +47,8 @@ pub fn simulate(
         let input = Inputs {
             pedal,
             torque_scale,
-            grade,
-            bank,
+            grade_angle,
+            bank_angle,
             ..Inputs::cruise(scenario.steering.angle(t), speed_target)
         };
         let o =

@@ -135,10 +135,11 @@ pub struct Inputs {
     /// What the slip control ([`SlipControl`]: ABS and traction control) leaves of each
     /// wheel's drive or brake torque, FL FR RL RR, 0 to 1.
     pub torque_scale: [f64; 4],
-    /// The road's slope under the car, rad: `grade` positive uphill, `bank` positive where
-    /// the road falls to the left (gravity pulls the car left, into a left curve).
-    pub grade: f64,
-    pub bank: f64,
+    /// The road's slope under the car as angles, rad: `grade_angle` positive uphill,
+    /// `bank_angle` positive where the road falls to the left (gravity pulls the car left,
+    /// into a left curve).
+    pub grade_angle: f64,
+    pub bank_angle: f64,
 }
 
 impl Inputs {
@@ -149,8 +150,8 @@ impl Inputs {
             speed_target,
             pedal: None,
             torque_scale: [1.0; 4],
-            grade: 0.0,
-            bank: 0.0,
+            grade_angle: 0.0,
+            bank_angle: 0.0,
         }
     }
 }
@@ -359,15 +360,21 @@ impl TruthParams {
         road: &dyn Fn(f64) -> f64,
     ) -> ([f64; STATES], Outputs) {
         let v = &self.vehicle;
-        // The load transfer and the roll follow the accelerometers' reading (the forces at
-        // the ground), which a slope does not change; the weight on the road does.
+        // The forces at the ground (what the accelerometers read) set the load transfer and
+        // the roll; gravity acts at the CG and changes only the weight normal to the road.
         let weight = v.mass * GRAVITY;
-        let normal_weight = weight * input.grade.cos() * input.bank.cos();
+        let normal_weight = weight * input.grade_angle.cos() * input.bank_angle.cos();
         let loads = self.wheel_loads(s, normal_weight);
         let cambers = self.cambers(s);
         let speed_error = input.speed_target - s.vx;
+        // In this order, not `rolling_resistance * normal_weight`, which rounds differently:
+        // a level road's drive stays the same to the bit.
         let resist = self.drag * s.vx * s.vx.abs()
-            + self.rolling_resistance * v.mass * GRAVITY * input.grade.cos() * input.bank.cos();
+            + self.rolling_resistance
+                * v.mass
+                * GRAVITY
+                * input.grade_angle.cos()
+                * input.bank_angle.cos();
         // A pedal can ask for more braking than the speed controller ever does.
         let demand = match input.pedal {
             Some(ax) => (v.mass * ax + resist).clamp(-1.2 * weight, 0.5 * weight),
@@ -434,8 +441,8 @@ impl TruthParams {
             road(s.distance)
         };
         // Gravity along the road and across it, in the body's frame.
-        let gravity_x = -GRAVITY * input.grade.sin();
-        let gravity_y = GRAVITY * input.grade.cos() * input.bank.sin();
+        let gravity_x = -GRAVITY * input.grade_angle.sin();
+        let gravity_y = GRAVITY * input.grade_angle.cos() * input.bank_angle.sin();
         let derivative = [
             s.vx,
             o.ax + s.yaw_rate * s.vy + gravity_x,
@@ -555,8 +562,8 @@ mod tests {
         ] {
             let (grade, bank) = (f64::atan(grade), f64::atan(bank));
             let input = Inputs {
-                grade,
-                bank,
+                grade_angle: grade,
+                bank_angle: bank,
                 ..Inputs::cruise(steer, 20.0)
             };
             let mut s = State::rolling(&p, 20.0);
