@@ -484,7 +484,6 @@ fn records_carry_the_position_gpsd_reports() {
     let broker = Broker::start(dir.path(), "");
     let sub = Subscriber::start(broker.port, "gpsd-check", TOPIC);
     let (_gpsfake, gpsd_port) = gpsfake(dir.path(), 57.70887, 11.97456, 26.0, 90.0);
-    thread::sleep(Duration::from_millis(300));
     let config = write_config(
         dir.path(),
         &format!(

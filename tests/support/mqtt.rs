@@ -251,5 +251,36 @@ pub fn gpsfake(dir: &Path, lat: f64, lon: f64, knots: f64, course: f64) -> (GpsF
     );
     let fake = GpsFake { process: p };
     wait_for_port(port, Duration::from_secs(10));
+    wait_for_fix(port, Duration::from_secs(20));
     (fake, port)
+}
+
+/// Waits until gpsd on `port` reports a fix (a TPV of mode 2 or 3): it takes a moment to
+/// identify gpsfake's device, longer on a loaded machine, and a client that came before
+/// that saw no position for seconds.
+fn wait_for_fix(port: u16, timeout: Duration) {
+    use std::io::{BufRead, BufReader, Write};
+    let deadline = Instant::now() + timeout;
+    let mut stream = TcpStream::connect(("127.0.0.1", port)).unwrap();
+    stream
+        .write_all(b"?WATCH={\"enable\":true,\"json\":true}\n")
+        .unwrap();
+    stream
+        .set_read_timeout(Some(Duration::from_millis(200)))
+        .unwrap();
+    let mut lines = BufReader::new(stream);
+    let mut line = String::new();
+    loop {
+        assert!(
+            Instant::now() < deadline,
+            "gpsd on port {port} reported no fix after {timeout:?}"
+        );
+        line.clear();
+        if lines.read_line(&mut line).is_ok()
+            && line.contains("\"class\":\"TPV\"")
+            && (line.contains("\"mode\":2") || line.contains("\"mode\":3"))
+        {
+            return;
+        }
+    }
 }
