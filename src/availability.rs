@@ -283,9 +283,7 @@ fn tally(
     let (scenario, sensors) = drive(scenario, &sensors.with_wheel_speeds(), turn);
     // As a user who knows the car configures it: its drag and rolling resistance too.
     let truth = car.truth();
-    let mut params = truth.estimator_params();
-    params.vehicle.drag_area = truth.drag;
-    params.vehicle.rolling_resistance = truth.rolling_resistance;
+    let params = truth.estimator_params_with_resistance();
     let samples = simulate(&scenario, &truth, &sensors);
     let run = run_on(method, samples, params);
     let mut t = Tally::default();

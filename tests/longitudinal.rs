@@ -17,11 +17,7 @@ use frictiond::trace::SensorSample;
 /// A car's own parameters with its drag and rolling resistance, as a user who knows the car
 /// would configure them (the longitudinal force is `m a_x` plus these).
 fn params_of(car: Car) -> EstimatorParams {
-    let truth = car.truth();
-    let mut p = truth.estimator_params();
-    p.vehicle.drag_area = truth.drag;
-    p.vehicle.rolling_resistance = truth.rolling_resistance;
-    p
+    car.truth().estimator_params_with_resistance()
 }
 
 fn params() -> EstimatorParams {

@@ -16,8 +16,9 @@ pub struct Args {
     input: PathBuf,
     #[arg(long, value_enum, default_value_t = Method::Hierarchical)]
     method: Method,
-    /// Estimate with this simulated car's own vehicle and tire parameters, as its config
-    /// would give them (the car `frictiond simulate --vehicle` drove).
+    /// Estimate with this simulated car's own vehicle and tire parameters, drag and rolling
+    /// resistance included, as its config would give them (the car `frictiond simulate
+    /// --vehicle` drove).
     #[arg(long, value_enum, default_value_t = Car::Paper)]
     vehicle: Car,
     /// TOML with [vehicle] and [tire] tables; replaces the car's parameters.
@@ -39,7 +40,7 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
     }
     let params = match &a.config {
         Some(path) => super::load_config(Some(path))?.estimator_params(),
-        None => a.vehicle.truth().estimator_params(),
+        None => a.vehicle.truth().estimator_params_with_resistance(),
     };
     let file = File::open(input).with_context(|| format!("cannot open {}", input.display()))?;
     let samples = read_samples_with_lines(input, std::io::BufReader::new(file))?;

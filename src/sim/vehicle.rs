@@ -500,6 +500,15 @@ impl TruthParams {
         crate::estimator::EstimatorParams::new(vehicle, tire)
     }
 
+    /// [`Self::estimator_params`] with the car's drag and rolling resistance too, as a user
+    /// who uses the longitudinal path configures them (its force is `m a_x` plus these).
+    pub fn estimator_params_with_resistance(&self) -> crate::estimator::EstimatorParams {
+        let mut params = self.estimator_params();
+        params.vehicle.drag_area = self.drag;
+        params.vehicle.rolling_resistance = self.rolling_resistance;
+        params
+    }
+
     /// Outputs at a state without stepping.
     pub fn outputs(&self, s: &State, input: &Inputs, road: &dyn Fn(f64) -> f64) -> Outputs {
         self.derivative(s, input, road).1
