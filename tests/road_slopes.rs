@@ -113,3 +113,142 @@ fn grades_up_and_down_do_not_move_the_lateral_estimate() {
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
+
+/// A manoeuvre of the longitudinal path: its scenario, μ and g, and where (m) a road that
+/// changes grade under it does so.
+struct Manoeuvre {
+    name: &'static str,
+    kind: ScenarioKind,
+    mu: f64,
+    accel_g: Option<f64>,
+    grade_change: (f64, f64),
+}
+
+/// Valid steps, and those more than 10 % off the truth, of one manoeuvre on `grade` (by
+/// distance) over every car and seeds 1 and 2 (the second with the accelerometer's offset
+/// negated), each car configured with its own parameters, drag and rolling resistance.
+fn longitudinal_on(m: &Manoeuvre, grade: &[(f64, f64)]) -> Vec<(Car, usize, usize)> {
+    let o = Overrides {
+        mu: Some(m.mu),
+        accel_g: m.accel_g,
+        ..Default::default()
+    };
+    let mut scenario = Scenario::new(m.kind, &o);
+    scenario.slopes.grade = grade.to_vec();
+    Car::ALL
+        .into_iter()
+        .map(|car| {
+            let (mut valid, mut wrong) = (0, 0);
+            // The accelerometer's offset (0.02 m/s²) of either sign.
+            for (seed, offset_sign) in [(1, 1.0), (2, -1.0)] {
+                let mut sensors = SensorModel {
+                    seed,
+                    ..Default::default()
+                }
+                .with_wheel_speeds();
+                sensors.ax.bias *= offset_sign;
+                let truth = car.truth();
+                let samples = simulate(&scenario, &truth, &sensors);
+                let run = run_on(
+                    Method::Hierarchical,
+                    samples,
+                    truth.estimator_params_with_resistance(),
+                );
+                for (e, s) in run.estimates.iter().zip(&run.samples) {
+                    let truth = s.mu_true.expect("the simulator knows its road");
+                    if e.valid {
+                        valid += 1;
+                        wrong += usize::from((e.mu - truth).abs() > 0.1 * truth);
+                    }
+                }
+            }
+            (car, valid, wrong)
+        })
+        .collect()
+}
+
+/// Traction and braking on grades: the accelerometer reads a grade's `g sin θ` beyond the
+/// speed's change, and the speed filter learns it as an offset of a_x within half a second,
+/// and follows a grade that changes under the wheels. Wheel spin on μ 0.2, a 0.3 g braking on
+/// μ 0.3, ABS on ice (μ 0.15) and a 0.4 g braking on μ 0.5 (under 0.8 μ g: not valid on the
+/// level), on 2 % and 6 % climbs and descents and on a road that goes from level to 6 % over
+/// 15–20 m during the manoeuvre (a sharp sag or crest). Asserted: on every row at most 0.5 % of
+/// the valid steps more than 10 % off, and each car valid at least half as often as on the
+/// level road. Before the speed filter was a Kalman filter, wheel spin on ±6 % was valid and
+/// more than 10 % off on 28–100 % of its valid steps on every car, and the 0.4 g braking
+/// uphill on nearly all. A change over 7 m (a ramp's) is too fast: with the accelerometer
+/// reading 0.02 m/s² low, wheel spin into a descent read 10–11.5 % low on 19 of 1,563 valid
+/// steps.
+#[test]
+fn traction_and_braking_on_grades_read_the_road() {
+    let manoeuvre = |name, kind, mu, accel_g, grade_change| Manoeuvre {
+        name,
+        kind,
+        mu,
+        accel_g,
+        grade_change,
+    };
+    let manoeuvres = [
+        // Wheel spin from 8 m (1 s at 30 km/h) to about 50 m; the brakings from 44 m.
+        manoeuvre(
+            "wheel spin on μ 0.2",
+            ScenarioKind::Accelerate,
+            0.2,
+            None,
+            (15.0, 30.0),
+        ),
+        manoeuvre(
+            "a 0.3 g braking on μ 0.3",
+            ScenarioKind::Brake,
+            0.3,
+            Some(0.3),
+            (50.0, 70.0),
+        ),
+        manoeuvre("ABS on μ 0.15", ScenarioKind::Abs, 0.15, None, (50.0, 70.0)),
+        manoeuvre(
+            "a 0.4 g braking on μ 0.5",
+            ScenarioKind::Brake,
+            0.5,
+            Some(0.4),
+            (50.0, 70.0),
+        ),
+    ];
+    let mut failures = Vec::new();
+    for m in manoeuvres {
+        let (from, to) = m.grade_change;
+        let level = longitudinal_on(&m, &[]);
+        let mut roads: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
+        for grade in [-0.06, -0.02, 0.02, 0.06] {
+            roads.push((
+                format!("a {:+.0} % grade", 100.0 * grade),
+                vec![(0.0, grade)],
+            ));
+        }
+        for grade in [-0.06, 0.06] {
+            roads.push((
+                format!("level to {:+.0} % at {from}-{to} m", 100.0 * grade),
+                vec![(from, 0.0), (to, grade)],
+            ));
+        }
+        for (road, grade) in roads {
+            let rows = longitudinal_on(&m, &grade);
+            let (valid, wrong) = rows.iter().fold((0, 0), |(v, w), r| (v + r.1, w + r.2));
+            let per_car: Vec<String> = rows
+                .iter()
+                .zip(&level)
+                .map(|(r, l)| format!("{} {} (level {})", r.0, r.1, l.1))
+                .collect();
+            let line = format!(
+                "{}, {road}: valid and more than 10 % off {wrong} of {valid}; valid {}",
+                m.name,
+                per_car.join(", ")
+            );
+            eprintln!("{line}");
+            let scarce = rows.iter().zip(&level).any(|(r, l)| 2 * r.1 < l.1);
+            if wrong as f64 > 0.005 * valid as f64 || scarce {
+                failures.push(line);
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}

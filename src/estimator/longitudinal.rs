@@ -25,11 +25,12 @@
 //! slips), not per axle: the IMU gives the sum well, but its split between the axles (the
 //! brake balance, and the wheels' own inertia while ABS cycles them) only roughly, and a
 //! per-axle inverse turned a 1 % error in the split into 10 % in μ near 0.8 μ g. The vehicle
-//! speed the slip is taken against goes through a complementary filter (a_x integrated,
-//! pulled towards the speed signal, with a_x's offset learned): white speed noise otherwise
-//! biases μ low, since a sample whose slip the noise made smaller looks more saturated and
-//! weighs more. The force takes a_x as it is, and its deviation owns the offset a grade's
-//! pull cannot be told from ([`LongitudinalTuning::ax_offset`]).
+//! speed the slip is taken against goes through a Kalman filter (a_x integrated, corrected
+//! by the speed signal, with a_x's offset against the speed's rate, a grade's gravity
+//! included, as a second state): white speed noise otherwise biases μ low, since a sample
+//! whose slip the noise made smaller looks more saturated and weighs more. The force takes
+//! a_x as it is, and its deviation owns the offset a grade's pull cannot be told from
+//! ([`LongitudinalTuning::ax_offset`]).
 //!
 //! Known limits: on μ ≥ 0.5, brakings below about 0.8 μ g are not excited enough to be
 //! valid, and the held μ after a gentle braking (0.2 g) on μ 0.3–0.5 reads about 0.21 (not
@@ -37,7 +38,7 @@
 //! drag and rolling resistance must be configured (`drag_area`, `rolling_resistance`), or
 //! every force, and μ, reads ~10 % off at low μ; an accelerometer offset beyond the
 //! 0.02 m/s² the deviation owns ([`LongitudinalTuning::ax_offset`]) can make wheel spin valid
-//! and wrong (±0.04 m/s²: up to 5.8 % of its valid steps more than 10 % off).
+//! and wrong (±0.04 m/s²: up to 1.7 % of its valid steps more than 10 % off).
 //!
 //! Without wheel speeds nothing here runs and [`merge`] returns the lateral path unchanged,
 //! bit for bit.
@@ -47,6 +48,7 @@ use super::friction::{Decay, FrictionTuning, Observability};
 use super::tire::TireParams;
 use super::vehicle::{GRAVITY, VehicleParams};
 use super::{EstimatorParams, Measurement};
+use nalgebra::{Matrix2, RowVector2, Vector2};
 
 /// Tuning of the longitudinal path.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -67,12 +69,17 @@ pub struct LongitudinalTuning {
     pub force_share_min: f64,
     /// Below this speed (m/s) the slip ratio is meaningless.
     pub min_speed: f64,
-    /// Time constant (s) of the complementary filter on the vehicle speed (`SpeedFilter`:
-    /// a_x integrated, pulled towards the speed signal). Without it the speed noise alone (a
-    /// few 0.001 of slip) biases μ low: a sample whose slip the noise made smaller looks more
-    /// saturated, gives a lower μ and weighs more. Slip and force themselves are not
-    /// smoothed: under ABS they cycle, and the mean of a curve is not the curve of the mean.
-    pub speed_smoothing: f64,
+    /// Noise of the speed signal, m/s (the speed filter's measurement noise, `SpeedFilter`).
+    pub speed_noise: f64,
+    /// Noise of the accelerometer's speed rate `a_x + ω V_y`, m/s² (the speed filter's
+    /// process noise): its own, and what the turn's `ω V_y` and the body's pitch add. With
+    /// `speed_noise` and `ax_offset_drift` it sets how much the filter smooths the speed: the
+    /// speed signal's 0.03 m/s noise comes out as about 0.01 m/s (a time constant near 0.08 s
+    /// at 100 Hz; `σ_v/σ_a`, 0.3 s, were the offset known, as a drift of 0.02 nearly makes it,
+    /// which lags a changing grade). Without smoothing, the speed noise alone (a few 0.001 of
+    /// slip) biases μ low. Slip and force themselves are not smoothed: under ABS they cycle,
+    /// and the mean of a curve is not the curve of the mean.
+    pub rate_noise: f64,
     /// Offset of the longitudinal acceleration the estimator cannot take out, m/s² (one
     /// standard deviation): the accelerometer's own and its mounting pitch, and the body's
     /// pitch under a braking or a traction force. Every sample of a manoeuvre shares it, so
@@ -87,10 +94,14 @@ pub struct LongitudinalTuning {
     /// at its own slip angle and load) were not: the SUV's μ 0.16–0.2 on a μ 0.8 road in a
     /// 6° ramp, which pulled its estimate 5 % low, the truth above the upper bound.
     pub combined_slip_error: f64,
-    /// Integral time constant τ_b (s) with which the speed filter learns the offset of a_x
-    /// against the speed's rate (`SpeedFilter`): with `speed_smoothing` at 0.3 s, the offset
-    /// settles in 2–3 s.
-    pub ax_offset_learning: f64,
+    /// Prior deviation of the a_x offset the speed filter learns, m/s²: a sensor's and a
+    /// 6 % grade's (0.59 m/s²).
+    pub ax_offset_prior: f64,
+    /// How fast that offset may wander, m/s² per √s: a grade that changes by 6 % over 15 m
+    /// changes it by 0.35 m/s² a second at 30 km/h. At 0.02–0.1 the filter lagged such a
+    /// change in wheel spin, and 24–1,057 valid steps read μ more than 10 % off; more than
+    /// 0.3 costs the level road's wheel spin a few per cent of accuracy.
+    pub ax_offset_drift: f64,
 }
 
 impl Default for LongitudinalTuning {
@@ -103,10 +114,12 @@ impl Default for LongitudinalTuning {
             nonlinearity_full: 0.3,
             force_share_min: 0.08,
             min_speed: 5.0,
-            speed_smoothing: 0.3,
+            speed_noise: 0.03,
+            rate_noise: 0.1,
             ax_offset: 0.02,
             combined_slip_error: 0.3,
-            ax_offset_learning: 1.0,
+            ax_offset_prior: 0.6,
+            ax_offset_drift: 0.3,
         }
     }
 }
@@ -442,28 +455,51 @@ pub fn slip_ratios(v: &VehicleParams, m: &Measurement, wheels: Axles<f64>, vy: f
     wheels.zip(ground).map(|(w, g)| (w - g) / g.abs().max(1.0))
 }
 
-/// The vehicle speed the slip ratios are taken against: a_x integrated, pulled towards the
-/// speed signal (a complementary filter), with the offset of a_x against the speed's rate
-/// learned as it goes. Without that, the offset integrates into a lead of `offset × τ` over
-/// the speed signal: at 0.02 m/s² 6 mm/s, 0.06 % of slip at 10 m/s, which read μ about 4 %
-/// high in a front-drive car's wheel spin on μ 0.2 (−0.02 m/s²: 4 % low). What it learns is
-/// whatever a_x and the speed's rate differ by, a grade's gravity included: right for the
-/// speed, not for the force (a grade pulls on the tires too), which takes a_x as it is and
-/// owns its offset in the deviation ([`LongitudinalTuning::ax_offset`]).
-#[derive(Debug, Clone, Copy, Default)]
+/// The vehicle speed the slip ratios are taken against, and the offset of a_x against the
+/// speed's rate: a Kalman filter on `x = [v, b]`,
+///
+/// ```text
+/// v_k+1 = v_k + (a_k − b_k) dt + w_v     w_v ~ N(0, (σ_a dt)²)
+/// b_k+1 = b_k + w_b                      w_b ~ N(0, q_b² dt)
+/// z_k   = v_k + n_k                      n_k ~ N(0, σ_v²)
+/// ```
+///
+/// `a_k` the accelerometer's speed rate (`a_x + ω V_y`), `z_k` the speed signal. Without it,
+/// white speed noise biases μ low (a sample whose slip the noise made smaller looks more
+/// saturated and weighs more); without `b`, an offset integrates into a lead of
+/// `b σ_v/σ_a` over the speed signal (at 0.02 m/s², 0.06 % of slip at 10 m/s: μ 4 % off in a
+/// front-drive car's wheel spin on μ 0.2). `b` is whatever a_x and the speed's rate differ
+/// by: the sensor's offset, and a grade's gravity (0.59 m/s² on 6 %), which the force takes
+/// as it is (a grade pulls on the tires too). Its prior ([`LongitudinalTuning::ax_offset_prior`])
+/// lets it learn a grade within half a second of a start, and its random walk
+/// ([`LongitudinalTuning::ax_offset_drift`]) lets it follow one that changes. The complementary
+/// filter this replaced learnt the offset with a fixed gain in 2–3 s, clamped at 0.5 m/s²:
+/// wheel spin on a 6 % grade read μ up to 74 % off, valid, on every car.
+#[derive(Debug, Clone, Copy)]
 struct SpeedFilter {
-    /// The filtered speed, None after a step without a usable speed.
-    speed: Option<f64>,
-    /// The learned offset of a_x, m/s². Kept through a restart: it is mostly the sensor's,
-    /// and a grade's part is learnt again within a few seconds.
-    ax_offset: f64,
+    /// `[v, b]`: the speed (m/s) and the offset of a_x (m/s²).
+    x: Vector2<f64>,
+    /// Its covariance.
+    p: Matrix2<f64>,
+    /// Whether `v` follows the signal; false at the start and after a step without a usable
+    /// speed, when `v` starts again from the next measurement and `b` is kept.
+    tracking: bool,
 }
 
+const SPEED: usize = 0;
+const OFFSET: usize = 1;
+
 impl SpeedFilter {
+    fn new(t: &LongitudinalTuning) -> Self {
+        SpeedFilter {
+            x: Vector2::zeros(),
+            p: Matrix2::from_diagonal(&Vector2::new(0.0, t.ax_offset_prior.powi(2))),
+            tracking: false,
+        }
+    }
+
     /// One step of `dt` with the speed signal `measured` (None: not usable now) and its rate
-    /// from the accelerometer, `rate` (`a_x + ω V_y`). The error dynamics are
-    /// `s² + s/τ + 1/(τ τ_b)` (τ the speed's smoothing, τ_b the offset's learning): at 0.3 s
-    /// and 1 s damped by ζ ≈ 0.9, with a time constant of 2τ = 0.6 s (settled in 2–3 s).
+    /// from the accelerometer, `rate`.
     fn step(
         &mut self,
         t: &LongitudinalTuning,
@@ -471,40 +507,72 @@ impl SpeedFilter {
         rate: f64,
         dt: f64,
     ) -> Option<f64> {
-        let Some(measured) = measured else {
+        let Some(z) = measured else {
             self.restart();
             return None;
         };
-        let speed = match self.speed {
-            Some(v) => {
-                let predicted = v + (rate - self.ax_offset) * dt;
-                let error = measured - predicted;
-                if error.abs() > SPEED_JUMP {
-                    // A speed signal that jumps (a reference speed reset) says nothing about
-                    // the offset: start again from it.
-                    measured
-                } else {
-                    let learned =
-                        self.ax_offset - error * dt / (t.speed_smoothing * t.ax_offset_learning);
-                    self.ax_offset = learned.clamp(-AX_OFFSET_MAX, AX_OFFSET_MAX);
-                    predicted + (1.0 - (-dt / t.speed_smoothing).exp()) * error
-                }
-            }
-            None => measured,
-        };
-        self.speed = Some(speed);
-        Some(speed)
+        let r = t.speed_noise.powi(2);
+        if !self.tracking {
+            self.start_from(z, r);
+            return Some(self.x[SPEED]);
+        }
+        // Predict.
+        let f = Matrix2::new(1.0, -dt, 0.0, 1.0);
+        self.x = f * self.x + Vector2::new(rate * dt, 0.0);
+        let q = Vector2::new((t.rate_noise * dt).powi(2), t.ax_offset_drift.powi(2) * dt);
+        self.p = f * self.p * f.transpose() + Matrix2::from_diagonal(&q);
+        // Correct.
+        let innovation = z - self.x[SPEED];
+        if innovation.abs() > SPEED_JUMP {
+            // A speed signal that jumps (a reference speed reset) says nothing about the
+            // offset: start again from it.
+            self.start_from(z, r);
+            return Some(self.x[SPEED]);
+        }
+        let h = RowVector2::new(1.0, 0.0);
+        let s = self.p[(SPEED, SPEED)] + r;
+        let k = self.p * h.transpose() / s;
+        self.x += k * innovation;
+        // Far beyond the prior (0.6): the covariance is left as it is.
+        self.x[OFFSET] = self.x[OFFSET].clamp(-AX_OFFSET_MAX, AX_OFFSET_MAX);
+        // Joseph form, as in the lateral velocity observer.
+        let i_kh = Matrix2::identity() - k * h;
+        self.p = i_kh * self.p * i_kh.transpose() + k * r * k.transpose();
+        let finite = self.x.iter().chain(self.p.iter()).all(|x| x.is_finite());
+        if !finite || self.p[(SPEED, SPEED)] < 0.0 || self.p[(OFFSET, OFFSET)] < 0.0 {
+            // A non-finite rate or step (the front end passes neither): start again, not
+            // with an offset that stays NaN through every restart.
+            *self = SpeedFilter::new(t);
+            return Some(z);
+        }
+        Some(self.x[SPEED])
+    }
+
+    /// `v` from the measurement `z` of variance `r`, uncorrelated with the offset, which is
+    /// kept: it is mostly the sensor's, and a grade's part is learnt again within a second.
+    fn start_from(&mut self, z: f64, r: f64) {
+        self.x[SPEED] = z;
+        self.p[(SPEED, SPEED)] = r;
+        self.p[(SPEED, OFFSET)] = 0.0;
+        self.p[(OFFSET, SPEED)] = 0.0;
+        self.tracking = true;
+    }
+
+    /// The learned offset of a_x, m/s².
+    #[cfg(test)]
+    fn ax_offset(&self) -> f64 {
+        self.x[OFFSET]
     }
 
     /// Starts the speed again from the next measurement (after a gap, or a step that could
     /// not be used); the offset stays.
     fn restart(&mut self) {
-        self.speed = None;
+        self.tracking = false;
     }
 }
 
-/// The largest a_x offset the speed filter learns, m/s²: a 5 % grade's.
-const AX_OFFSET_MAX: f64 = 0.5;
+/// The largest a_x offset the speed filter learns, m/s²: a 15 % grade's.
+const AX_OFFSET_MAX: f64 = 1.5;
 
 /// A step's difference between the speed signal and the filter's prediction, m/s, beyond which
 /// the signal jumped: ten times its noise on a production car (0.03 m/s), where a step's
@@ -564,14 +632,15 @@ pub const LONGITUDINAL_MODEL_ERROR: f64 = 0.02;
 
 impl Longitudinal {
     pub fn new(friction: &FrictionTuning) -> Self {
+        let tuning = LongitudinalTuning::default();
         Longitudinal {
-            tuning: LongitudinalTuning::default(),
+            tuning,
             filter: AxleFilter {
                 mu: friction.mu_initial,
                 observability: Observability::default(),
                 offset_variance: f64::INFINITY,
             },
-            speed: SpeedFilter::default(),
+            speed: SpeedFilter::new(&tuning),
             sampled: false,
             linear_at_strong_force: false,
         }
@@ -837,7 +906,7 @@ mod tests {
         let t = LongitudinalTuning::default();
         let dt = 0.01;
         for offset in [-0.05, 0.05] {
-            let mut filter = SpeedFilter::default();
+            let mut filter = SpeedFilter::new(&t);
             let speed = |k: usize| 10.0 + 1.5 * k as f64 * dt;
             let mut last = 0.0;
             for k in 0..=500 {
@@ -846,17 +915,72 @@ mod tests {
             let lead = last - speed(500);
             assert!(lead.abs() < 2e-4, "offset {offset}: {lead} m/s");
             assert!(
-                (filter.ax_offset - offset).abs() < 2e-3,
+                (filter.ax_offset() - offset).abs() < 2e-3,
                 "{}",
-                filter.ax_offset
+                filter.ax_offset()
             );
             // A step without a usable speed restarts the speed, not the offset; so does a
             // speed signal that jumps.
             assert_eq!(filter.step(&t, None, 0.0, dt), None);
             assert_eq!(filter.step(&t, Some(12.0), 0.0, dt), Some(12.0));
             assert_eq!(filter.step(&t, Some(15.0), 0.0, dt), Some(15.0));
-            assert!((filter.ax_offset - offset).abs() < 2e-3);
+            assert!((filter.ax_offset() - offset).abs() < 2e-3);
         }
+    }
+
+    /// A start on a 6 % grade (the accelerometer reads `g sin θ`, 0.59 m/s², beyond the
+    /// speed's change), then the road turning to a 6 % descent over 2 s: the offset is learnt
+    /// within half a second, and followed through the change, the speed within a few mm/s.
+    #[test]
+    fn the_speed_filter_learns_a_grade_at_once_and_follows_one_that_changes() {
+        let t = LongitudinalTuning::default();
+        let dt = 0.01;
+        let grade = |time: f64| 0.59 * (1.0 - (time - 2.0).clamp(0.0, 2.0));
+        let mut filter = SpeedFilter::new(&t);
+        let (mut speed, mut worst_lead, mut worst_lag) = (10.0, 0.0f64, 0.0f64);
+        for k in 0..=600 {
+            let time = k as f64 * dt;
+            // Accelerating at 1 m/s²: the accelerometer reads that and the grade.
+            speed += dt;
+            let v = filter.step(&t, Some(speed), 1.0 + grade(time), dt).unwrap();
+            if time >= 0.5 {
+                worst_lead = worst_lead.max((v - speed).abs());
+                worst_lag = worst_lag.max((filter.ax_offset() - grade(time)).abs());
+            }
+        }
+        println!("from 0.5 s: speed within {worst_lead:.4} m/s, offset within {worst_lag:.3}");
+        assert!(worst_lead < 0.01, "{worst_lead} m/s");
+        assert!(worst_lag < 0.1, "{worst_lag} m/s²");
+        assert!((filter.ax_offset() + 0.59).abs() < 0.01);
+    }
+
+    /// The speed signal's white noise (0.03 m/s, uniform here) comes out of the filter
+    /// about three times smaller: its purpose, since a noisy slip biases μ low.
+    #[test]
+    fn the_speed_filter_smooths_the_speed_signal() {
+        let t = LongitudinalTuning::default();
+        let dt = 0.01;
+        let mut filter = SpeedFilter::new(&t);
+        let mut state: u64 = 7;
+        let (mut sum_in, mut sum_out, mut n) = (0.0, 0.0, 0);
+        for k in 0..3000 {
+            let speed = 10.0 + k as f64 * dt;
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            // Uniform on ±0.052: σ 0.03.
+            let noise =
+                0.03 * 3f64.sqrt() * (2.0 * (state >> 11) as f64 / (1u64 << 53) as f64 - 1.0);
+            let v = filter.step(&t, Some(speed + noise), 1.0, dt).unwrap();
+            if k >= 100 {
+                sum_in += noise * noise;
+                sum_out += (v - speed).powi(2);
+                n += 1;
+            }
+        }
+        let (rms_in, rms_out) = ((sum_in / n as f64).sqrt(), (sum_out / n as f64).sqrt());
+        println!("speed noise {rms_in:.4} m/s in, {rms_out:.4} m/s out");
+        assert!(rms_out < 0.4 * rms_in, "{rms_out} of {rms_in}");
     }
 
     /// Near the limit of a turn the combined-slip weights take a third of the stiffness, and
