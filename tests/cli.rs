@@ -190,6 +190,47 @@ fn every_simulated_car_is_estimated_with_its_own_parameters_turning_either_way()
     }
 }
 
+/// `simulate --imu-on-body` writes what a body-fixed IMU reads (the SUV's a_y 12 % more than
+/// the road-plane one); `estimate --imu-on-body` levels it. Measured on the 2.5° ramp at
+/// μ 0.4, the last 2 s: 0.395, all valid, levelled; 0.62, none valid, not.
+#[test]
+fn a_body_fixed_imu_is_written_and_levelled_from_the_command_line() {
+    let dir = temp_dir();
+    let drive = dir.path().join("suv.csv");
+    let s = frictiond()
+        .args([
+            "simulate",
+            "--scenario",
+            "ramp",
+            "--vehicle",
+            "suv",
+            "--imu-on-body",
+        ])
+        .arg("--csv")
+        .arg(&drive)
+        .status()
+        .unwrap();
+    assert!(s.success());
+    for (flag, low, high) in [(Some("--imu-on-body"), 0.388, 0.412), (None, 0.5, 2.0)] {
+        let out = dir.path().join("est.csv");
+        let s = frictiond()
+            .args(["estimate", "--vehicle", "suv", "--csv"])
+            .arg(&out)
+            .args(flag)
+            .arg(&drive)
+            .status()
+            .unwrap();
+        assert!(s.success());
+        let mut reader = csv::Reader::from_path(&out).unwrap();
+        let settled: Vec<f64> = (reader.records().map(|r| r.unwrap()))
+            .filter(|r| r[0].parse::<f64>().unwrap() >= 8.0)
+            .map(|r| r[1].parse().unwrap())
+            .collect();
+        let mean = settled.iter().sum::<f64>() / settled.len() as f64;
+        assert!((low..=high).contains(&mean), "{flag:?}: settled at {mean}");
+    }
+}
+
 #[test]
 fn an_unknown_vehicle_is_refused_with_the_list() {
     let o = frictiond()

@@ -133,6 +133,49 @@ fn a_meaningless_value_is_named_with_file_and_line() {
     assert_eq!(err.trim_end(), expected);
 }
 
+/// `imu_on_body` levels by the roll gradient, so without one it would do nothing: refused,
+/// as a pitch gradient out of range is; with them, the example config passes `check`.
+#[test]
+fn a_body_fixed_imu_needs_its_gradients() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config(dir.path(), |t| {
+        t.replace("roll_gradient_deg_per_g = 5.0", "imu_on_body = true")
+    });
+    let err = check(&cfg);
+    assert!(
+        err.contains("vehicle.imu_on_body levels the accelerometers by the body's roll"),
+        "{err}"
+    );
+    let cfg = config(dir.path(), |t| {
+        t.replace(
+            "pitch_gradient_deg_per_g = 1.2",
+            "pitch_gradient_deg_per_g = 25",
+        )
+    });
+    let line = line_of(&cfg, "pitch_gradient_deg_per_g");
+    let err = check(&cfg);
+    assert!(
+        err.contains(&format!(
+            "{}:{line}: vehicle.pitch_gradient_deg_per_g must be a number within ±20, got 25",
+            cfg.display()
+        )),
+        "{err}"
+    );
+    let cfg = config(dir.path(), |t| {
+        t.replace(
+            "pitch_gradient_deg_per_g = 1.2",
+            "pitch_gradient_deg_per_g = 1.2\nimu_on_body = true",
+        )
+    });
+    let o = bin()
+        .arg("check")
+        .arg("--config")
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
 #[test]
 fn a_config_that_does_not_fit_its_dbc_is_named_with_file_and_line() {
     let dir = tempfile::tempdir().unwrap();

@@ -24,6 +24,11 @@ pub struct Args {
     /// TOML with [vehicle] and [tire] tables; replaces the car's parameters.
     #[arg(long)]
     config: Option<PathBuf>,
+    /// The accelerometer signals are a body-fixed IMU's, tilting with the body's roll and
+    /// pitch (as `frictiond simulate --imu-on-body` writes them): level them with the car's
+    /// roll and pitch gradients (sets `[vehicle] imu_on_body`).
+    #[arg(long)]
+    imu_on_body: bool,
     /// Where to write t,mu,mu_lower,mu_upper,mu_front,mu_rear,valid,confidence,fy_front,fy_rear.
     #[arg(long)]
     csv: PathBuf,
@@ -38,10 +43,15 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
     if let Some(config) = &a.config {
         super::refuse_overwriting(config, csv, "--csv")?;
     }
-    let params = match &a.config {
+    let mut params = match &a.config {
         Some(path) => super::load_config(Some(path))?.estimator_params(),
         None => a.vehicle.truth().estimator_params_with_resistance(),
     };
+    params.vehicle.imu_on_body |= a.imu_on_body;
+    params
+        .vehicle
+        .validate()
+        .map_err(|e| anyhow::anyhow!("--imu-on-body: {e}"))?;
     let file = File::open(input).with_context(|| format!("cannot open {}", input.display()))?;
     let samples = read_samples_with_lines(input, std::io::BufReader::new(file))?;
     let mut est = estimator::build(method, params);

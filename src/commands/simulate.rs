@@ -42,6 +42,10 @@ pub struct Args {
     /// Ideal sensors: no noise, bias or quantization.
     #[arg(long)]
     no_noise: bool,
+    /// Accelerometers fixed to the body, tilting with its roll and pitch (as a production
+    /// ESC cluster is), instead of at the CG in the road's plane.
+    #[arg(long)]
+    imu_on_body: bool,
     /// A CSV of `t,steer_deg` points (front-wheel angle) replacing the scenario's steering.
     #[arg(long)]
     steer_profile: Option<PathBuf>,
@@ -169,6 +173,7 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         enabled: !a.no_noise,
         seed: a.seed,
         wheel_speeds: true,
+        imu_on_body: a.imu_on_body,
         ..Default::default()
     };
     anyhow::ensure!(

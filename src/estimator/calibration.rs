@@ -301,7 +301,7 @@ impl Calibrator {
         };
         self.offsets
             .observe(&p.offsets, m.t, m.steer, m.yaw_rate, m.ay, dt);
-        let m = m.corrected(&self.offsets);
+        let m = p.vehicle.level_imu(m.corrected(&self.offsets));
         match self.filter.step(&p.vehicle, &m, dt) {
             Some(x) => self.regression.observe(p.vehicle.wheelbase(), &x),
             None => false,

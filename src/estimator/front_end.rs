@@ -1,5 +1,6 @@
-//! What both methods do before they estimate μ: timing and gap checks, sensor offsets, axle
-//! loads, the S-MHE forces and the lateral velocity. Sharing it means the two methods differ
+//! What both methods do before they estimate μ: timing and gap checks, sensor offsets, a
+//! body-fixed IMU levelled ([`VehicleParams::level_imu`](super::VehicleParams::level_imu)),
+//! axle loads, the S-MHE forces and the lateral velocity. Sharing it means the two methods differ
 //! only in how they get μ, which is what the comparison is about.
 
 use super::axles::Axles;
@@ -11,7 +12,7 @@ use super::{AxleModels, EstimatorParams, Measurement};
 /// One step's prepared inputs.
 #[derive(Debug, Clone, Copy)]
 pub struct Prepared {
-    /// The measurement with sensor offsets removed.
+    /// The measurement with sensor offsets removed, and levelled if the IMU is on the body.
     pub m: Measurement,
     pub dt: f64,
     pub models: AxleModels,
@@ -75,7 +76,7 @@ impl FrontEnd {
             // (the axles' split by the moments about the CG), not at zero: from zero, the
             // forces of a restart mid-turn trail the real ones for ~0.1 s.
             let v = &p.vehicle;
-            let total = v.mass * raw.corrected(&self.offsets).ay;
+            let total = v.mass * v.level_imu(raw.corrected(&self.offsets)).ay;
             let wheelbase = v.lf + v.lr;
             self.forces = Axles {
                 front: total * v.lr / wheelbase,
@@ -86,7 +87,7 @@ impl FrontEnd {
         }
         self.offsets
             .observe(&p.offsets, raw.t, raw.steer, raw.yaw_rate, raw.ay, dt);
-        let m = raw.corrected(&self.offsets);
+        let m = p.vehicle.level_imu(raw.corrected(&self.offsets));
         // The yaw equation `ω_k = ω_{k−1} + dt (l_f F_f − l_r F_r)/I_z` starts from the
         // S-MHE's own last yaw rate, as a recursive estimator's state would, not from the
         // measured one: from the measurement, the yaw acceleration it infers (the axles'

@@ -1,7 +1,7 @@
 //! The paper's method: S-MHE for the axle forces, then the inverse tire model per axle, fused
 //! by load. Per step:
 //!
-//! 1. the shared [`FrontEnd`]: sensor offsets, axle loads (Eq. 17), the S-MHE QP for
+//! 1. the shared [`FrontEnd`]: sensor offsets, a body-fixed IMU levelled, axle loads (Eq. 17), the S-MHE QP for
 //!    `[F_yf, F_yr]` (Eq. 25–27), and `V_y` with the slip angles (Eq. 18);
 //! 2. μ per axle from the inverse tire model (Eq. 28–31), filtered by information;
 //! 3. the load fusion (Eq. 32), with the deviation, the bounds and the validity of
@@ -53,6 +53,7 @@ impl Hierarchical {
         let forces = self.front_end.forces();
         let t = &self.p.friction;
         let used = if m.is_plausible() {
+            let m = &self.p.vehicle.level_imu(*m);
             used_friction(t, tire_ax(&self.p, m), m.ay)
         } else {
             0.0

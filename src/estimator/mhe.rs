@@ -347,6 +347,7 @@ impl TraditionalMhe {
         let mu = self.mu();
         let t = &self.p.friction;
         let used = if m.is_plausible() {
+            let m = &self.p.vehicle.level_imu(*m);
             used_friction(t, tire_ax(&self.p, m), m.ay)
         } else {
             0.0

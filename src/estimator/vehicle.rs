@@ -3,6 +3,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::Measurement;
+
 /// Also here, where the simulator has always found it.
 pub use super::axles::Axles;
 
@@ -61,6 +63,16 @@ pub struct VehicleParams {
     /// Share of the brake force on the front axle (the brake balance), 0 to 1: how the
     /// longitudinal path splits a braking between the axles. Default 0.65.
     pub brake_front_share: f64,
+    /// Whether the accelerometers are fixed to the body (as an ESC cluster usually is) and
+    /// report what they read as it rolls and pitches, uncompensated: their axes tilt, and
+    /// read gravity's share along them, `a_y` about `1 + roll_gradient` (in rad per g) too
+    /// much, 9–12 % at 5–7°/g. True takes that out ([`VehicleParams::level_imu`]) with
+    /// `roll_gradient_deg_per_g` and `pitch_gradient_deg_per_g`. Default false: the
+    /// signals are taken as the road-plane accelerations.
+    pub imu_on_body: bool,
+    /// Body pitch per g of longitudinal acceleration, degrees (the nose dips braking and
+    /// rises accelerating; typically 1–2.5). Used with `imu_on_body`. Default 0.
+    pub pitch_gradient_deg_per_g: f64,
 }
 
 /// The inclination of an axle's two wheels, rad, positive with the top to the right (ISO
@@ -104,6 +116,8 @@ impl Default for VehicleParams {
             tire_stiffness_front: None,
             tire_stiffness_rear: None,
             brake_front_share: 0.65,
+            imu_on_body: false,
+            pitch_gradient_deg_per_g: 0.0,
         }
     }
 }
@@ -111,6 +125,24 @@ impl Default for VehicleParams {
 impl VehicleParams {
     pub fn wheelbase(&self) -> f64 {
         self.lf + self.lr
+    }
+
+    /// The accelerations in the road's plane from an IMU fixed to the body
+    /// ([`VehicleParams::imu_on_body`]; otherwise `m` as it is). Rolled by `φ = k a_y` (`k`
+    /// the roll gradient per m/s²), the lateral axis reads `a_y cos φ + g sin φ`, which is
+    /// `a_y (1 + g k)` to within `(k a_y)²/2` (0.5 % at 7°/g and 0.8 g); the longitudinal
+    /// axis likewise with the pitch. The body's tilt is taken at its steady state: it lags
+    /// the acceleration by the body's own dynamics (0.08 s in the truth simulator).
+    pub fn level_imu(&self, m: Measurement) -> Measurement {
+        if !self.imu_on_body {
+            return m;
+        }
+        // `g k` is the gradient per g in radians.
+        Measurement {
+            ay: m.ay / (1.0 + self.roll_gradient_deg_per_g.to_radians()),
+            ax: m.ax / (1.0 + self.pitch_gradient_deg_per_g.to_radians()),
+            ..m
+        }
     }
 
     /// The mean static load of one wheel, N.
@@ -268,12 +300,25 @@ impl VehicleParams {
                 10.0,
             ),
             ("static_camber_rear_deg", self.static_camber_rear_deg, 10.0),
+            (
+                "pitch_gradient_deg_per_g",
+                self.pitch_gradient_deg_per_g,
+                20.0,
+            ),
         ] {
             if !(value.is_finite() && value.abs() <= limit) {
                 return Err(format!(
                     "vehicle.{key} must be a number within ±{limit}, got {value}"
                 ));
             }
+        }
+        if self.imu_on_body && self.roll_gradient_deg_per_g == 0.0 {
+            return Err(
+                "vehicle.imu_on_body levels the accelerometers by the body's roll: it \
+                 needs vehicle.roll_gradient_deg_per_g (and pitch_gradient_deg_per_g), which \
+                 are 0"
+                    .into(),
+            );
         }
         if let Some(share) = self.front_roll_share
             && !(share.is_finite() && (0.0..=1.0).contains(&share))
@@ -307,6 +352,47 @@ impl VehicleParams {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The body-fixed IMU's reading, `a cos(k a) + g sin(k a)`, levelled back to `a` within
+    /// `(k a)²/2` (0.5 % at 7°/g and 0.8 g), either way and either sign; untouched without
+    /// `imu_on_body`.
+    #[test]
+    fn a_tilted_imu_is_levelled_to_the_road_plane() {
+        let v = VehicleParams {
+            roll_gradient_deg_per_g: 7.0,
+            pitch_gradient_deg_per_g: 2.0,
+            imu_on_body: true,
+            ..Default::default()
+        };
+        let read = |deg_per_g: f64, a: f64| {
+            let tilt = deg_per_g.to_radians() / GRAVITY * a;
+            a * tilt.cos() + GRAVITY * tilt.sin()
+        };
+        for a in [-0.8 * GRAVITY, -2.0, 0.5, 0.8 * GRAVITY] {
+            let m = Measurement {
+                t: 0.0,
+                speed: 20.0,
+                steer: 0.0,
+                yaw_rate: 0.0,
+                ay: read(7.0, a),
+                ax: read(2.0, a),
+                wheel_speeds: None,
+            };
+            let level = v.level_imu(m);
+            assert!((level.ay / a - 1.0).abs() < 0.005, "a_y {a}: {}", level.ay);
+            assert!((level.ax / a - 1.0).abs() < 0.001, "a_x {a}: {}", level.ax);
+            assert!(
+                (m.ay / a - 1.0).abs() > 0.1,
+                "the tilt reads {} for {a}",
+                m.ay
+            );
+            let untouched = VehicleParams {
+                imu_on_body: false,
+                ..v.clone()
+            };
+            assert_eq!(untouched.level_imu(m), m);
+        }
+    }
 
     #[test]
     fn static_loads_sum_to_weight_and_follow_cg() {

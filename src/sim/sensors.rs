@@ -46,6 +46,11 @@ pub struct SensorModel {
     /// `frictiond simulate` turns it on. Their noise has its own random stream, so turning
     /// them on leaves every other channel's noise as it was.
     pub wheel_speeds: bool,
+    /// Whether the accelerometers are fixed to the body, as a production ESC cluster is, and
+    /// tilt with its roll and pitch ([`Outputs::body_ax`](super::vehicle::Outputs::body_ax)),
+    /// rather than at the CG in the road's plane. Off by default: the paper's tests, and every
+    /// figure measured before it existed, read the road-plane accelerations.
+    pub imu_on_body: bool,
     /// False turns off noise, bias and quantization: ideal sensors.
     pub enabled: bool,
     /// Negates the noise of the lateral channels (steering wheel, yaw rate, a_y): with a
@@ -68,6 +73,7 @@ impl Default for SensorModel {
             ax: Channel::new(0.05, 0.02, 0.01),
             wheel: Channel::new(0.02, 0.0, 0.01 / 3.6),
             wheel_speeds: false,
+            imu_on_body: false,
             enabled: true,
             mirror_lateral_noise: false,
             seed: 1,
@@ -109,6 +115,14 @@ impl SensorModel {
     pub fn with_wheel_speeds(&self) -> Self {
         SensorModel {
             wheel_speeds: true,
+            ..self.clone()
+        }
+    }
+
+    /// The same sensors with the accelerometers fixed to the body ([`Self::imu_on_body`]).
+    pub fn with_imu_on_body(&self) -> Self {
+        SensorModel {
+            imu_on_body: true,
             ..self.clone()
         }
     }
@@ -178,8 +192,8 @@ impl SensorReader {
             speed: self.measure(m.speed, s.vx, false),
             steer: steering_wheel / steering_ratio,
             yaw_rate: self.measure(m.yaw_rate, s.yaw_rate, true),
-            ay: self.measure(m.ay, o.ay, true),
-            ax: self.measure(m.ax, o.ax, false),
+            ay: self.measure(m.ay, if m.imu_on_body { o.body_ay } else { o.ay }, true),
+            ax: self.measure(m.ax, if m.imu_on_body { o.body_ax } else { o.ax }, false),
             mu_true: Some(o.mu),
             fy_front_true: Some(o.fy_front),
             fy_rear_true: Some(o.fy_rear),

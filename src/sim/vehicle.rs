@@ -18,7 +18,10 @@
 //! - road friction as a function of distance travelled, seen by each wheel where it is;
 //! - the road's grade and bank under the car: gravity along and across it, which the
 //!   accelerometers do not read (they measure the tires' and the air's forces) but the
-//!   speed and the lateral velocity follow.
+//!   speed and the lateral velocity follow;
+//! - an IMU that can be fixed to the body ([`Outputs::body_ax`]): the body pitches and rolls
+//!   on its suspension, and the accelerometers' tilted axes read a share of the road's
+//!   normal force.
 //!
 //! Integrated with classic RK4 at a fixed step (1 ms by default).
 
@@ -35,6 +38,9 @@ pub struct Suspension {
     pub camber_per_roll: Axles,
     /// Static camber per axle, rad; negative with the top of the wheels inward (the usual).
     pub static_camber: Axles,
+    /// Body pitch per longitudinal acceleration, rad per m/s²: the nose dips in a braking and
+    /// rises in a traction (1.2°/g is 0.0021). Only a body-mounted IMU reads it.
+    pub pitch_gradient: f64,
 }
 
 impl Default for Suspension {
@@ -49,6 +55,7 @@ impl Default for Suspension {
                 front: -1.0_f64.to_radians(),
                 rear: -1.5_f64.to_radians(),
             },
+            pitch_gradient: 1.2_f64.to_radians() / GRAVITY,
         }
     }
 }
@@ -209,9 +216,16 @@ impl SlipControl {
 /// Quantities derived at a state: what sensors and truth columns read.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Outputs {
-    /// Accelerations an IMU at the CG measures, m/s².
+    /// Accelerations an IMU at the CG measures, m/s², in the road's plane.
     pub ax: f64,
     pub ay: f64,
+    /// What the same IMU reads fixed to the body, which pitches and rolls on its suspension
+    /// ([`Suspension::pitch_gradient`], [`Suspension::roll_gradient`]): its axes tilt, and
+    /// read gravity's share along them. A left turn rolls the body right and tilts the
+    /// lateral axis up: `a_y cos φ + g sin φ`, 9–12 % more than `a_y` at 5–7°/g; a braking
+    /// dips the nose: `a_x cos θ − g sin θ`, more deceleration.
+    pub body_ax: f64,
+    pub body_ay: f64,
     /// Axle lateral forces in the wheel frame (sum of the two tires), N.
     pub fy_front: f64,
     pub fy_rear: f64,
@@ -440,6 +454,14 @@ impl TruthParams {
         } else {
             road(s.distance)
         };
+        // The body's tilt on its suspension (lagging the accelerations like the load
+        // transfer): the road's normal force per unit mass projects onto the tilted axes.
+        // The weight's share normal to the road (the loads' sum, but for a lifted wheel).
+        let normal = normal_weight / v.mass;
+        let roll = self.suspension.roll_gradient * s.ay_lagged;
+        let nose_up = self.suspension.pitch_gradient * s.ax_lagged;
+        o.body_ax = o.ax * nose_up.cos() + normal * nose_up.sin();
+        o.body_ay = o.ay * roll.cos() + normal * roll.sin();
         // Gravity along the road and across it, in the body's frame.
         let gravity_x = -GRAVITY * input.grade_angle.sin();
         let gravity_y = GRAVITY * input.grade_angle.cos() * input.bank_angle.sin();
@@ -479,6 +501,7 @@ impl TruthParams {
             static_camber_rear_deg: sp.static_camber.rear.to_degrees(),
             front_roll_share: Some(self.front_roll_share),
             brake_front_share: self.brake_front_share,
+            pitch_gradient_deg_per_g: (sp.pitch_gradient * GRAVITY).to_degrees(),
             ..self.vehicle.clone()
         };
         let c = &self.tires[0].combined;
@@ -600,6 +623,47 @@ mod tests {
             let normal = p.vehicle.mass * GRAVITY * grade.cos() * bank.cos();
             assert!((total - normal).abs() < 1.0, "{total} {normal}");
         }
+    }
+
+    /// A body-fixed IMU in a steady turn either way reads `a_y` times `1 + g k_roll` (to
+    /// within the tilt's square), and in a braking `a_x` times `1 + g k_pitch`, more
+    /// deceleration.
+    #[test]
+    fn a_body_fixed_imu_reads_the_tilt_of_roll_and_pitch() {
+        let p = TruthParams::default();
+        let road = |_: f64| 0.8;
+        let sp = &p.suspension;
+        for steer in [0.03, -0.03] {
+            let input = Inputs::cruise(steer, 20.0);
+            let mut s = State::rolling(&p, 20.0);
+            for _ in 0..10_000 {
+                s = p.step(&s, &input, &road, 1e-3);
+            }
+            let o = p.outputs(&s, &input, &road);
+            let ratio = o.body_ay / o.ay;
+            let expected = 1.0 + GRAVITY * sp.roll_gradient;
+            assert!(o.ay.abs() > 3.0, "{steer}: a_y {}", o.ay);
+            assert!(
+                (ratio / expected - 1.0).abs() < 0.003,
+                "{steer}: {ratio} ({expected})"
+            );
+        }
+        let braking = Inputs {
+            pedal: Some(-4.0),
+            ..Inputs::cruise(0.0, 20.0)
+        };
+        let mut s = State::rolling(&p, 25.0);
+        for _ in 0..1_000 {
+            s = p.step(&s, &braking, &road, 1e-3);
+        }
+        let o = p.outputs(&s, &braking, &road);
+        let ratio = o.body_ax / o.ax;
+        let expected = 1.0 + GRAVITY * sp.pitch_gradient;
+        assert!(o.ax < -3.0, "a_x {}", o.ax);
+        assert!(
+            (ratio / expected - 1.0).abs() < 0.002,
+            "{ratio} ({expected})"
+        );
     }
 
     #[test]

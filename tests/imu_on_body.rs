@@ -1,0 +1,93 @@
+//! A body-fixed IMU: a production ESC cluster sits on the body, which rolls in a turn and
+//! pitches in a braking, and its accelerometers read gravity's share along their tilted axes
+//! (`a_y cos φ + g sin φ`: 9–12 % more than the road-plane `a_y` at 5–7°/g). The truth
+//! simulator's `SensorModel::imu_on_body` reads them so; the estimator levels them with the
+//! car's configured roll and pitch gradients (`[vehicle] imu_on_body`). Every car, both turns,
+//! the paper's ramps and the longitudinal manoeuvres.
+
+use frictiond::estimator::Method;
+use frictiond::reproduce::{drive, run_on};
+use frictiond::sim::cars::Car;
+use frictiond::sim::scenario::{Overrides, Turn};
+use frictiond::sim::{Scenario, ScenarioKind, SensorModel, simulate};
+
+/// Over every car and both turns: the worst settled error (the mean of the last 2 s,
+/// relative), and the valid steps more than 10 % off.
+fn run(kind: ScenarioKind, o: &Overrides, mu: f64, level: bool) -> (f64, usize, usize) {
+    let (mut worst, mut valid, mut wrong) = (0.0f64, 0, 0);
+    for car in Car::ALL {
+        for turn in Turn::BOTH {
+            let sensors = SensorModel::default()
+                .with_wheel_speeds()
+                .with_imu_on_body();
+            let (scenario, sensors) = drive(&Scenario::new(kind, o), &sensors, turn);
+            let truth = car.truth();
+            let mut params = truth.estimator_params_with_resistance();
+            params.vehicle.imu_on_body = level;
+            let samples = simulate(&scenario, &truth, &sensors);
+            let run = run_on(Method::Hierarchical, samples, params);
+            let settled = run.mean_mu_after(scenario.duration - 2.0);
+            worst = worst.max((settled / mu - 1.0).abs());
+            for (e, s) in run.estimates.iter().zip(&run.samples) {
+                let truth = s.mu_true.expect("the simulator knows its road");
+                if e.valid {
+                    valid += 1;
+                    wrong += usize::from((e.mu - truth).abs() > 0.1 * truth);
+                }
+            }
+        }
+    }
+    (worst, valid, wrong)
+}
+
+/// Measured: levelled, the 2.5°, 4° and 6° ramps settle within 1.5, 2.2 and 3.1 % and the
+/// manoeuvres within 2.0 %, none valid and more than 10 % off; taken as road-plane
+/// accelerations, the ramps read 55, 44 and 30 % high (mostly not valid: the axles and the
+/// used friction disagree). Asserted: within 3.5 % levelled, none wrong, and the ramps more
+/// than 10 % off without.
+#[test]
+fn a_body_fixed_imu_is_levelled_by_the_roll_and_pitch_gradients() {
+    let ramp = |steer_deg: f64, mu: f64| Overrides {
+        steer_deg: Some(steer_deg),
+        mu: Some(mu),
+        ..Default::default()
+    };
+    let mut failures = Vec::new();
+    for (name, kind, o, mu) in [
+        ("2.5° ramp, μ 0.4", ScenarioKind::Ramp, ramp(2.5, 0.4), 0.4),
+        ("4° ramp, μ 0.6", ScenarioKind::Ramp, ramp(4.0, 0.6), 0.6),
+        ("6° ramp, μ 0.8", ScenarioKind::Ramp, ramp(6.0, 0.8), 0.8),
+        (
+            "0.3 g braking, μ 0.3",
+            ScenarioKind::Brake,
+            Overrides {
+                mu: Some(0.3),
+                accel_g: Some(0.3),
+                ..Default::default()
+            },
+            0.3,
+        ),
+        ("ABS, μ 0.15", ScenarioKind::Abs, Overrides::default(), 0.15),
+        (
+            "wheel spin, μ 0.2",
+            ScenarioKind::Accelerate,
+            Overrides::default(),
+            0.2,
+        ),
+    ] {
+        let (worst, valid, wrong) = run(kind, &o, mu, true);
+        let (unlevelled, ..) = run(kind, &o, mu, false);
+        let line = format!(
+            "{name}: levelled, worst settled error {:.1} %, valid and more than 10 % off {wrong} \
+             of {valid}; not levelled, {:.1} %",
+            100.0 * worst,
+            100.0 * unlevelled
+        );
+        eprintln!("{line}");
+        let ramp = kind == ScenarioKind::Ramp;
+        if worst > 0.035 || wrong > 0 || (ramp && unlevelled <= 0.10) {
+            failures.push(line);
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
