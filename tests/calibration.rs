@@ -21,7 +21,7 @@ const RATIO_ERROR: f64 = 1.08;
 
 /// A gentle drive: at each of three speeds, straights and then three S-curve periods that
 /// peak near 0.2 g (the neutral-steer amplitude; understeer keeps it below), on a dry road.
-fn gentle_drive(car: Car) -> Vec<frictiond::trace::SensorSample> {
+fn gentle_drive(car: Car, sensors: &SensorModel) -> Vec<frictiond::trace::SensorSample> {
     let truth = car.truth();
     let mut samples: Vec<frictiond::trace::SensorSample> = Vec::new();
     for (speed_kph, frequency) in [(50.0, 0.3), (70.0, 0.5), (90.0, 0.4)] {
@@ -50,9 +50,9 @@ fn gentle_drive(car: Car) -> Vec<frictiond::trace::SensorSample> {
         );
         // One log: each part after the last, 10 s later.
         let start = samples.last().map_or(0.0, |s| s.t + 10.0);
-        let part = simulate(&scenario, &truth, &SensorModel::default());
+        let part = simulate(&scenario, &truth, sensors);
         assert!(
-            part.iter().all(|s| s.ay.abs() < 0.25 * GRAVITY),
+            part.iter().all(|s| s.ay.abs() < 0.28 * GRAVITY),
             "not gentle"
         );
         samples.extend(part.into_iter().map(|mut s| {
@@ -137,8 +137,14 @@ fn merged(config: &str, calibrated: &str) -> String {
     toml::to_string(&table).unwrap()
 }
 
-/// The mean μ over the last 2 s of a ramp replayed through `config`.
-fn settled_mu(car: Car, dir: &Path, config: &Path, steer_deg: f64, mu: f64, turn: Turn) -> f64 {
+/// The mean μ over the last 2 s of a ramp, read by `sensors`, replayed through `config`.
+fn settled_mu(
+    car: Car,
+    sensors: &SensorModel,
+    dir: &Path,
+    config: &Path,
+    (steer_deg, mu, turn): (f64, f64, Turn),
+) -> f64 {
     let scenario = Scenario::new(
         ScenarioKind::Ramp,
         &Overrides {
@@ -148,7 +154,7 @@ fn settled_mu(car: Car, dir: &Path, config: &Path, steer_deg: f64, mu: f64, turn
         },
     )
     .turning(turn);
-    let samples = simulate(&scenario, &car.truth(), &SensorModel::default());
+    let samples = simulate(&scenario, &car.truth(), sensors);
     let log = dir.join(format!("ramp-{steer_deg}-{turn}.log"));
     write_log(car, &samples, &log);
     let csv = dir.join("estimates.csv");
@@ -174,14 +180,19 @@ fn settled_mu(car: Car, dir: &Path, config: &Path, steer_deg: f64, mu: f64, turn
     last.iter().sum::<f64>() / last.len() as f64
 }
 
-#[test]
-fn every_car_calibrated_from_a_gentle_drive_reads_mu_within_5_percent() {
+/// Every car: `calibrate` on its gentle drive read by `sensors`, with the config `config_of`
+/// gives it; the steering ratio within 2 % and the ramps' settled μ within 5 % after. The
+/// cases beyond 5 %.
+fn calibrated_from_a_gentle_drive(
+    sensors: &SensorModel,
+    config_of: impl Fn(Car) -> String,
+) -> Vec<String> {
     let mut failures = Vec::new();
     for car in Car::ALL {
         let dir = temp_dir();
         let log = dir.path().join("gentle.log");
-        write_log(car, &gentle_drive(car), &log);
-        let config_text = vehicle_only_config(car);
+        write_log(car, &gentle_drive(car, sensors), &log);
+        let config_text = config_of(car);
         let config = dir.path().join("car.toml");
         fs::write(&config, &config_text).unwrap();
 
@@ -198,14 +209,14 @@ fn every_car_calibrated_from_a_gentle_drive_reads_mu_within_5_percent() {
         let calibrated = dir.path().join("calibrated.toml");
         fs::write(&calibrated, merged(&config_text, &stdout)).unwrap();
 
-        for (steer_deg, mu, turn) in [
+        for case @ (steer_deg, mu, turn) in [
             (3.0, 0.4, Turn::Left),
             (3.0, 0.4, Turn::Right),
             (6.0, 0.8, Turn::Left),
             (6.0, 0.8, Turn::Right),
         ] {
-            let before = settled_mu(car, dir.path(), &config, steer_deg, mu, turn);
-            let after = settled_mu(car, dir.path(), &calibrated, steer_deg, mu, turn);
+            let before = settled_mu(car, sensors, dir.path(), &config, case);
+            let after = settled_mu(car, sensors, dir.path(), &calibrated, case);
             let error = after / mu - 1.0;
             eprintln!(
                 "{car} {steer_deg}° μ {mu} {turn}: uncalibrated {before:.4}, calibrated \
@@ -217,6 +228,37 @@ fn every_car_calibrated_from_a_gentle_drive_reads_mu_within_5_percent() {
             }
         }
     }
+    failures
+}
+
+#[test]
+fn every_car_calibrated_from_a_gentle_drive_reads_mu_within_5_percent() {
+    let failures = calibrated_from_a_gentle_drive(&SensorModel::default(), vehicle_only_config);
+    assert!(failures.is_empty(), "beyond 5 %: {failures:?}");
+}
+
+/// The same with the accelerometers fixed to the body (`SensorModel::imu_on_body`) and the
+/// config saying so, with the car's pitch gradient. The calibrator levels them as the
+/// estimator does, but its fit hardly depends on it: without the levelling it learnt the
+/// paper car's front stiffness as 89,713 N/rad against 89,679 (the steady forces come from
+/// the yaw rate and the speed as much as from a_y). What this holds is the user's path: a
+/// body-fixed IMU calibrated, then its ramps within 5 % (the drive's a_y reads up to 12 %
+/// more than the road-plane one, hence `gentle_drive`'s 0.28 g).
+#[test]
+fn a_car_with_a_body_fixed_imu_is_calibrated_too() {
+    let sensors = SensorModel::default().with_imu_on_body();
+    let failures = calibrated_from_a_gentle_drive(&sensors, |car| {
+        let mut table: toml::Table = toml::from_str(&vehicle_only_config(car)).unwrap();
+        let pitch = car
+            .truth()
+            .estimator_params()
+            .vehicle
+            .pitch_gradient_deg_per_g;
+        let vehicle = table["vehicle"].as_table_mut().unwrap();
+        vehicle.insert("imu_on_body".into(), toml::Value::from(true));
+        vehicle.insert("pitch_gradient_deg_per_g".into(), toml::Value::from(pitch));
+        toml::to_string(&table).unwrap()
+    });
     assert!(failures.is_empty(), "beyond 5 %: {failures:?}");
 }
 
