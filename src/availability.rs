@@ -272,18 +272,35 @@ struct DriveClock {
     first_valid: Option<f64>,
 }
 
+/// Where the simulated accelerometers are, the estimator configured to match.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Imu {
+    /// At the CG, in the road's plane: every figure measured before the body-fixed IMU.
+    RoadPlane,
+    /// Fixed to the body that rolls and pitches, and `[vehicle] imu_on_body` levelling it.
+    OnBody,
+    /// Fixed to the body, and the estimator not told: a config that leaves `imu_on_body` out.
+    OnBodyNotLevelled,
+}
+
 /// One drive's tally.
 fn tally(
     method: Method,
     car: Car,
     scenario: &Scenario,
     sensors: &SensorModel,
+    imu: Imu,
     turn: Turn,
 ) -> Tally {
-    let (scenario, sensors) = drive(scenario, &sensors.with_wheel_speeds(), turn);
+    let sensors = match imu {
+        Imu::RoadPlane => sensors.with_wheel_speeds(),
+        Imu::OnBody | Imu::OnBodyNotLevelled => sensors.with_wheel_speeds().with_imu_on_body(),
+    };
+    let (scenario, sensors) = drive(scenario, &sensors, turn);
     // As a user who knows the car configures it: its drag and rolling resistance too.
     let truth = car.truth();
-    let params = truth.estimator_params_with_resistance();
+    let mut params = truth.estimator_params_with_resistance();
+    params.vehicle.imu_on_body = imu == Imu::OnBody;
     let samples = simulate(&scenario, &truth, &sensors);
     let run = run_on(method, samples, params);
     let mut t = Tally::default();
@@ -299,16 +316,17 @@ fn tally(
 /// Runs every scenario on every car of `cars`, both turns, for `seeds` sensor seeds (one
 /// thread per car), with the hierarchical method.
 pub fn measure(cars: &[Car], seeds: u64) -> AvailabilityReport {
-    measure_with(Method::Hierarchical, cars, seeds, |_| true)
+    measure_with(Method::Hierarchical, cars, seeds, Imu::RoadPlane, |_| true)
 }
 
-/// [`measure`] with `method`, on the scenarios whose names `keep` accepts (the MHE takes
-/// 0.65–0.76 ms a step, reproduce's median: its ten-minute normal drives would take minutes
-/// each).
+/// [`measure`] with `method` and `imu`, on the scenarios whose names `keep` accepts (the MHE
+/// takes 0.65–0.76 ms a step, reproduce's median: its ten-minute normal drives would take
+/// minutes each).
 pub fn measure_with(
     method: Method,
     cars: &[Car],
     seeds: u64,
+    imu: Imu,
     keep: impl Fn(&str) -> bool,
 ) -> AvailabilityReport {
     let scenarios: Vec<_> = scenarios()
@@ -331,7 +349,7 @@ pub fn measure_with(
                                     ..Default::default()
                                 };
                                 for turn in Turn::BOTH {
-                                    t.add(&tally(method, car, sc, &sensors, turn));
+                                    t.add(&tally(method, car, sc, &sensors, imu, turn));
                                 }
                             }
                             t

@@ -196,6 +196,7 @@ fn the_mhe_s_bounds_cover_the_truth_as_they_claim() {
         frictiond::estimator::Method::Mhe,
         &Car::ALL,
         seeds,
+        frictiond::availability::Imu::RoadPlane,
         lateral,
     );
     eprintln!("{r}");

@@ -91,3 +91,58 @@ fn a_body_fixed_imu_is_levelled_by_the_roll_and_pitch_gradients() {
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
+
+/// Issue 11's claims with a body-fixed IMU, levelled: every scenario of the availability
+/// test on every car, both turns, one sensor seed (102 drives). Measured: valid 7.8 % of the
+/// steps, 0.01 % of them more than 10 % off, the truth below the lower bound 0.0 % and above
+/// the upper 0.5 % (the road-plane IMU's 7.6, 0.01, 0.0 and 0.6 % over 4 seeds). Not
+/// levelled (a config that leaves `imu_on_body` out): valid 2.6 %, 16.9 % of them more than
+/// 10 % off (mu-steps 87 %, the normal drive 23 %), the truth below the lower bound 4.3 %
+/// (the ramps 23–61 %). Asserted as the availability test does: the truth outside each bound
+/// at most 7 % of the steps, at most 0.5 % of the valid steps more than 10 % off, the 3° ramp
+/// valid at least half the time; and not levelled, more than 5 % off.
+#[test]
+fn validity_and_bounds_hold_with_a_levelled_body_fixed_imu() {
+    use frictiond::availability::{Imu, measure_with};
+    let unlevelled = measure_with(
+        Method::Hierarchical,
+        &Car::ALL,
+        1,
+        Imu::OnBodyNotLevelled,
+        |_| true,
+    );
+    eprintln!("not levelled: {}", unlevelled.total.summary_line());
+    assert!(
+        unlevelled.total.false_valid_rate() > 0.05,
+        "not levelled: {:.4} false valid",
+        unlevelled.total.false_valid_rate()
+    );
+    let r = measure_with(Method::Hierarchical, &Car::ALL, 1, Imu::OnBody, |_| true);
+    eprintln!("{r}");
+    let t = &r.total;
+    eprintln!("all: {}", t.summary_line());
+    assert_eq!(t.drives, 102, "{} drives", t.drives);
+    assert!(
+        t.below_lower_rate() <= 0.07,
+        "{:.3} below",
+        t.below_lower_rate()
+    );
+    assert!(
+        t.above_upper_rate() <= 0.07,
+        "{:.3} above",
+        t.above_upper_rate()
+    );
+    assert!(
+        t.false_valid_rate() <= 0.005,
+        "{:.4} false valid",
+        t.false_valid_rate()
+    );
+    let (_, ramp) = (r.by_scenario.iter())
+        .find(|(name, _)| name.starts_with("ramp 3°"))
+        .expect("the 3° ramp is a scenario");
+    assert!(
+        ramp.availability() > 0.5,
+        "3° ramp: {:.3} valid",
+        ramp.availability()
+    );
+}
