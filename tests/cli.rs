@@ -192,7 +192,9 @@ fn every_simulated_car_is_estimated_with_its_own_parameters_turning_either_way()
 
 /// `simulate --imu-on-body` writes what a body-fixed IMU reads (the SUV's a_y 12 % more than
 /// the road-plane one); `estimate --imu-on-body` levels it. Measured on the 2.5° ramp at
-/// μ 0.4, the last 2 s: 0.395, all valid, levelled; 0.62, none valid, not.
+/// μ 0.4, the last 2 s: 0.395, all valid, levelled; 0.457, none valid, not (0.62 before the
+/// `V_y` observer's adaptive noise took the roll's `g sin φ` out of its kinematics as it does
+/// a bank's; the forces still read the 12 % more).
 #[test]
 fn a_body_fixed_imu_is_written_and_levelled_from_the_command_line() {
     let dir = temp_dir();
@@ -211,7 +213,7 @@ fn a_body_fixed_imu_is_written_and_levelled_from_the_command_line() {
         .status()
         .unwrap();
     assert!(s.success());
-    for (flag, low, high) in [(Some("--imu-on-body"), 0.388, 0.412), (None, 0.5, 2.0)] {
+    for (flag, low, high) in [(Some("--imu-on-body"), 0.388, 0.412), (None, 0.44, 2.0)] {
         let out = dir.path().join("est.csv");
         let s = frictiond()
             .args(["estimate", "--vehicle", "suv", "--csv"])

@@ -42,8 +42,8 @@ fn run(kind: ScenarioKind, o: &Overrides, mu: f64, level: bool) -> (f64, usize, 
 
 /// Measured: levelled, the 2.5°, 4° and 6° ramps settle within 1.5, 2.2 and 3.1 % and the
 /// manoeuvres within 2.0 %, none valid and more than 10 % off; taken as road-plane
-/// accelerations, the ramps read 55, 44 and 30 % high (mostly not valid: the axles and the
-/// used friction disagree). Asserted: within 3.5 % levelled, none wrong, and the ramps more
+/// accelerations, the ramps read 17, 16 and 13 % high (55, 44 and 30 % before the `V_y`
+/// observer's adaptive noise took the roll's `g sin φ` out of its kinematics, as a bank's). Asserted: within 3.5 % levelled, none wrong, and the ramps more
 /// than 10 % off without.
 #[test]
 fn a_body_fixed_imu_is_levelled_by_the_roll_and_pitch_gradients() {
@@ -93,12 +93,12 @@ fn a_body_fixed_imu_is_levelled_by_the_roll_and_pitch_gradients() {
 }
 
 /// Issue 11's claims with a body-fixed IMU, levelled: every scenario of the availability
-/// test on every car, both turns, one sensor seed (102 drives). Measured: valid 7.8 % of the
+/// test on every car, both turns, one sensor seed (102 drives). Measured: valid 7.7 % of the
 /// steps, 0.01 % of them more than 10 % off, the truth below the lower bound 0.0 % and above
 /// the upper 0.5 % (the road-plane IMU's 7.6, 0.01, 0.0 and 0.6 % over 4 seeds). Not
-/// levelled (a config that leaves `imu_on_body` out): valid 2.6 %, 16.9 % of them more than
-/// 10 % off (mu-steps 87 %, the normal drive 23 %), the truth below the lower bound 4.3 %
-/// (the ramps 23–61 %). Asserted as the availability test does: the truth outside each bound
+/// levelled (a config that leaves `imu_on_body` out): valid 4.7 %, 43 % of them more than
+/// 10 % off (mu-steps 69 %, the normal drive 57 %), the truth below the lower bound 5.0 %
+/// (the ramps 32–65 %); 2.6 % and 16.9 % before the adaptive noise. Asserted as the availability test does: the truth outside each bound
 /// at most 7 % of the steps, at most 0.5 % of the valid steps more than 10 % off, the 3° ramp
 /// valid at least half the time; and not levelled, more than 5 % off.
 #[test]
@@ -111,6 +111,7 @@ fn validity_and_bounds_hold_with_a_levelled_body_fixed_imu() {
         Imu::OnBodyNotLevelled,
         |_| true,
     );
+    eprintln!("not levelled: {unlevelled}");
     eprintln!("not levelled: {}", unlevelled.total.summary_line());
     assert!(
         unlevelled.total.false_valid_rate() > 0.05,

@@ -147,7 +147,7 @@ fn the_asymmetric_tire_is_the_only_asymmetry_in_a_simulated_turn() {
 fn what_keeps_the_mu_steps_mirror_images_apart_is_the_tire_s_asymmetry() {
     // mu-steps on every car, both methods, with sensor noise, quantization and the sensor
     // biases (which the mirror does not flip): with each car's own asymmetric tire the
-    // valid shares left and right differ by up to 2.3 points (the MHE on the paper's car,
+    // valid shares left and right differ by up to 1.9 points (the MHE on the paper's car,
     // whose p_Ey3 of -0.63 makes the curvature factor 1 ∓ p_Ey3 1.63 one way and 0.37 the
     // other: a different curve). With that tire made symmetric (p_Ey3, r_By3, r_Hx1 zero), in
     // the truth and in the estimator alike, they agree to the step (measured: the same share

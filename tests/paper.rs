@@ -94,19 +94,14 @@ fn mirror_images_agree_on_every_car() {
                 car.mu_steps.left.get(method),
                 car.mu_steps.right.get(method),
             );
-            // Within 2 points with the S-MHE (the paper's car 1.5, the SUV 1.9; 2.8 on the
-            // paper's car while its yaw equation started from the measured yaw rate). With
-            // the MHE 2.5: the paper's car is 2.3 (2.0 while the MHE was valid on a
-            // confidence of 0.5, before its deviation counted the slip angle's transient).
-            // The MHE's validity comes 0.1-0.2 s later in the right turn after each step.
-            // That is the tire's asymmetry (p_Ey3 -0.63: a different curve each way), not the
-            // sensor biases: with the tire made symmetric the two agree to the step
-            // (tests/mirror.rs).
-            let share_bound = match method {
-                Method::Hierarchical => 0.02,
-                Method::Mhe => 0.025,
-            };
-            if (left.valid_share - right.valid_share).abs() > share_bound {
+            // Within 2 points, for both methods. With the S-MHE the paper's car is 1.5, the
+            // SUV 1.8 (2.8 on the paper's car while its yaw equation started from the
+            // measured yaw rate); with the MHE the paper's car is 1.9 (2.3 before the V_y
+            // observer's adaptive noise, when this bound was 2.5). The MHE's validity comes
+            // 0.1-0.2 s later in the right turn after each step. That is the tire's
+            // asymmetry (p_Ey3 -0.63: a different curve each way), not the sensor biases:
+            // with the tire made symmetric the two agree to the step (tests/mirror.rs).
+            if (left.valid_share - right.valid_share).abs() > 0.02 {
                 failures.push(format!(
                     "{} {method:?} mu-steps: valid left {:.3} right {:.3}",
                     car.car, left.valid_share, right.valid_share

@@ -5,10 +5,10 @@
 //! configured with each car's own parameters and knowing nothing of the road, must still
 //! read μ right and never be valid and wrong.
 //!
-//! Grades are asserted here. Banks are not yet: the estimator's `V_y` kinematics miss a
-//! bank's `g sin φ`, and a curve banked 6 % into the turn reads μ 0.4 as up to 0.67, valid
-//! and wrong on most of its valid steps (README, "Banked and sloped roads"; the bank cases
-//! are this file on the branch `bank-random-walk`).
+//! Grades and banks are both asserted here. A bank the estimator's `V_y` kinematics miss
+//! (its `g sin φ`) is held off by the observer's adaptive process noise; before it, a curve
+//! banked 6 % into the turn read μ 0.4 as up to 0.67, valid and wrong on most of its valid
+//! steps (README, "Banked and sloped roads").
 
 use frictiond::estimator::Method;
 use frictiond::estimator::vehicle::GRAVITY;
@@ -31,7 +31,9 @@ struct Outcome {
     steps: usize,
 }
 
-fn ramp_on(grade: f64, steer_deg: f64, mu: f64) -> Outcome {
+/// The ramp at `steer_deg` and `mu` on `slopes`, whose grade (if any) is the same all along.
+fn ramp_on(slopes: &Slopes, steer_deg: f64, mu: f64) -> Outcome {
+    let grade = slopes.angles_at(0.0).0.tan();
     let mut scenario = Scenario::new(
         ScenarioKind::Ramp,
         &Overrides {
@@ -40,7 +42,7 @@ fn ramp_on(grade: f64, steer_deg: f64, mu: f64) -> Outcome {
             ..Default::default()
         },
     );
-    scenario.slopes = Slopes::uniform(grade, 0.0);
+    scenario.slopes = slopes.clone();
     let mut o = Outcome {
         worst_error: 0.0,
         worst_ax_off_the_grade: 0.0,
@@ -95,7 +97,7 @@ fn grades_up_and_down_do_not_move_the_lateral_estimate() {
     let mut failures = Vec::new();
     for (name, grade) in [("a 6 % climb", 0.06), ("a 6 % descent", -0.06)] {
         for (steer_deg, mu) in [(2.5, 0.4), (4.0, 0.6)] {
-            let o = ramp_on(grade, steer_deg, mu);
+            let o = ramp_on(&Slopes::uniform(grade, 0.0), steer_deg, mu);
             let line = format!(
                 "{name}, {steer_deg}° ramp at μ {mu}: worst settled error {:.2} %, valid {:.1} %, \
                  valid and more than 10 % off {} of {}, a_x off g sin θ by {:.3} m/s² at most",
@@ -112,6 +114,76 @@ fn grades_up_and_down_do_not_move_the_lateral_estimate() {
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// Runs the 2.5° ramp at μ 0.4 and the 4° ramp at μ 0.6 on each road: settled within
+/// `max_error` of the truth, and never valid and more than 10 % off.
+fn banked_ramps(roads: &[(&str, Slopes)], max_error: f64) {
+    let mut failures = Vec::new();
+    for (name, slopes) in roads {
+        for (steer_deg, mu) in [(2.5, 0.4), (4.0, 0.6)] {
+            let o = ramp_on(slopes, steer_deg, mu);
+            let line = format!(
+                "{name}, {steer_deg}° ramp at μ {mu}: worst settled error {:.1} %, valid {:.1} %, \
+                 valid and more than 10 % off {} of {}",
+                100.0 * o.worst_error,
+                100.0 * o.valid as f64 / o.steps as f64,
+                o.wrong,
+                o.valid,
+            );
+            eprintln!("{line}");
+            if o.worst_error > max_error || o.wrong > 0 {
+                failures.push(line);
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// Curves banked 6 % into and against the turn: level for the ramp's first second (17 m at
+/// 60 km/h), the bank built up during the steer's 2 s ramp (to 50 m). The right turns are
+/// the mirror images, their banks mirrored too. Measured (every car, both turns, seeds 1 and
+/// 2): into the turn settled within 5.3 % (2.5°) and 1.8 % (4°), never valid on the 2.5°
+/// ramp nor the 4°; against it within 0.7 % and 0.7 %, valid 16.5 % and 29.5 % of the time;
+/// none valid and more than 10 % off. Before the observer's adaptive noise, into the turn
+/// read up to 68 % and 76 % high, valid and more than 10 % off on 4,352 of 6,682 and 4,048 of
+/// 7,790 valid steps. Where the bank is met in the curve the margin is thin: with
+/// `drift_free` at 0.045 m/s² instead of 0.04 the hatchback's 4° ramp ran off (its `V_y` past
+/// the tires' peak, where the corrections no longer move it) and read 8.5 % low, valid and
+/// more than 10 % off on 1,489 steps.
+#[test]
+fn curves_banked_into_and_against_the_turn_read_the_road() {
+    let curve = |bank: f64| Slopes {
+        grade: Vec::new(),
+        bank: vec![(16.67, 0.0), (50.0, bank)],
+    };
+    banked_ramps(
+        &[
+            ("a curve banked 6 % into the turn", curve(0.06)),
+            ("a curve banked 6 % against the turn", curve(-0.06)),
+        ],
+        0.06,
+    );
+}
+
+/// Banks all along the road, so also on the straight before the turn, where the offsets
+/// learn a crown that reads within 0.25 m/s² of them as the accelerometer's offset: 3 % and
+/// a 2 % crown, into and against the turn. Measured: within 2.2 / 1.8 % (3 % into, 2.5° / 4°),
+/// 1.3 / 0.9 % (3 % against), 7.3 / 4.2 % (the crown into; the worst is the hatchback's seed
+/// 2 turning left, 0.429 on 0.4, as before) and 5.0 / 4.2 % (the crown against), none valid
+/// and more than 10 % off. Before: up to 61 % high into the turn, valid and wrong on 4,772
+/// of 7,697 valid steps.
+#[test]
+fn banks_all_along_read_the_road() {
+    banked_ramps(
+        &[
+            ("a 3 % bank into the turn", Slopes::uniform(0.0, 0.03)),
+            ("a 3 % bank against the turn", Slopes::uniform(0.0, -0.03)),
+            ("a 2 % crown into the turn", Slopes::uniform(0.0, 0.02)),
+            ("a 2 % crown against the turn", Slopes::uniform(0.0, -0.02)),
+        ],
+        0.08,
+    );
 }
 
 /// A manoeuvre of the longitudinal path: its scenario, μ and g, and where (m) a road that

@@ -34,6 +34,24 @@
 //! `mu_use_min` no axle carries that share, and the observer's μ stays where it was.)
 //! The filter's μ is an internal state of the observer; the estimate the methods report is
 //! still their own (the inverse tire model, or the MHE).
+//!
+//! **A bank the kinematics miss.** On a road banked by φ the accelerometer reads the tires'
+//! force, `g sin φ` short of the turn, and the kinematics drift at that rate (0.59 m/s² on
+//! 6 %), which the offsets learnt on straights hold only where the bank was already there.
+//! A fixed process noise of `V_y` then trusts a drifting prediction: the corrections, pulling
+//! `V_y` back at the bank's rate, were too weak, the observer's μ took up the rest along the
+//! ridge above, and a curve banked 6 % into the turn read μ 0.4 as 0.67, valid. So the
+//! filter watches its own corrections: the rate at which they move `V_y`, smoothed over
+//! [`LateralVelocityTuning::drift_smoothing`], is what the kinematics leave unexplained, and
+//! beyond [`LateralVelocityTuning::drift_free`] it grows the variance of `V_y` as an unknown
+//! acceleration of that size would over [`LateralVelocityTuning::drift_memory`] (an
+//! innovation-based adaptive process noise). `V_y` then follows the tires, and its larger
+//! deviation reaches the friction filter through the slip angles' noise. On a level road the
+//! corrections stay below `drift_free` almost everywhere: the availability figures move by
+//! at most 0.1 point. Why not learn the bank as a state: a third state, a random walk in the
+//! kinematics, learnt the tire model's own mismatch in S-bends as well, and the truth was
+//! above the upper bound 7.4 % of the normal drive instead of 0.8 % (README, "Banked and
+//! sloped roads").
 
 use nalgebra::{Matrix2, RowVector2, Vector2};
 
@@ -77,6 +95,16 @@ pub struct LateralVelocityTuning {
     /// window from slip angles that small, was valid 10–12 % high 0.1–0.2 s after the inputs
     /// returned, on 6 of 12 random gaps (`tests/gaps.rs`).
     pub vy_restart_uncertainty: f64,
+    /// Time constant of the smoothed rate at which the corrections move `V_y`, s: long
+    /// against the noise of single corrections, short against a bank met in a curve's entry.
+    pub drift_smoothing: f64,
+    /// The smoothed correction rate that costs nothing, m/s²: what a level road's tire model
+    /// mismatch and the S-MHE's lag leave (see the module doc).
+    pub drift_free: f64,
+    /// Beyond `drift_free`, the correction rate `c` adds `(|c| − drift_free)² · drift_memory`
+    /// to the density of `V_y`'s random walk, (m/s)²/s: an unknown acceleration of that size,
+    /// over this many seconds, s.
+    pub drift_memory: f64,
     /// Friction before anything is known, and its standard deviation (also the cap).
     pub mu_initial: f64,
     pub mu_uncertainty: f64,
@@ -97,6 +125,9 @@ impl Default for LateralVelocityTuning {
             mu_innovation_min: 5.0,
             mu_use_min: 0.1,
             vy_restart_uncertainty: 1.0,
+            drift_smoothing: 1.0,
+            drift_free: 0.04,
+            drift_memory: 4.0,
             mu_initial: 0.6,
             mu_uncertainty: 0.35,
             mu_min: 0.05,
@@ -116,6 +147,8 @@ pub struct LateralVelocityObserver {
     previous_forces: Option<Axles<f64>>,
     force_rate: Axles<f64>,
     dt: f64,
+    /// The smoothed rate at which the corrections move `V_y`, m/s².
+    drift: f64,
 }
 
 /// Where the state keeps `V_y`, m/s.
@@ -146,6 +179,7 @@ impl LateralVelocityObserver {
             previous_forces: None,
             force_rate: Axles::default(),
             dt: 0.0,
+            drift: 0.0,
         };
         o.reset();
         o
@@ -165,12 +199,22 @@ impl LateralVelocityObserver {
         self.x[MU]
     }
 
-    /// `V_y` by the kinematics, μ as a random walk whose variance is capped at the prior's.
+    /// The smoothed rate at which the corrections move `V_y`, m/s²: what the kinematics
+    /// leave unexplained (a bank's `g sin φ`, in a steady turn).
+    pub fn drift(&self) -> f64 {
+        self.drift
+    }
+
+    /// `V_y` by the kinematics, with a variance that grows faster while the corrections
+    /// have to pull it back (see the module doc); μ as a random walk whose variance is
+    /// capped at the prior's.
     pub fn predict(&mut self, ay: f64, yaw_rate: f64, speed: f64, dt: f64) {
         let t = &self.tuning;
         self.dt = dt;
         self.x[VY] += dt * (ay - yaw_rate * speed);
-        self.p[(VY, VY)] += t.process_noise.powi(2) * dt;
+        let unexplained = (self.drift.abs() - t.drift_free).max(0.0);
+        let density = t.process_noise.powi(2) + unexplained.powi(2) * t.drift_memory;
+        self.p[(VY, VY)] += density * dt;
         self.p[(MU, MU)] =
             (self.p[(MU, MU)] + t.mu_process_noise.powi(2) * dt).min(t.mu_uncertainty.powi(2));
     }
@@ -189,6 +233,7 @@ impl LateralVelocityObserver {
             }
         }
         let lag = t.force_lag * self.force_rate.front.abs().max(self.force_rate.rear.abs());
+        let predicted_vy = self.x[VY];
         for axle in Axle::BOTH {
             let alpha = vehicle.slip_angles(speed, self.x[VY], m.yaw_rate, m.steer)[axle];
             let model = m.terms[axle].force(alpha, self.x[MU]);
@@ -226,6 +271,10 @@ impl LateralVelocityObserver {
             let i_kh = Matrix2::identity() - k * h;
             self.p = i_kh * self.p * i_kh.transpose() + k * r * k.transpose();
         }
+        if self.dt > 0.0 {
+            let rate = (self.x[VY] - predicted_vy) / self.dt;
+            self.drift += self.dt / (t.drift_smoothing + self.dt) * (rate - self.drift);
+        }
         let finite = self.x.iter().chain(self.p.iter()).all(|x| x.is_finite());
         if !finite || self.p[(VY, VY)] < 0.0 || self.p[(MU, MU)] < 0.0 {
             self.reset();
@@ -257,6 +306,7 @@ impl LateralVelocityObserver {
         self.p = Matrix2::from_diagonal(&Vector2::new(0.01, self.tuning.mu_uncertainty.powi(2)));
         self.previous_forces = None;
         self.force_rate = Axles::default();
+        self.drift = 0.0;
     }
 }
 
@@ -264,6 +314,7 @@ impl LateralVelocityObserver {
 mod tests {
     use super::*;
     use crate::estimator::tire::TireParams;
+    use crate::estimator::vehicle::GRAVITY;
 
     #[test]
     fn a_restart_keeps_mu_with_the_random_walk_of_the_gap_and_forgets_vy() {
@@ -291,34 +342,93 @@ mod tests {
         assert_eq!(o.mu(), tuning.mu_initial);
     }
 
+    /// A steady turn of the default car at 16.7 m/s, its forces from the estimator's own
+    /// model at `(V_y, μ)`.
+    fn steady_turn(vy: f64, mu: f64) -> (VehicleParams, CorrectionInput) {
+        let vehicle = VehicleParams::default();
+        let tire = TireParams::default();
+        let (speed, yaw_rate, steer) = (16.7, 0.19, 0.04);
+        let loads = vehicle.axle_loads(0.0);
+        let terms = loads.map(|load| AxleTerms::new(&tire, load, 0.0));
+        let alpha = vehicle.slip_angles(speed, vy, yaw_rate, steer);
+        let forces = terms
+            .zip(alpha)
+            .map(|(terms, alpha)| terms.force(alpha, mu).fy);
+        let input = CorrectionInput {
+            speed,
+            yaw_rate,
+            steer,
+            forces,
+            terms,
+            loads,
+        };
+        (vehicle, input)
+    }
+
+    /// A steady turn whose kinematics drift at a 6 % bank's 0.59 m/s² (the accelerometer
+    /// reads the tires, `g sin φ` short of the turn), forces from the estimator's own model at
+    /// the true `(V_y, μ)`: the corrections' smoothed rate reads the bank, `V_y` stays with the
+    /// tires, and its deviation owns the error left. With the variance of a level road's
+    /// kinematics (`drift_free` infinite) the same filter trusts the drift.
+    #[test]
+    fn a_bank_the_kinematics_miss_is_read_from_the_corrections_and_held_off() {
+        let (vy_true, mu_true) = (-0.25, 0.6);
+        let (vehicle, turn) = steady_turn(vy_true, mu_true);
+        let bank_rate = GRAVITY * 0.06_f64.atan().sin();
+        let run = |tuning: LateralVelocityTuning| {
+            let mut o = LateralVelocityObserver::new(tuning);
+            o.x[VY] = vy_true;
+            o.x[MU] = mu_true;
+            for _ in 0..1000 {
+                // a_y − ω V_x = −g sin φ: the turn itself cancels.
+                let ay = turn.yaw_rate * turn.speed - bank_rate;
+                o.predict(ay, turn.yaw_rate, turn.speed, 0.01);
+                o.correct(&vehicle, &turn);
+            }
+            o
+        };
+        let adaptive = run(LateralVelocityTuning::default());
+        let fixed = run(LateralVelocityTuning {
+            drift_free: f64::INFINITY,
+            ..Default::default()
+        });
+        let error = |o: &LateralVelocityObserver| (o.vy() - vy_true).abs();
+        eprintln!(
+            "bank {bank_rate:.3} m/s²: adaptive reads {:.3}, V_y off by {:.4} (σ {:.4}); \
+             fixed off by {:.4} (σ {:.4})",
+            adaptive.drift(),
+            error(&adaptive),
+            adaptive.vy_sigma(),
+            error(&fixed),
+            fixed.vy_sigma()
+        );
+        assert!(
+            (adaptive.drift() - bank_rate).abs() < 0.05 * bank_rate,
+            "the corrections read {} m/s², the bank {bank_rate}",
+            adaptive.drift()
+        );
+        assert!(error(&adaptive) < 0.02, "V_y off by {}", error(&adaptive));
+        assert!(
+            error(&fixed) > 3.0 * error(&adaptive) && fixed.vy_sigma() < adaptive.vy_sigma(),
+            "fixed: off by {} (σ {}), adaptive: off by {} (σ {})",
+            error(&fixed),
+            fixed.vy_sigma(),
+            error(&adaptive),
+            adaptive.vy_sigma()
+        );
+    }
+
     /// Forces from the estimator's own model at a known (V_y, μ): the filter must find both,
     /// starting from the wrong friction, with the kinematics held still.
     #[test]
     fn finds_lateral_velocity_and_friction_jointly_in_a_steady_turn() {
-        let vehicle = VehicleParams::default();
-        let tire = TireParams::default();
-        let (speed, yaw_rate, steer, vy_true, mu_true) = (16.7, 0.19, 0.04, -0.25, 0.4);
-        let loads = vehicle.axle_loads(0.0);
-        let terms = loads.map(|load| AxleTerms::new(&tire, load, 0.0));
-        let alpha = vehicle.slip_angles(speed, vy_true, yaw_rate, steer);
-        let forces = terms
-            .zip(alpha)
-            .map(|(terms, alpha)| terms.force(alpha, mu_true).fy);
+        let (vy_true, mu_true) = (-0.25, 0.4);
+        let (vehicle, turn) = steady_turn(vy_true, mu_true);
         let mut o = LateralVelocityObserver::new(LateralVelocityTuning::default());
         o.x[VY] = -0.1;
         for _ in 0..3000 {
-            o.predict(0.0, 0.0, speed, 0.01);
-            o.correct(
-                &vehicle,
-                &CorrectionInput {
-                    speed,
-                    yaw_rate,
-                    steer,
-                    forces,
-                    terms,
-                    loads,
-                },
-            );
+            o.predict(0.0, 0.0, turn.speed, 0.01);
+            o.correct(&vehicle, &turn);
         }
         assert!((o.vy() - vy_true).abs() < 0.005, "{}", o.vy());
         assert!((o.mu() - mu_true).abs() < 0.005, "{}", o.mu());
