@@ -112,7 +112,6 @@ fn validity_and_bounds_hold_with_a_levelled_body_fixed_imu() {
         |_| true,
     );
     eprintln!("not levelled: {unlevelled}");
-    eprintln!("not levelled: {}", unlevelled.total.summary_line());
     assert!(
         unlevelled.total.false_valid_rate() > 0.05,
         "not levelled: {:.4} false valid",

@@ -46,11 +46,11 @@
 //! beyond [`LateralVelocityTuning::drift_free`] it grows the variance of `V_y` as an unknown
 //! acceleration of that size would over [`LateralVelocityTuning::drift_memory`] (an
 //! innovation-based adaptive process noise). `V_y` then follows the tires, and its larger
-//! deviation reaches the friction filter through the slip angles' noise. On a level road the
-//! corrections stay below `drift_free` almost everywhere: the availability figures move by
-//! at most 0.1 point. Why not learn the bank as a state: a third state, a random walk in the
+//! deviation reaches the friction filter through the slip angles' noise. The first correction
+//! after a start or a restart, which pulls `V_y` from its guess to the tires', is not counted.
+//! On level roads the availability figures moved by at most 0.1 point (README). Why not learn the bank as a state: a third state, a random walk in the
 //! kinematics, learnt the tire model's own mismatch in S-bends as well, and the truth was
-//! above the upper bound 7.4 % of the normal drive instead of 0.8 % (README, "Banked and
+//! above the upper bound 7.4 % of the normal drive instead of 0.7 % (README, "Banked and
 //! sloped roads").
 
 use nalgebra::{Matrix2, RowVector2, Vector2};
@@ -101,10 +101,12 @@ pub struct LateralVelocityTuning {
     /// The smoothed correction rate that costs nothing, m/s²: what a level road's tire model
     /// mismatch and the S-MHE's lag leave (see the module doc).
     pub drift_free: f64,
-    /// Beyond `drift_free`, the correction rate `c` adds `(|c| − drift_free)² · drift_memory`
-    /// to the density of `V_y`'s random walk, (m/s)²/s: an unknown acceleration of that size,
-    /// over this many seconds, s.
+    /// Beyond `drift_free`, the smoothed correction rate `c` adds
+    /// `(|c| − drift_free)² · drift_memory` to the density of `V_y`'s random walk, (m/s)²/s:
+    /// an unknown acceleration of that size, over this many seconds, s.
     pub drift_memory: f64,
+    /// The largest smoothed correction rate counted, m/s²: a 10 % bank's `g sin φ`.
+    pub drift_max: f64,
     /// Friction before anything is known, and its standard deviation (also the cap).
     pub mu_initial: f64,
     pub mu_uncertainty: f64,
@@ -128,6 +130,7 @@ impl Default for LateralVelocityTuning {
             drift_smoothing: 1.0,
             drift_free: 0.04,
             drift_memory: 4.0,
+            drift_max: 1.0,
             mu_initial: 0.6,
             mu_uncertainty: 0.35,
             mu_min: 0.05,
@@ -224,6 +227,9 @@ impl LateralVelocityObserver {
     pub fn correct(&mut self, vehicle: &VehicleParams, m: &CorrectionInput) {
         let t = self.tuning;
         let speed = m.speed.max(1.0);
+        // The first correction after a start or a restart pulls `V_y` from its guess to the
+        // tires' in one step: a settling, not an unexplained acceleration.
+        let settling = self.previous_forces.is_none();
         let previous = self.previous_forces.replace(m.forces).unwrap_or(m.forces);
         if self.dt > 0.0 {
             let k = self.dt / (t.force_rate_smoothing + self.dt);
@@ -271,11 +277,14 @@ impl LateralVelocityObserver {
             let i_kh = Matrix2::identity() - k * h;
             self.p = i_kh * self.p * i_kh.transpose() + k * r * k.transpose();
         }
-        if self.dt > 0.0 {
+        if self.dt > 0.0 && !settling {
             let rate = (self.x[VY] - predicted_vy) / self.dt;
             self.drift += self.dt / (t.drift_smoothing + self.dt) * (rate - self.drift);
+            self.drift = self.drift.clamp(-t.drift_max, t.drift_max);
         }
-        let finite = self.x.iter().chain(self.p.iter()).all(|x| x.is_finite());
+        let finite = (self.x.iter().chain(self.p.iter()))
+            .chain([&self.drift])
+            .all(|x| x.is_finite());
         if !finite || self.p[(VY, VY)] < 0.0 || self.p[(MU, MU)] < 0.0 {
             self.reset();
         }
@@ -392,6 +401,14 @@ mod tests {
             drift_free: f64::INFINITY,
             ..Default::default()
         });
+        // A restart forgets the drift, and the settling after it is not counted as one.
+        let mut restarted = adaptive.clone();
+        restarted.restart(0.5);
+        assert_eq!(restarted.drift(), 0.0);
+        restarted.predict(turn.yaw_rate * turn.speed, turn.yaw_rate, turn.speed, 0.01);
+        restarted.correct(&vehicle, &turn);
+        assert!(restarted.vy() < -0.2, "settled at {}", restarted.vy());
+        assert_eq!(restarted.drift(), 0.0);
         let error = |o: &LateralVelocityObserver| (o.vy() - vy_true).abs();
         eprintln!(
             "bank {bank_rate:.3} m/s²: adaptive reads {:.3}, V_y off by {:.4} (σ {:.4}); \
