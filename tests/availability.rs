@@ -3,8 +3,11 @@
 
 use std::sync::LazyLock;
 
+mod support;
+
 use frictiond::availability::{AvailabilityReport, Tally, measure};
 use frictiond::sim::cars::Car;
+use support::coverage::{assert_covered, assert_false_valid_at_most};
 
 static REPORT: LazyLock<AvailabilityReport> = LazyLock::new(|| {
     let r = measure(&Car::ALL, 4);
@@ -16,21 +19,6 @@ static REPORT: LazyLock<AvailabilityReport> = LazyLock::new(|| {
 /// others four to one.
 fn manoeuvre(name: &str) -> bool {
     name != "normal-drive"
-}
-
-/// The truth below the lower bound and above the upper one at most 7 % of the time each
-/// (5 % claimed, and a tolerance).
-fn assert_covered(what: &str, t: &Tally) {
-    assert!(
-        t.below_lower_rate() <= 0.07,
-        "{what}: {:.3} below",
-        t.below_lower_rate()
-    );
-    assert!(
-        t.above_upper_rate() <= 0.07,
-        "{what}: {:.3} above",
-        t.above_upper_rate()
-    );
 }
 
 /// Issue 11's claim, over all drives of all scenarios and cars, over the manoeuvres on their
@@ -115,11 +103,7 @@ fn the_bounds_cover_the_truth_as_they_claim_and_are_informative() {
 #[test]
 fn valid_means_within_ten_percent() {
     let t = &REPORT.total;
-    assert!(
-        t.false_valid_rate() <= 0.005,
-        "{:.4} false valid",
-        t.false_valid_rate()
-    );
+    assert_false_valid_at_most("all drives", t, 0.005);
     for (name, t) in &REPORT.by_scenario {
         if name.starts_with("straight") {
             assert!(
@@ -166,14 +150,6 @@ fn assert_mu_steps_false_valid_at_most_a_tenth_of_a_percent(name: &str, t: &Tall
     assert_false_valid_at_most(name, t, 0.001);
 }
 
-fn assert_false_valid_at_most(name: &str, t: &Tally, rate: f64) {
-    assert!(
-        t.false_valid_rate() <= rate,
-        "{name}: {:.4} of the valid steps more than 10 % off",
-        t.false_valid_rate()
-    );
-}
-
 /// The MHE baseline's bounds, over the lateral manoeuvres (ramps, mu-steps, sines; on the
 /// others it is never excited and its bounds are all the range), one sensor seed: 54 drives.
 /// Its 0.65–0.76 ms a step (reproduce's median) makes more seeds a long test:
@@ -203,11 +179,7 @@ fn the_mhe_s_bounds_cover_the_truth_as_they_claim() {
     let t = &r.total;
     assert_eq!(t.drives, 54 * seeds, "{} drives", t.drives);
     assert_covered("the MHE's lateral manoeuvres", t);
-    assert!(
-        t.false_valid_rate() <= 0.005,
-        "{:.4} false valid",
-        t.false_valid_rate()
-    );
+    assert_false_valid_at_most("the MHE's lateral manoeuvres", t, 0.005);
     // Valid where the hierarchical method is (the 3°, 4° and 6° ramps: 66.8–68.7 % over 288).
     for (name, t) in &r.by_scenario {
         if name.starts_with("mu-steps") {

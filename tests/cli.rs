@@ -192,7 +192,7 @@ fn every_simulated_car_is_estimated_with_its_own_parameters_turning_either_way()
 
 /// `simulate --imu-on-body` writes what a body-fixed IMU reads (the SUV's a_y 12 % more than
 /// the road-plane one); `estimate --imu-on-body` levels it. Measured on the 2.5° ramp at
-/// μ 0.4, the last 2 s: 0.395, all valid, levelled; 0.457, none valid, not (0.62 before the
+/// μ 0.4, the last 2 s: 0.395, valid on 615 of 1001 steps, levelled; 0.457, none valid, not (0.62 before the
 /// `V_y` observer's adaptive noise took the roll's `g sin φ` out of its kinematics as it does
 /// a bank's; the forces still read the 12 % more).
 #[test]
@@ -213,7 +213,11 @@ fn a_body_fixed_imu_is_written_and_levelled_from_the_command_line() {
         .status()
         .unwrap();
     assert!(s.success());
-    for (flag, low, high) in [(Some("--imu-on-body"), 0.388, 0.412), (None, 0.44, 2.0)] {
+    // Levelled: within 3 % and valid; not levelled: more than 10 % high and never valid.
+    for (flag, low, high, valid) in [
+        (Some("--imu-on-body"), 0.388, 0.412, true),
+        (None, 0.44, 2.0, false),
+    ] {
         let out = dir.path().join("est.csv");
         let s = frictiond()
             .args(["estimate", "--vehicle", "suv", "--csv"])
@@ -224,12 +228,18 @@ fn a_body_fixed_imu_is_written_and_levelled_from_the_command_line() {
             .unwrap();
         assert!(s.success());
         let mut reader = csv::Reader::from_path(&out).unwrap();
-        let settled: Vec<f64> = (reader.records().map(|r| r.unwrap()))
+        let valid_column = (reader.headers().unwrap().iter())
+            .position(|h| h == "valid")
+            .expect("a valid column");
+        let records: Vec<_> = reader.records().map(|r| r.unwrap()).collect();
+        let settled: Vec<f64> = (records.iter())
             .filter(|r| r[0].parse::<f64>().unwrap() >= 8.0)
             .map(|r| r[1].parse().unwrap())
             .collect();
         let mean = settled.iter().sum::<f64>() / settled.len() as f64;
         assert!((low..=high).contains(&mean), "{flag:?}: settled at {mean}");
+        let any_valid = (records.iter()).any(|r| matches!(&r[valid_column], "1" | "true"));
+        assert_eq!(any_valid, valid, "{flag:?}: valid at some step");
     }
 }
 

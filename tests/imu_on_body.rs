@@ -5,11 +5,14 @@
 //! car's configured roll and pitch gradients (`[vehicle] imu_on_body`). Every car, both turns,
 //! the paper's ramps and the longitudinal manoeuvres.
 
+mod support;
+
 use frictiond::estimator::Method;
 use frictiond::reproduce::{drive, run_on};
 use frictiond::sim::cars::Car;
 use frictiond::sim::scenario::{Overrides, Turn};
 use frictiond::sim::{Scenario, ScenarioKind, SensorModel, simulate};
+use support::coverage::{assert_covered, assert_false_valid_at_most};
 
 /// Over every car and both turns: the worst settled error (the mean of the last 2 s,
 /// relative), and the valid steps more than 10 % off.
@@ -122,21 +125,8 @@ fn validity_and_bounds_hold_with_a_levelled_body_fixed_imu() {
     let t = &r.total;
     eprintln!("all: {}", t.summary_line());
     assert_eq!(t.drives, 102, "{} drives", t.drives);
-    assert!(
-        t.below_lower_rate() <= 0.07,
-        "{:.3} below",
-        t.below_lower_rate()
-    );
-    assert!(
-        t.above_upper_rate() <= 0.07,
-        "{:.3} above",
-        t.above_upper_rate()
-    );
-    assert!(
-        t.false_valid_rate() <= 0.005,
-        "{:.4} false valid",
-        t.false_valid_rate()
-    );
+    assert_covered("levelled", t);
+    assert_false_valid_at_most("levelled", t, 0.005);
     let (_, ramp) = (r.by_scenario.iter())
         .find(|(name, _)| name.starts_with("ramp 3°"))
         .expect("the 3° ramp is a scenario");

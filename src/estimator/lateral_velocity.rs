@@ -48,10 +48,10 @@
 //! innovation-based adaptive process noise). `V_y` then follows the tires, and its larger
 //! deviation reaches the friction filter through the slip angles' noise. The first correction
 //! after a start or a restart, which pulls `V_y` from its guess to the tires', is not counted.
-//! On level roads the availability figures moved by at most 0.1 point (README). Why not learn the bank as a state: a third state, a random walk in the
-//! kinematics, learnt the tire model's own mismatch in S-bends as well, and the truth was
-//! above the upper bound 7.4 % of the normal drive instead of 0.7 % (README, "Banked and
-//! sloped roads").
+//! On level roads the availability figures moved by at most 0.1 point (README). Why not
+//! learn the bank as a state: a third state, a random walk in the kinematics, learnt the tire
+//! model's own mismatch in S-bends as well, and the truth was above the upper bound 7.4 % of
+//! the normal drive instead of 0.7 % (README, "Banked and sloped roads").
 
 use nalgebra::{Matrix2, RowVector2, Vector2};
 
@@ -98,8 +98,10 @@ pub struct LateralVelocityTuning {
     /// Time constant of the smoothed rate at which the corrections move `V_y`, s: long
     /// against the noise of single corrections, short against a bank met in a curve's entry.
     pub drift_smoothing: f64,
-    /// The smoothed correction rate that costs nothing, m/s²: what a level road's tire model
-    /// mismatch and the S-MHE's lag leave (see the module doc).
+    /// The smoothed correction rate that costs nothing, m/s²: room for a level road's tire
+    /// model mismatch and the S-MHE's lag, set on the availability drives (at 0.03 the MHE's
+    /// mu-steps mirror images part by 2.6 points; at 0.045 the hatchback runs off a curve
+    /// banked 6 % into the turn: README, "Banked and sloped roads").
     pub drift_free: f64,
     /// Beyond `drift_free`, the smoothed correction rate `c` adds
     /// `(|c| − drift_free)² · drift_memory` to the density of `V_y`'s random walk, (m/s)²/s:

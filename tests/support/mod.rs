@@ -1,6 +1,7 @@
 //! What the integration tests share: the binary under test, temporary files, frictiond's
 //! commands run as a user would, the cantools check of output frames, and child processes
-//! stopped with SIGTERM ([`process`]); with `--features vcan-tests` also the vcan bench's
+//! stopped with SIGTERM ([`process`]), issue 11's coverage and validity checks
+//! ([`coverage`]); with `--features vcan-tests` also the vcan bench's
 //! sockets and can-utils ([`vcan`]).
 //!
 //! Temporary files live in a [`TempDir`] from [`temp_dir`], removed when it is dropped, so
@@ -9,6 +10,7 @@
 // Each test binary compiles this module and uses a part of it.
 #![allow(dead_code)]
 
+pub mod coverage;
 pub mod mqtt;
 pub mod process;
 #[cfg(feature = "vcan-tests")]
