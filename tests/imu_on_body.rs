@@ -46,8 +46,9 @@ fn run(kind: ScenarioKind, o: &Overrides, mu: f64, level: bool) -> (f64, usize, 
 /// Measured: levelled, the 2.5°, 4° and 6° ramps settle within 1.5, 2.2 and 3.1 % and the
 /// manoeuvres within 2.0 %, none valid and more than 10 % off; taken as road-plane
 /// accelerations, the ramps read 17, 16 and 13 % high (55, 44 and 30 % before the `V_y`
-/// observer's adaptive noise took the roll's `g sin φ` out of its kinematics, as a bank's). Asserted: within 3.5 % levelled, none wrong, and the ramps more
-/// than 10 % off without.
+/// observer's adaptive noise took the roll's `g sin φ` out of its kinematics, as a bank's), and
+/// never valid (the deviation owns the accelerometer's unexplained share). Asserted: within
+/// 3.5 % levelled, the ramps more than 10 % off without, and none valid and wrong either way.
 #[test]
 fn a_body_fixed_imu_is_levelled_by_the_roll_and_pitch_gradients() {
     let ramp = |steer_deg: f64, mu: f64| Overrides {
@@ -79,33 +80,35 @@ fn a_body_fixed_imu_is_levelled_by_the_roll_and_pitch_gradients() {
         ),
     ] {
         let (worst, valid, wrong) = run(kind, &o, mu, true);
-        let (unlevelled, ..) = run(kind, &o, mu, false);
+        let (unlevelled, unlevelled_valid, unlevelled_wrong) = run(kind, &o, mu, false);
         let line = format!(
             "{name}: levelled, worst settled error {:.1} %, valid and more than 10 % off {wrong} \
-             of {valid}; not levelled, {:.1} %",
+             of {valid}; not levelled, {:.1} %, {unlevelled_wrong} of {unlevelled_valid}",
             100.0 * worst,
             100.0 * unlevelled
         );
         eprintln!("{line}");
         let ramp = kind == ScenarioKind::Ramp;
-        if worst > 0.035 || wrong > 0 || (ramp && unlevelled <= 0.10) {
+        if worst > 0.035 || wrong > 0 || unlevelled_wrong > 0 || (ramp && unlevelled <= 0.10) {
             failures.push(line);
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
 
-/// Issue 11's claims with a body-fixed IMU, levelled: every scenario of the availability
-/// test on every car, both turns, one sensor seed (102 drives). Measured: valid 7.7 % of the
-/// steps, 0.01 % of them more than 10 % off, the truth below the lower bound 0.0 % and above
-/// the upper 0.5 % (the road-plane IMU's 7.6, 0.01, 0.0 and 0.6 % over 4 seeds). Not
-/// levelled (a config that leaves `imu_on_body` out): valid 4.7 %, 43 % of them more than
-/// 10 % off (mu-steps 69 %, the normal drive 57 %), the truth below the lower bound 5.0 %
-/// (the ramps 32–65 %); 2.6 % and 16.9 % before the adaptive noise. Asserted as the availability test does: the truth outside each bound
-/// at most 7 % of the steps, at most 0.5 % of the valid steps more than 10 % off, the 3° ramp
-/// valid at least half the time; and not levelled, more than 5 % off.
+/// Issue 11's claims with a body-fixed IMU: every scenario of the availability test on every
+/// car, both turns, one sensor seed (102 drives). Measured levelled: valid 7.7 % of the steps,
+/// 0.01 % of them more than 10 % off, the truth below the lower bound 0.0 % and above the
+/// upper 0.5 % (the road-plane IMU's 7.5, 0.01, 0.0 and 0.5 %). Not levelled (a config that
+/// leaves `imu_on_body` out), the ramps read 13–17 % high, but the share of `a_y` that the
+/// kinematics leave unexplained is owned by the deviation (`FrontEnd::unexplained_share`):
+/// valid 1.3 %, 0.05 % of them more than 10 % off, the truth below the lower bound 0.1 %,
+/// above the upper 2.3 % (without it: valid 4.7 %, 43 % of them more than 10 % off, below
+/// the lower bound 5.0 %). Asserted either way as the availability test does: the truth
+/// outside each bound at most 7 % of the steps, at most 0.5 % of the valid steps more than
+/// 10 % off; levelled, the 3° ramp valid at least half the time.
 #[test]
-fn validity_and_bounds_hold_with_a_levelled_body_fixed_imu() {
+fn validity_and_bounds_hold_with_a_body_fixed_imu_levelled_or_not() {
     use frictiond::availability::{Imu, measure_with};
     let unlevelled = measure_with(
         Method::Hierarchical,
@@ -115,11 +118,10 @@ fn validity_and_bounds_hold_with_a_levelled_body_fixed_imu() {
         |_| true,
     );
     eprintln!("not levelled: {unlevelled}");
-    assert!(
-        unlevelled.total.false_valid_rate() > 0.05,
-        "not levelled: {:.4} false valid",
-        unlevelled.total.false_valid_rate()
-    );
+    let t = &unlevelled.total;
+    eprintln!("all, not levelled: {}", t.summary_line());
+    assert_covered("not levelled", t);
+    assert_false_valid_at_most("not levelled", t, 0.005);
     let r = measure_with(Method::Hierarchical, &Car::ALL, 1, Imu::OnBody, |_| true);
     eprintln!("{r}");
     let t = &r.total;

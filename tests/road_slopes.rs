@@ -144,8 +144,10 @@ fn banked_ramps(roads: &[(&str, Slopes)], max_error: f64) {
 /// 60 km/h), the bank built up during the steer's 2 s ramp (to 50 m). The right turns are
 /// the mirror images, their banks mirrored too. Measured (every car, both turns, seeds 1 and
 /// 2): into the turn settled within 5.3 % (2.5°) and 1.8 % (4°), never valid on the 2.5°
-/// ramp nor the 4°; against it within 0.7 % and 0.7 %, valid 16.5 % and 29.5 % of the time;
-/// none valid and more than 10 % off. Before the observer's adaptive noise, into the turn
+/// ramp nor the 4°; against it within 0.7 % and 0.7 %, never valid (16.5 % and 29.5 % of the
+/// time before the accelerometer's unexplained share: against the turn the accelerometer
+/// reads more than the kinematics, as a body-fixed one does in the roll); none valid and
+/// more than 10 % off. Before the observer's adaptive noise, into the turn
 /// read up to 68 % and 76 % high, valid and more than 10 % off on 4,352 of 6,682 and 4,048 of
 /// 7,790 valid steps. Where the bank is met in the curve the margin is thin: with
 /// `drift_free` at 0.045 m/s² instead of 0.04 the hatchback's 4° ramp ran off (its `V_y` past

@@ -9,6 +9,10 @@ use super::offsets::SensorOffsets;
 use super::smhe::{SmheInput, SmheProblem, solve_fast};
 use super::{AxleModels, EstimatorParams, Measurement};
 
+/// [`FrontEnd::unexplained_share`] is taken of at least this lateral acceleration, m/s²:
+/// near straight driving a small drift is no evidence of a large relative error.
+const UNEXPLAINED_SHARE_MIN_AY: f64 = 1.0;
+
 /// One step's prepared inputs.
 #[derive(Debug, Clone, Copy)]
 pub struct Prepared {
@@ -47,6 +51,24 @@ impl FrontEnd {
 
     pub fn vy(&self) -> f64 {
         self.vy.vy()
+    }
+
+    /// The share of the lateral acceleration `ay` that the kinematics leave unexplained
+    /// ([`LateralVelocityObserver::unexplained`]) where the accelerometer reads more than the
+    /// turn needs, which the estimators' deviations own as a share of μ. The observer cannot
+    /// tell why its kinematics drift: on a bank the accelerometer is right and only `V_y`'s
+    /// prediction is off, which its variance owns; an accelerometer that reads gravity too (a
+    /// body-fixed IMU not levelled, `g sin φ` more in the roll) puts the S-MHE's forces high
+    /// by that share, and μ by at least as much. Not knowing which, the estimate assumes the
+    /// latter where it would read high: a drift against `ay` (the corrections pulling `V_y`
+    /// back from the turn's side). A drift with `ay`, the accelerometer short of the turn, is
+    /// a bank into it, which a body's roll never makes, and would read μ low, not high.
+    pub fn unexplained_share(&self, ay: f64) -> f64 {
+        if self.vy.drift() * ay < 0.0 {
+            self.vy.unexplained() / ay.abs().max(UNEXPLAINED_SHARE_MIN_AY)
+        } else {
+            0.0
+        }
     }
 
     /// Standard deviation of the slip angles from the `V_y` uncertainty, rad.

@@ -158,7 +158,9 @@ impl FrictionEstimator for Hierarchical {
         let fused = fuse(mu, loads, confidence, self.mu);
         self.mu = fused.max(used);
         let refuted_by = (used - fused).max(0.0);
-        let sigma = fused_deviation(mu, sigma, loads, confidence).hypot(refuted_by);
+        let sigma = fused_deviation(mu, sigma, loads, confidence)
+            .hypot(refuted_by)
+            .hypot(self.mu * self.front_end.unexplained_share(s.m.ay));
         let changed = road_change_probability(&p.friction, self.quiet_distance);
         let b = bounds(&p.friction, self.mu, sigma, used, changed, self.last_bounds);
         self.last_bounds = Some(b);

@@ -47,7 +47,8 @@
 //! acceleration of that size would over [`LateralVelocityTuning::drift_memory`] (an
 //! innovation-based adaptive process noise). `V_y` then follows the tires, and its larger
 //! deviation reaches the friction filter through the slip angles' noise. The first correction
-//! after a start or a restart, which pulls `V_y` from its guess to the tires', is not counted.
+//! after a start, and the corrections of the first `drift_smoothing` seconds after a restart,
+//! which pull `V_y` from its guess to the tires', are not counted; a restart holds the drift.
 //! On level roads the availability figures moved by at most 0.1 point (README). Why not
 //! learn the bank as a state: a third state, a random walk in the kinematics, learnt the tire
 //! model's own mismatch in S-bends as well, and the truth was above the upper bound 7.4 % of
@@ -154,6 +155,9 @@ pub struct LateralVelocityObserver {
     dt: f64,
     /// The smoothed rate at which the corrections move `V_y`, m/s².
     drift: f64,
+    /// Seconds of corrections left, after a restart, that settle `V_y` and are not counted
+    /// in `drift`.
+    settling: f64,
 }
 
 /// Where the state keeps `V_y`, m/s.
@@ -185,6 +189,7 @@ impl LateralVelocityObserver {
             force_rate: Axles::default(),
             dt: 0.0,
             drift: 0.0,
+            settling: 0.0,
         };
         o.reset();
         o
@@ -210,6 +215,11 @@ impl LateralVelocityObserver {
         self.drift
     }
 
+    /// The smoothed correction rate beyond [`LateralVelocityTuning::drift_free`], m/s².
+    pub fn unexplained(&self) -> f64 {
+        (self.drift.abs() - self.tuning.drift_free).max(0.0)
+    }
+
     /// `V_y` by the kinematics, with a variance that grows faster while the corrections
     /// have to pull it back (see the module doc); μ as a random walk whose variance is
     /// capped at the prior's.
@@ -217,8 +227,7 @@ impl LateralVelocityObserver {
         let t = &self.tuning;
         self.dt = dt;
         self.x[VY] += dt * (ay - yaw_rate * speed);
-        let unexplained = (self.drift.abs() - t.drift_free).max(0.0);
-        let density = t.process_noise.powi(2) + unexplained.powi(2) * t.drift_memory;
+        let density = t.process_noise.powi(2) + self.unexplained().powi(2) * t.drift_memory;
         self.p[(VY, VY)] += density * dt;
         self.p[(MU, MU)] =
             (self.p[(MU, MU)] + t.mu_process_noise.powi(2) * dt).min(t.mu_uncertainty.powi(2));
@@ -229,9 +238,12 @@ impl LateralVelocityObserver {
     pub fn correct(&mut self, vehicle: &VehicleParams, m: &CorrectionInput) {
         let t = self.tuning;
         let speed = m.speed.max(1.0);
-        // The first correction after a start or a restart pulls `V_y` from its guess to the
-        // tires' in one step: a settling, not an unexplained acceleration.
-        let settling = self.previous_forces.is_none();
+        // The first correction after a start, and those of the first `drift_smoothing`
+        // seconds after a restart (from a `V_y` as unknown as a turn's), pull `V_y` from its
+        // guess to the tires': a settling, not an unexplained acceleration (counted after a
+        // restart, they held the estimate invalid for up to 1.5 s after a gap mid-turn).
+        let settling = self.previous_forces.is_none() || self.settling > 0.0;
+        self.settling -= self.dt;
         let previous = self.previous_forces.replace(m.forces).unwrap_or(m.forces);
         if self.dt > 0.0 {
             let k = self.dt / (t.force_rate_smoothing + self.dt);
@@ -299,16 +311,21 @@ impl LateralVelocityObserver {
     /// Forgetting μ too sends the filter, restarted in a turn, back along the ridge where a
     /// larger slip at a lower μ gives the same forces, from its initial μ: after a 1 s gap at
     /// the limit of a μ 0.4 turn it took 1.4–2.3 s to be valid again, and on one replay of a
-    /// VM's bus it settled at 0.5 (the front axle's estimate with it).
+    /// VM's bus it settled at 0.5 (the front axle's estimate with it). The drift is held
+    /// through the settling that follows: what made it (a bank, an accelerometer that reads
+    /// gravity) is most likely still there.
     pub fn restart(&mut self, elapsed: f64) {
         let t = &self.tuning;
         let mu = self.x[MU];
+        let drift = self.drift;
         let grown = self.p[(MU, MU)] + t.mu_process_noise.powi(2) * elapsed.max(0.0);
         let mu_variance = grown.min(t.mu_uncertainty.powi(2));
         self.reset();
         self.x[MU] = mu;
         self.p[(MU, MU)] = mu_variance;
         self.p[(VY, VY)] = self.tuning.vy_restart_uncertainty.powi(2);
+        self.drift = drift;
+        self.settling = self.tuning.drift_smoothing;
     }
 
     /// Forgets the state: at the start, and after a fault.
@@ -318,6 +335,7 @@ impl LateralVelocityObserver {
         self.previous_forces = None;
         self.force_rate = Axles::default();
         self.drift = 0.0;
+        self.settling = 0.0;
     }
 }
 
@@ -403,14 +421,14 @@ mod tests {
             drift_free: f64::INFINITY,
             ..Default::default()
         });
-        // A restart forgets the drift, and the settling after it is not counted as one.
+        // A restart holds the drift, and the settling after it is not counted in it.
         let mut restarted = adaptive.clone();
         restarted.restart(0.5);
-        assert_eq!(restarted.drift(), 0.0);
+        assert_eq!(restarted.drift(), adaptive.drift());
         restarted.predict(turn.yaw_rate * turn.speed, turn.yaw_rate, turn.speed, 0.01);
         restarted.correct(&vehicle, &turn);
         assert!(restarted.vy() < -0.2, "settled at {}", restarted.vy());
-        assert_eq!(restarted.drift(), 0.0);
+        assert_eq!(restarted.drift(), adaptive.drift());
         let error = |o: &LateralVelocityObserver| (o.vy() - vy_true).abs();
         eprintln!(
             "bank {bank_rate:.3} m/s²: adaptive reads {:.3}, V_y off by {:.4} (σ {:.4}); \

@@ -496,8 +496,8 @@ impl FrictionEstimator for TraditionalMhe {
         let p = &self.p;
 
         // Validity and bounds as for the hierarchical method: samples of loaded, excited,
-        // quasi-steady tires carry information, and the deviation is their statistics and the
-        // error they share.
+        // quasi-steady tires carry information, and the deviation is their statistics, the
+        // error they share and the accelerometer's unexplained share.
         let mu = self.mu();
         // The window is short (10 samples), so its μ scatters from step to step (by ±0.011
         // at μ 0.4 on the hatchback's 2.5° ramp): what "within 10 %" is a share of is the
@@ -569,7 +569,8 @@ impl FrictionEstimator for TraditionalMhe {
             .deviation
             .sigma(&p.friction, mu)
             .hypot(transient_error)
-            .hypot((used - mu).max(0.0));
+            .hypot((used - mu).max(0.0))
+            .hypot(mu * self.front_end.unexplained_share(s.m.ay));
         let changed = road_change_probability(&p.friction, self.quiet_distance);
         let b = bounds(&p.friction, mu, sigma, used, changed, self.last_bounds);
         self.last_bounds = Some(b);
