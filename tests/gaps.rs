@@ -214,10 +214,10 @@ fn assert_gaps_recovered(method: Method, cases: u64, within: f64, false_valid_sh
     );
 }
 
-/// Measured (100 cases): recovery median 0.02 s, 90 % 0.08 s, worst 0.57 s (0.03 and 0.15 s
-/// while the observer counted a restart's settling as drift, which grew `V_y`'s variance,
-/// but with the accelerometer's unexplained share in the deviation held the estimate
-/// invalid for up to 1.5 s); no wrong valid μ,
+/// Measured (100 cases): recovery median 0.02 s, 90 % 0.08 s, worst 0.57 s. (While the `V_y`
+/// observer counted a restart's settling as drift, 0.03 and 0.15 s; with the unexplained
+/// share of `FrontEnd::unexplained_share` that settling held the estimate invalid for up to
+/// 1.5 s, so it is no longer counted.) No wrong valid μ,
 /// the truth never outside the bounds. Before repeated times were passed over, the cases with
 /// repeats took 2.1–7.3 s, and one was not valid again to the end; before a restart's `V_y`
 /// was as unknown as a turn's, the 90 % point was 0.55 s and the worst 0.72 s.

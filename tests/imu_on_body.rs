@@ -99,7 +99,7 @@ fn a_body_fixed_imu_is_levelled_by_the_roll_and_pitch_gradients() {
 /// Issue 11's claims with a body-fixed IMU: every scenario of the availability test on every
 /// car, both turns, one sensor seed (102 drives). Measured levelled: valid 7.7 % of the steps,
 /// 0.01 % of them more than 10 % off, the truth below the lower bound 0.0 % and above the
-/// upper 0.5 % (the road-plane IMU's 7.5, 0.01, 0.0 and 0.5 %). Not levelled (a config that
+/// upper 0.5 % (the road-plane IMU's 7.5, 0.01, 0.0 and 0.5 % on this seed). Not levelled (a config that
 /// leaves `imu_on_body` out), the ramps read 13–17 % high, but the share of `a_y` that the
 /// kinematics leave unexplained is owned by the deviation (`FrontEnd::unexplained_share`):
 /// valid 1.3 %, 0.05 % of them more than 10 % off, the truth below the lower bound 0.1 %,

@@ -201,14 +201,14 @@ struct Manoeuvre {
 /// Valid steps, and those more than 10 % off the truth, of one manoeuvre on `grade` (by
 /// distance) over every car and seeds 1 and 2 (the second with the accelerometer's offset
 /// negated), each car configured with its own parameters, drag and rolling resistance.
-fn longitudinal_on(m: &Manoeuvre, grade: &[(f64, f64)]) -> Vec<(Car, usize, usize)> {
+fn longitudinal_on(m: &Manoeuvre, slopes: &Slopes) -> Vec<(Car, usize, usize)> {
     let o = Overrides {
         mu: Some(m.mu),
         accel_g: m.accel_g,
         ..Default::default()
     };
     let mut scenario = Scenario::new(m.kind, &o);
-    scenario.slopes.grade = grade.to_vec();
+    scenario.slopes = slopes.clone();
     Car::ALL
         .into_iter()
         .map(|car| {
@@ -246,9 +246,13 @@ fn longitudinal_on(m: &Manoeuvre, grade: &[(f64, f64)]) -> Vec<(Car, usize, usiz
 /// and follows a grade that changes under the wheels. Wheel spin on μ 0.2, a 0.3 g braking on
 /// μ 0.3, ABS on ice (μ 0.15) and a 0.4 g braking on μ 0.5 (under 0.8 μ g: not valid on the
 /// level), on 2 % and 6 % climbs and descents and on a road that goes from level to 6 % over
-/// 15–20 m during the manoeuvre (a sharp sag or crest). Asserted: on every row at most 0.5 % of
-/// the valid steps more than 10 % off, and each car valid at least half as often as on the
-/// level road. Before the speed filter was a Kalman filter, wheel spin on ±6 % was valid and
+/// 15–20 m during the manoeuvre (a sharp sag or crest), and on ±3 % banks. Asserted: on every
+/// row at most 0.5 % of the valid steps more than 10 % off, and each car valid at least half
+/// as often as on the level road; but wheel spin on a bank, measured and not yet asserted:
+/// the SUV reads 0.17–0.18 on μ 0.2 with bounds that leave the truth out, 108 and 140 of
+/// about 1,500 valid steps more than 10 % off (the same before the unexplained share, at
+/// 56cf1f9; its `V_y` and lateral forces are right, so the longitudinal path is the suspect).
+/// The brakings and ABS on the banks: none more than 10 % off. Before the speed filter was a Kalman filter, wheel spin on ±6 % was valid and
 /// more than 10 % off on 28–100 % of its valid steps on every car, and the 0.4 g braking
 /// uphill on nearly all. A change over 7 m (a ramp's) is too fast: with the accelerometer
 /// reading 0.02 m/s² low, wheel spin into a descent read 10–11.5 % low on 19 of 1,563 valid
@@ -290,22 +294,36 @@ fn traction_and_braking_on_grades_read_the_road() {
     let mut failures = Vec::new();
     for m in manoeuvres {
         let (from, to) = m.grade_change;
-        let level = longitudinal_on(&m, &[]);
-        let mut roads: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
+        let level = longitudinal_on(&m, &Slopes::uniform(0.0, 0.0));
+        let mut roads: Vec<(String, Slopes)> = Vec::new();
         for grade in [-0.06, -0.02, 0.02, 0.06] {
             roads.push((
                 format!("a {:+.0} % grade", 100.0 * grade),
-                vec![(0.0, grade)],
+                Slopes::uniform(grade, 0.0),
             ));
         }
         for grade in [-0.06, 0.06] {
             roads.push((
                 format!("level to {:+.0} % at {from}-{to} m", 100.0 * grade),
-                vec![(from, 0.0), (to, grade)],
+                Slopes {
+                    grade: vec![(from, 0.0), (to, grade)],
+                    bank: Vec::new(),
+                },
             ));
         }
-        for (road, grade) in roads {
-            let rows = longitudinal_on(&m, &grade);
+        // A bank the offsets do not learn from a fresh start (beyond 0.25 m/s²): the
+        // accelerometer reads `g sin φ` that the kinematics do not, as an unlevelled IMU's
+        // roll, and only the lateral paths own that share.
+        for bank in [-0.03, 0.03] {
+            roads.push((
+                format!("a {:+.0} % bank", 100.0 * bank),
+                Slopes::uniform(0.0, bank),
+            ));
+        }
+        for (road, slopes) in roads {
+            // Known and open: wheel spin on a banked straight (README, What is not done yet).
+            let asserted = m.kind != ScenarioKind::Accelerate || slopes.bank.is_empty();
+            let rows = longitudinal_on(&m, &slopes);
             let (valid, wrong) = rows.iter().fold((0, 0), |(v, w), r| (v + r.1, w + r.2));
             let per_car: Vec<String> = rows
                 .iter()
@@ -319,7 +337,7 @@ fn traction_and_braking_on_grades_read_the_road() {
             );
             eprintln!("{line}");
             let scarce = rows.iter().zip(&level).any(|(r, l)| 2 * r.1 < l.1);
-            if wrong as f64 > 0.005 * valid as f64 || scarce {
+            if asserted && (wrong as f64 > 0.005 * valid as f64 || scarce) {
                 failures.push(line);
             }
         }

@@ -122,6 +122,9 @@ impl FrictionEstimator for Hierarchical {
         } else {
             self.quiet_distance + s.m.speed.abs() * s.dt
         };
+        // The lateral paths' forces come from the accelerometer, and own the share of it
+        // that the kinematics leave unexplained; the longitudinal path's do not.
+        let share = self.front_end.unexplained_share(s.m.ay);
         let lateral = self
             .friction
             .as_ref()
@@ -129,7 +132,7 @@ impl FrictionEstimator for Hierarchical {
             .map(|(friction, load)| Belief {
                 mu: friction.mu(),
                 confidence: friction.confidence(&p.friction, load),
-                sigma: friction.sigma(&p.friction),
+                sigma: friction.sigma(&p.friction).hypot(friction.mu() * share),
             });
         let merged = lateral.map(|lateral| {
             let (mu, confidence) = merge(
@@ -158,9 +161,7 @@ impl FrictionEstimator for Hierarchical {
         let fused = fuse(mu, loads, confidence, self.mu);
         self.mu = fused.max(used);
         let refuted_by = (used - fused).max(0.0);
-        let sigma = fused_deviation(mu, sigma, loads, confidence)
-            .hypot(refuted_by)
-            .hypot(self.mu * self.front_end.unexplained_share(s.m.ay));
+        let sigma = fused_deviation(mu, sigma, loads, confidence).hypot(refuted_by);
         let changed = road_change_probability(&p.friction, self.quiet_distance);
         let b = bounds(&p.friction, self.mu, sigma, used, changed, self.last_bounds);
         self.last_bounds = Some(b);

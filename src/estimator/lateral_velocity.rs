@@ -36,7 +36,7 @@
 //! still their own (the inverse tire model, or the MHE).
 //!
 //! **A bank the kinematics miss.** On a road banked by φ the accelerometer reads the tires'
-//! force, `g sin φ` short of the turn, and the kinematics drift at that rate (0.59 m/s² on
+//! force, `g sin φ` short of a turn into the bank, and the kinematics drift at that rate (0.59 m/s² on
 //! 6 %), which the offsets learnt on straights hold only where the bank was already there.
 //! A fixed process noise of `V_y` then trusts a drifting prediction: the corrections, pulling
 //! `V_y` back at the bank's rate, were too weak, the observer's μ took up the rest along the
@@ -243,7 +243,7 @@ impl LateralVelocityObserver {
         // guess to the tires': a settling, not an unexplained acceleration (counted after a
         // restart, they held the estimate invalid for up to 1.5 s after a gap mid-turn).
         let settling = self.previous_forces.is_none() || self.settling > 0.0;
-        self.settling -= self.dt;
+        self.settling = (self.settling - self.dt).max(0.0);
         let previous = self.previous_forces.replace(m.forces).unwrap_or(m.forces);
         if self.dt > 0.0 {
             let k = self.dt / (t.force_rate_smoothing + self.dt);
@@ -312,12 +312,13 @@ impl LateralVelocityObserver {
     /// larger slip at a lower μ gives the same forces, from its initial μ: after a 1 s gap at
     /// the limit of a μ 0.4 turn it took 1.4–2.3 s to be valid again, and on one replay of a
     /// VM's bus it settled at 0.5 (the front axle's estimate with it). The drift is held
-    /// through the settling that follows: what made it (a bank, an accelerometer that reads
-    /// gravity) is most likely still there.
+    /// through the settling that follows, as what made it (a bank, an accelerometer that
+    /// reads gravity) most likely still is, but fades over the gap with `drift_memory`: after
+    /// a stop the road is another.
     pub fn restart(&mut self, elapsed: f64) {
         let t = &self.tuning;
         let mu = self.x[MU];
-        let drift = self.drift;
+        let drift = self.drift * (-elapsed.max(0.0) / t.drift_memory).exp();
         let grown = self.p[(MU, MU)] + t.mu_process_noise.powi(2) * elapsed.max(0.0);
         let mu_variance = grown.min(t.mu_uncertainty.powi(2));
         self.reset();
@@ -421,14 +422,36 @@ mod tests {
             drift_free: f64::INFINITY,
             ..Default::default()
         });
-        // A restart holds the drift, and the settling after it is not counted in it.
+        // A restart holds the drift, faded over the gap, and the settling of the next
+        // `drift_smoothing` (1 s) is not counted in it; after that, on a level road, it fades.
         let mut restarted = adaptive.clone();
         restarted.restart(0.5);
-        assert_eq!(restarted.drift(), adaptive.drift());
-        restarted.predict(turn.yaw_rate * turn.speed, turn.yaw_rate, turn.speed, 0.01);
-        restarted.correct(&vehicle, &turn);
+        let held = adaptive.drift() * (-0.5 / LateralVelocityTuning::default().drift_memory).exp();
+        assert!(
+            (restarted.drift() - held).abs() < 1e-12,
+            "{}",
+            restarted.drift()
+        );
+        let level = |o: &mut LateralVelocityObserver, steps| {
+            for _ in 0..steps {
+                o.predict(turn.yaw_rate * turn.speed, turn.yaw_rate, turn.speed, 0.01);
+                o.correct(&vehicle, &turn);
+            }
+        };
+        level(&mut restarted, 1);
         assert!(restarted.vy() < -0.2, "settled at {}", restarted.vy());
-        assert_eq!(restarted.drift(), adaptive.drift());
+        level(&mut restarted, 90);
+        assert_eq!(restarted.drift(), held);
+        level(&mut restarted, 200);
+        assert!(
+            restarted.drift().abs() < 0.5 * held.abs(),
+            "{} held {held}",
+            restarted.drift()
+        );
+        // A gap of unknown length forgets it.
+        let mut forgotten = adaptive.clone();
+        forgotten.restart(f64::INFINITY);
+        assert_eq!(forgotten.drift(), 0.0);
         let error = |o: &LateralVelocityObserver| (o.vy() - vy_true).abs();
         eprintln!(
             "bank {bank_rate:.3} m/s²: adaptive reads {:.3}, V_y off by {:.4} (σ {:.4}); \
