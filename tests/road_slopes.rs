@@ -241,24 +241,9 @@ fn longitudinal_on(m: &Manoeuvre, slopes: &Slopes) -> Vec<(Car, usize, usize)> {
         .collect()
 }
 
-/// Traction and braking on grades: the accelerometer reads a grade's `g sin θ` beyond the
-/// speed's change, and the speed filter learns it as an offset of a_x within half a second,
-/// and follows a grade that changes under the wheels. Wheel spin on μ 0.2, a 0.3 g braking on
-/// μ 0.3, ABS on ice (μ 0.15) and a 0.4 g braking on μ 0.5 (under 0.8 μ g: not valid on the
-/// level), on 2 % and 6 % climbs and descents and on a road that goes from level to 6 % over
-/// 15–20 m during the manoeuvre (a sharp sag or crest), and on ±3 % banks. Asserted: on every
-/// row at most 0.5 % of the valid steps more than 10 % off, and each car valid at least half
-/// as often as on the level road; but wheel spin on a bank, measured and not yet asserted:
-/// the SUV reads 0.17–0.18 on μ 0.2 with bounds that leave the truth out, 108 and 140 of
-/// about 1,500 valid steps more than 10 % off (the same before the unexplained share, at
-/// 56cf1f9; its `V_y` and lateral forces are right, so the longitudinal path is the suspect).
-/// The brakings and ABS on the banks: none more than 10 % off. Before the speed filter was a Kalman filter, wheel spin on ±6 % was valid and
-/// more than 10 % off on 28–100 % of its valid steps on every car, and the 0.4 g braking
-/// uphill on nearly all. A change over 7 m (a ramp's) is too fast: with the accelerometer
-/// reading 0.02 m/s² low, wheel spin into a descent read 10–11.5 % low on 19 of 1,563 valid
-/// steps.
-#[test]
-fn traction_and_braking_on_grades_read_the_road() {
+/// The longitudinal path's manoeuvres. Wheel spin from 8 m (1 s at 30 km/h) to about 50 m;
+/// the brakings from 44 m.
+fn manoeuvres() -> [Manoeuvre; 4] {
     let manoeuvre = |name, kind, mu, accel_g, grade_change| Manoeuvre {
         name,
         kind,
@@ -266,8 +251,7 @@ fn traction_and_braking_on_grades_read_the_road() {
         accel_g,
         grade_change,
     };
-    let manoeuvres = [
-        // Wheel spin from 8 m (1 s at 30 km/h) to about 50 m; the brakings from 44 m.
+    [
         manoeuvre(
             "wheel spin on μ 0.2",
             ScenarioKind::Accelerate,
@@ -290,11 +274,68 @@ fn traction_and_braking_on_grades_read_the_road() {
             Some(0.4),
             (50.0, 70.0),
         ),
-    ];
+    ]
+}
+
+/// ±3 % banks all along: more than the offsets learn from a fresh start (0.25 m/s²), so the
+/// accelerometer reads `g sin φ` that the kinematics do not, as an unlevelled IMU's roll.
+fn banks() -> Vec<(String, Slopes)> {
+    [-0.03, 0.03]
+        .into_iter()
+        .map(|bank| {
+            (
+                format!("a {:+.0} % bank", 100.0 * bank),
+                Slopes::uniform(0.0, bank),
+            )
+        })
+        .collect()
+}
+
+/// Runs `m` on each road against the level road: the rows that fail, more than 0.5 % of the
+/// valid steps more than 10 % off or a car valid less than half as often as on the level.
+fn longitudinal_failures(m: &Manoeuvre, roads: &[(String, Slopes)]) -> Vec<String> {
+    let level = longitudinal_on(m, &Slopes::default());
     let mut failures = Vec::new();
-    for m in manoeuvres {
+    for (road, slopes) in roads {
+        let rows = longitudinal_on(m, slopes);
+        let (valid, wrong) = rows.iter().fold((0, 0), |(v, w), r| (v + r.1, w + r.2));
+        let per_car: Vec<String> = rows
+            .iter()
+            .zip(&level)
+            .map(|(r, l)| format!("{} {} (level {})", r.0, r.1, l.1))
+            .collect();
+        let line = format!(
+            "{}, {road}: valid and more than 10 % off {wrong} of {valid}; valid {}",
+            m.name,
+            per_car.join(", ")
+        );
+        eprintln!("{line}");
+        let scarce = rows.iter().zip(&level).any(|(r, l)| 2 * r.1 < l.1);
+        if wrong as f64 > 0.005 * valid as f64 || scarce {
+            failures.push(line);
+        }
+    }
+    failures
+}
+
+/// Traction and braking on grades: the accelerometer reads a grade's `g sin θ` beyond the
+/// speed's change, and the speed filter learns it as an offset of a_x within half a second,
+/// and follows a grade that changes under the wheels. Wheel spin on μ 0.2, a 0.3 g braking on
+/// μ 0.3, ABS on ice (μ 0.15) and a 0.4 g braking on μ 0.5 (under 0.8 μ g: not valid on the
+/// level), on 2 % and 6 % climbs and descents and on a road that goes from level to 6 % over
+/// 15–20 m during the manoeuvre (a sharp sag or crest); the brakings and ABS on ±3 % banks
+/// too (none more than 10 % off; wheel spin on them is the ignored test below). Asserted: on
+/// every row at most 0.5 % of the valid steps more than 10 % off, and each car valid at
+/// least half as often as on the level road. Before the speed filter was a Kalman filter,
+/// wheel spin on ±6 % was valid and more than 10 % off on 28–100 % of its valid steps on
+/// every car, and the 0.4 g braking uphill on nearly all. A change over 7 m (a ramp's) is too
+/// fast: with the accelerometer reading 0.02 m/s² low, wheel spin into a descent read
+/// 10–11.5 % low on 19 of 1,563 valid steps.
+#[test]
+fn traction_and_braking_on_grades_read_the_road() {
+    let mut failures = Vec::new();
+    for m in manoeuvres() {
         let (from, to) = m.grade_change;
-        let level = longitudinal_on(&m, &Slopes::uniform(0.0, 0.0));
         let mut roads: Vec<(String, Slopes)> = Vec::new();
         for grade in [-0.06, -0.02, 0.02, 0.06] {
             roads.push((
@@ -311,36 +352,24 @@ fn traction_and_braking_on_grades_read_the_road() {
                 },
             ));
         }
-        // A bank the offsets do not learn from a fresh start (beyond 0.25 m/s²): the
-        // accelerometer reads `g sin φ` that the kinematics do not, as an unlevelled IMU's
-        // roll, and only the lateral paths own that share.
-        for bank in [-0.03, 0.03] {
-            roads.push((
-                format!("a {:+.0} % bank", 100.0 * bank),
-                Slopes::uniform(0.0, bank),
-            ));
+        if m.kind != ScenarioKind::Accelerate {
+            roads.extend(banks());
         }
-        for (road, slopes) in roads {
-            // Known and open: wheel spin on a banked straight (README, What is not done yet).
-            let asserted = m.kind != ScenarioKind::Accelerate || slopes.bank.is_empty();
-            let rows = longitudinal_on(&m, &slopes);
-            let (valid, wrong) = rows.iter().fold((0, 0), |(v, w), r| (v + r.1, w + r.2));
-            let per_car: Vec<String> = rows
-                .iter()
-                .zip(&level)
-                .map(|(r, l)| format!("{} {} (level {})", r.0, r.1, l.1))
-                .collect();
-            let line = format!(
-                "{}, {road}: valid and more than 10 % off {wrong} of {valid}; valid {}",
-                m.name,
-                per_car.join(", ")
-            );
-            eprintln!("{line}");
-            let scarce = rows.iter().zip(&level).any(|(r, l)| 2 * r.1 < l.1);
-            if asserted && (wrong as f64 > 0.005 * valid as f64 || scarce) {
-                failures.push(line);
-            }
-        }
+        failures.extend(longitudinal_failures(&m, &roads));
     }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// Open (README, What is not done yet): wheel spin on μ 0.2 on a ±3 % banked straight. The
+/// SUV reads 0.17–0.18, valid, with bounds that leave the truth out: 108 and 140 of about
+/// 1,500 valid steps more than 10 % off over the three cars (the same at 56cf1f9, before the
+/// accelerometer's unexplained share). Its `V_y` and lateral forces match the truth's, so
+/// the longitudinal path's combined slip is the suspect. The same claims as the grades'
+/// test; `cargo test --release --test road_slopes -- --ignored` runs it.
+#[test]
+#[ignore = "open: wheel spin on a banked straight reads 12 % low on the SUV"]
+fn wheel_spin_on_a_banked_straight_reads_the_road() {
+    let [wheel_spin, ..] = manoeuvres();
+    let failures = longitudinal_failures(&wheel_spin, &banks());
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }

@@ -36,8 +36,9 @@
 //! still their own (the inverse tire model, or the MHE).
 //!
 //! **A bank the kinematics miss.** On a road banked by φ the accelerometer reads the tires'
-//! force, `g sin φ` short of a turn into the bank, and the kinematics drift at that rate (0.59 m/s² on
-//! 6 %), which the offsets learnt on straights hold only where the bank was already there.
+//! force, `g sin φ` short of a turn into the bank, and the kinematics drift at that rate
+//! (0.59 m/s² on 6 %), which the offsets learnt on straights hold only where the bank was
+//! already there.
 //! A fixed process noise of `V_y` then trusts a drifting prediction: the corrections, pulling
 //! `V_y` back at the bank's rate, were too weak, the observer's μ took up the rest along the
 //! ridge above, and a curve banked 6 % into the turn read μ 0.4 as 0.67, valid. So the
@@ -48,7 +49,8 @@
 //! innovation-based adaptive process noise). `V_y` then follows the tires, and its larger
 //! deviation reaches the friction filter through the slip angles' noise. The first correction
 //! after a start, and the corrections of the first `drift_smoothing` seconds after a restart,
-//! which pull `V_y` from its guess to the tires', are not counted; a restart holds the drift.
+//! which pull `V_y` from its guess to the tires', are not counted; a restart holds the drift,
+//! faded over the gap.
 //! On level roads the availability figures moved by at most 0.1 point (README). Why not
 //! learn the bank as a state: a third state, a random walk in the kinematics, learnt the tire
 //! model's own mismatch in S-bends as well, and the truth was above the upper bound 7.4 % of
