@@ -322,12 +322,41 @@ pub struct Inputs {
     pub yaw_rate: Option<InputSignal>,
     pub lateral_acceleration: Option<InputSignal>,
     pub longitudinal_acceleration: Option<InputSignal>,
-    /// The mean wheel speed of the front and of the rear axle (both or neither): the
-    /// axle's two wheel-speed signals with `combine = "mean"`. Optional: with them the
-    /// estimator also reads μ from braking and traction (the longitudinal path); a stale
-    /// wheel speed leaves that path out for the step and does not stop the estimator.
+    /// The speed of each wheel, front left, front right, rear left, rear right (all four or
+    /// none). Optional: with them the estimator also reads μ from braking and traction (the
+    /// longitudinal path), each wheel at its own slip; a stale wheel speed leaves that path
+    /// out for the step and does not stop the estimator.
+    pub wheel_speed_fl: Option<InputSignal>,
+    pub wheel_speed_fr: Option<InputSignal>,
+    pub wheel_speed_rl: Option<InputSignal>,
+    pub wheel_speed_rr: Option<InputSignal>,
+    /// Instead of the four, the mean wheel speed of the front and of the rear axle (both or
+    /// neither), for a bus that sends only those, or the axle's two signals with
+    /// `combine = "mean"`: each axle's wheels then count as one, and an open differential's
+    /// wheel that spins apart from the other reads μ low (the SUV's wheel spin on a 3 %
+    /// bank: 0.17 on μ 0.2).
     pub wheel_speed_front: Option<InputSignal>,
     pub wheel_speed_rear: Option<InputSignal>,
+}
+
+impl Inputs {
+    /// The per-wheel inputs' config names, in the order the pipeline resolves them.
+    pub const WHEELS: [&'static str; 4] = [
+        "wheel_speed_fl",
+        "wheel_speed_fr",
+        "wheel_speed_rl",
+        "wheel_speed_rr",
+    ];
+
+    /// The per-wheel inputs, in [`Inputs::WHEELS`]' order.
+    pub fn wheels(&self) -> [&Option<InputSignal>; 4] {
+        [
+            &self.wheel_speed_fl,
+            &self.wheel_speed_fr,
+            &self.wheel_speed_rl,
+            &self.wheel_speed_rr,
+        ]
+    }
 }
 
 /// One quantity: a message, one or more of its signals, and how to turn them into SI with
@@ -671,6 +700,12 @@ pub enum ValueProblem {
     CertWithoutKey,
     #[error("needs [inputs.{0}] too: wheel speeds come per axle, front and rear")]
     WheelSpeedUnpaired(&'static str),
+    #[error("needs [inputs.{0}] too: wheel speeds come for all four wheels or none")]
+    WheelSpeedMissing(&'static str),
+    #[error(
+        "is given with the per-wheel [inputs.wheel_speed_fl] and the others: give one or the other"
+    )]
+    WheelSpeedTwice,
     /// The vehicle's own check, whose message names the key.
     #[error("{0}")]
     Vehicle(String),
@@ -830,6 +865,21 @@ impl Config {
             }
             _ => {}
         }
+        let wheels = self.inputs.wheels();
+        if let Some(given) = wheels.iter().position(|w| w.is_some()) {
+            if let Some(missing) = wheels.iter().position(|w| w.is_none()) {
+                return Err((
+                    format!("inputs.{}", Inputs::WHEELS[given]),
+                    ValueProblem::WheelSpeedMissing(Inputs::WHEELS[missing]),
+                ));
+            }
+            if self.inputs.wheel_speed_front.is_some() {
+                return Err((
+                    "inputs.wheel_speed_front".into(),
+                    ValueProblem::WheelSpeedTwice,
+                ));
+            }
+        }
         for (name, input) in self.inputs.iter() {
             let key = |field: &str| format!("inputs.{name}.{field}");
             if input.signals.is_empty() {
@@ -899,6 +949,10 @@ impl Inputs {
             ("yaw_rate", &self.yaw_rate),
             ("lateral_acceleration", &self.lateral_acceleration),
             ("longitudinal_acceleration", &self.longitudinal_acceleration),
+            ("wheel_speed_fl", &self.wheel_speed_fl),
+            ("wheel_speed_fr", &self.wheel_speed_fr),
+            ("wheel_speed_rl", &self.wheel_speed_rl),
+            ("wheel_speed_rr", &self.wheel_speed_rr),
             ("wheel_speed_front", &self.wheel_speed_front),
             ("wheel_speed_rear", &self.wheel_speed_rear),
         ]
@@ -1080,6 +1134,39 @@ mod tests {
         assert!(e.contains("mas") && e.contains("line 3"), "{e}");
         let e = error("[tyre]\n");
         assert!(e.contains("tyre"), "{e}");
+    }
+
+    /// Wheel speeds come all four or none, or as the two axle means, not both ways; the
+    /// error names the key and its line.
+    #[test]
+    fn wheel_speeds_come_all_four_or_per_axle() {
+        let wheel = |name: &str, signal: &str| {
+            format!("[inputs.{name}]\nmessage = \"WHEEL_SPEEDS\"\nsignals = [\"{signal}\"]\n")
+        };
+        let three = [
+            wheel("wheel_speed_fl", "WHEEL_SPEED_FL"),
+            wheel("wheel_speed_fr", "WHEEL_SPEED_FR"),
+            wheel("wheel_speed_rr", "WHEEL_SPEED_RR"),
+        ]
+        .concat();
+        let e = error(&three);
+        assert!(
+            e.contains("inputs.wheel_speed_fl")
+                && e.contains("line 1")
+                && e.contains("needs [inputs.wheel_speed_rl] too"),
+            "{e}"
+        );
+        let four = three + &wheel("wheel_speed_rl", "WHEEL_SPEED_RL");
+        let c = Config::parse(&four).unwrap();
+        assert!(c.inputs.wheels().iter().all(|w| w.is_some()));
+        let both = four
+            + &wheel("wheel_speed_front", "WHEEL_SPEED_FL")
+            + &wheel("wheel_speed_rear", "WHEEL_SPEED_RL");
+        let e = error(&both);
+        assert!(
+            e.contains("inputs.wheel_speed_front") && e.contains("give one or the other"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -7,7 +7,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::estimator::{Axles, Estimate, Measurement};
+use crate::estimator::{Axles, Estimate, Measurement, Sides};
 
 /// One sensor sample, with the simulator's truth where it is known.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -48,21 +48,15 @@ impl SensorSample {
             yaw_rate: self.yaw_rate,
             ay: self.ay,
             ax: self.ax,
-            wheel_speeds: self.axle_wheel_speeds(),
+            wheel_speeds: self.wheel_speeds(),
         }
     }
 
-    /// The mean wheel speed of each axle, when the sample has all four.
-    pub fn axle_wheel_speeds(&self) -> Option<Axles<f64>> {
-        let (fl, fr, rl, rr) = (
-            self.wheel_fl?,
-            self.wheel_fr?,
-            self.wheel_rl?,
-            self.wheel_rr?,
-        );
+    /// The four wheel speeds, when the sample has all four.
+    pub fn wheel_speeds(&self) -> Option<Axles<Sides<f64>>> {
         Some(Axles {
-            front: 0.5 * (fl + fr),
-            rear: 0.5 * (rl + rr),
+            front: Sides::new(self.wheel_fl?, self.wheel_fr?),
+            rear: Sides::new(self.wheel_rl?, self.wheel_rr?),
         })
     }
 
@@ -231,15 +225,16 @@ mod tests {
     }
 
     #[test]
-    fn wheel_speeds_are_read_and_averaged_per_axle() {
+    fn wheel_speeds_are_read_wheel_by_wheel() {
         let text = "t,speed,steer,yaw_rate,ay,ax,wheel_fl,wheel_fr,wheel_rl,wheel_rr\n\
                     0.0,10,0,0,0,0,9.8,10.0,10.2,10.4\n\
                     0.01,10,0,0,0,0,,,,\n";
         let s = read_samples(Path::new("w.csv"), text.as_bytes()).unwrap();
         let w = s[0].measurement().wheel_speeds.unwrap();
-        assert!(
-            (w.front - 9.9).abs() < 1e-12 && (w.rear - 10.3).abs() < 1e-12,
-            "{w:?}"
+        assert_eq!(
+            w,
+            Axles::new(Sides::new(9.8, 10.0), Sides::new(10.2, 10.4)),
+            "in the columns' order: front left, front right, rear left, rear right"
         );
         assert_eq!(s[1].measurement().wheel_speeds, None);
         assert_eq!(s[0].without_wheel_speeds().measurement().wheel_speeds, None);

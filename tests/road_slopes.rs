@@ -323,8 +323,9 @@ fn longitudinal_failures(m: &Manoeuvre, roads: &[(String, Slopes)]) -> Vec<Strin
 /// and follows a grade that changes under the wheels. Wheel spin on μ 0.2, a 0.3 g braking on
 /// μ 0.3, ABS on ice (μ 0.15) and a 0.4 g braking on μ 0.5 (under 0.8 μ g: not valid on the
 /// level), on 2 % and 6 % climbs and descents and on a road that goes from level to 6 % over
-/// 15–20 m during the manoeuvre (a sharp sag or crest); the brakings and ABS on ±3 % banks
-/// too (none more than 10 % off; wheel spin on them is the ignored test below). Asserted: on
+/// 15–20 m during the manoeuvre (a sharp sag or crest), and on ±3 % banks (none more than
+/// 10 % off; before each wheel's own slip, the SUV's wheel spin there read 0.17–0.18 on μ
+/// 0.2, valid, on 52–88 valid steps of a drive). Asserted: on
 /// every row at most 0.5 % of the valid steps more than 10 % off, and each car valid at
 /// least half as often as on the level road. Before the speed filter was a Kalman filter,
 /// wheel spin on ±6 % was valid and more than 10 % off on 28–100 % of its valid steps on
@@ -352,24 +353,8 @@ fn traction_and_braking_on_grades_read_the_road() {
                 },
             ));
         }
-        if m.kind != ScenarioKind::Accelerate {
-            roads.extend(banks());
-        }
+        roads.extend(banks());
         failures.extend(longitudinal_failures(&m, &roads));
     }
-    assert!(failures.is_empty(), "{}", failures.join("\n"));
-}
-
-/// Open (README, What is not done yet): wheel spin on μ 0.2 on a ±3 % banked straight. The
-/// SUV reads 0.17–0.18, valid, with bounds that leave the truth out: 108 and 140 of about
-/// 1,500 valid steps more than 10 % off over the three cars (the same at 56cf1f9, before the
-/// accelerometer's unexplained share). Its `V_y` and lateral forces match the truth's, so
-/// the longitudinal path's combined slip is the suspect. The same claims as the grades'
-/// test; `cargo test --release --test road_slopes -- --ignored` runs it.
-#[test]
-#[ignore = "open: wheel spin on a banked straight reads 12 % low on the SUV"]
-fn wheel_spin_on_a_banked_straight_reads_the_road() {
-    let [wheel_spin, ..] = manoeuvres();
-    let failures = longitudinal_failures(&wheel_spin, &banks());
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }

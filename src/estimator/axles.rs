@@ -1,6 +1,7 @@
 //! Front and rear: the one shape of every per-axle quantity (loads, forces, slip angles, tire
 //! models, filters), so that no value travels as a bare `[f64; 2]` whose order a reader must
-//! remember.
+//! remember; and left and right ([`Sides`]), for what differs between an axle's two wheels
+//! (their speeds, loads and slips).
 
 use std::ops::{Index, IndexMut};
 
@@ -80,6 +81,54 @@ impl<T> IndexMut<Axle> for Axles<T> {
             Axle::Front => &mut self.front,
             Axle::Rear => &mut self.rear,
         }
+    }
+}
+
+/// One value per side of an axle, left and right as the driver sits (ISO 8855: `y` to the
+/// left).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Sides<T = f64> {
+    pub left: T,
+    pub right: T,
+}
+
+impl<T> Sides<T> {
+    pub const fn new(left: T, right: T) -> Self {
+        Sides { left, right }
+    }
+
+    /// The same value on both sides.
+    pub fn both(value: T) -> Self
+    where
+        T: Clone,
+    {
+        Sides {
+            left: value.clone(),
+            right: value,
+        }
+    }
+
+    /// `f` applied to each side's value, left first.
+    pub fn map<U>(self, mut f: impl FnMut(T) -> U) -> Sides<U> {
+        Sides {
+            left: f(self.left),
+            right: f(self.right),
+        }
+    }
+
+    /// The values of two per-side quantities side by side.
+    pub fn zip<U>(self, other: Sides<U>) -> Sides<(T, U)> {
+        Sides {
+            left: (self.left, other.left),
+            right: (self.right, other.right),
+        }
+    }
+}
+
+impl Sides<f64> {
+    /// The mean of the two sides.
+    pub fn mean(&self) -> f64 {
+        0.5 * (self.left + self.right)
     }
 }
 

@@ -4,11 +4,16 @@
 //! - the **longitudinal force** of the axle from the x force balance: traction goes to the
 //!   driven axle(s) ([`VehicleParams::longitudinal_forces`]), a braking is split by the brake
 //!   balance `brake_front_share`;
-//! - the **slip ratio** `κ = (ω R − v)/v` of the axle's mean wheel speed against the vehicle
-//!   speed (the front wheels' speed along their own heading);
+//! - the **slip ratio** `κ = (ω R − v)/v` of each wheel against the ground under it (the
+//!   vehicle speed less the yaw rate's share across the track, the front wheels' along their
+//!   own heading);
 //! - μ from the **inverse longitudinal MF 5.2** (pure slip, Eq. 4.E9–4.E18, weighted by the
 //!   combined-slip `G_xα` of the axle's slip angle, Eq. 4.E50–4.E57): the μ at which the
-//!   car's tires (two per axle, at half the axle load) carry that force at those slips.
+//!   car's four tires, each at its own load (the lateral transfer on the outer wheel) and
+//!   slip, carry that force between them. Not the axle's mean slip: an open differential
+//!   gives both wheels the same torque, and where one is lighter (a bank, a turn) it spins
+//!   while the other grips; the mean of their slips carries more force on the concave curve
+//!   than the two do, and read the SUV's wheel spin on μ 0.2 on a 3 % bank as 0.17, valid.
 //!
 //! As on the lateral side, a sample says something about μ only away from the linear range
 //! (`F_x ≈ K_x κ` does not depend on μ). Its **excitation** is the nonlinearity
@@ -46,7 +51,7 @@
 use super::axles::Axles;
 use super::friction::{Decay, FrictionTuning, Observability};
 use super::tire::TireParams;
-use super::vehicle::{GRAVITY, VehicleParams};
+use super::vehicle::{GRAVITY, Sides, VehicleParams};
 use super::{EstimatorParams, Measurement};
 use nalgebra::{Matrix2, RowVector2, Vector2};
 
@@ -246,59 +251,50 @@ impl std::ops::Add for Slopes {
     }
 }
 
-/// An axle's two tires at half its load.
+/// One tire at its load and slip.
 #[derive(Debug, Clone, Copy)]
-struct AxleModel {
+struct WheelModel {
     tire: LongitudinalTire,
-    /// `G_xα` at this step's slip.
+    /// `G_xα` at this step's slips.
     weight: f64,
+    /// The wheel's slip ratio.
+    kappa: f64,
 }
 
-impl AxleModel {
+impl WheelModel {
+    fn new(p: &TireParams, load: f64, kappa: f64, alpha: f64) -> Self {
+        let tire = LongitudinalTire::new(p, load);
+        WheelModel {
+            weight: tire.g.weight(kappa, alpha),
+            tire,
+            kappa,
+        }
+    }
+
     #[cfg(test)]
     fn force(&self, kappa: f64, mu: f64) -> f64 {
-        2.0 * self.weight * self.tire.force(kappa, mu)
+        self.weight * self.tire.force(kappa, mu)
     }
 
     fn force_and_slopes(&self, kappa: f64, mu: f64) -> Slopes {
         let t = self.tire.force_and_slopes(kappa, mu);
-        let k = 2.0 * self.weight;
         Slopes {
-            force: k * t.force,
-            per_mu: k * t.per_mu,
-            per_kappa: k * t.per_kappa,
+            force: self.weight * t.force,
+            per_mu: self.weight * t.per_mu,
+            per_kappa: self.weight * t.per_kappa,
         }
     }
 
-    /// The most force the axle can carry per unit μ (`|sin| ≤ 1`).
+    /// The most force the tire can carry per unit μ (`|sin| ≤ 1`).
     fn peak_per_mu(&self) -> f64 {
-        (2.0 * self.weight * self.tire.mu_x0 * self.tire.fz).max(0.0)
+        (self.weight * self.tire.mu_x0 * self.tire.fz).max(0.0)
     }
 
-    /// Axle slip stiffness, N per unit slip.
+    /// Slip stiffness at this slip angle, N per unit slip.
     fn stiffness(&self) -> f64 {
-        2.0 * self.weight * self.tire.kx
-    }
-
-    #[cfg(test)]
-    /// `1 − F/(K_x κ)`: 0 in the linear range, towards 1 sliding. A force of the other sign
-    /// than its slip gives 0.
-    fn nonlinearity(&self, kappa: f64, fx: f64) -> f64 {
-        let linear = self.stiffness() * kappa;
-        if linear.abs() <= f64::EPSILON || fx * linear <= 0.0 {
-            return 0.0;
-        }
-        (1.0 - fx / linear).clamp(0.0, 1.0)
-    }
-
-    #[cfg(test)]
-    /// The μ in `[lo, hi]` at which the axle carries `fx` at `kappa`, as [`newton_mu`].
-    fn solve_mu(&self, kappa: f64, fx: f64, lo: f64, hi: f64) -> Option<f64> {
-        let start = fx.abs() / self.peak_per_mu();
-        newton_mu(|mu| self.force_and_slopes(kappa, mu), fx, lo, hi, start)
+        self.weight * self.tire.kx
     }
 }
-
 /// Newton steps below which the solve stops: the bisection it replaced ended within
 /// (1.2 − 0.05)/2⁴¹ ≈ 5e-13 of the root.
 const MU_TOLERANCE: f64 = 1e-12;
@@ -366,33 +362,57 @@ fn bisect_mu(force: impl Fn(f64) -> f64, fx: f64, lo: f64, hi: f64) -> Option<f6
     Some(0.5 * (a + b))
 }
 
-/// Both axles at their slip ratios.
+/// The car's four tires, front left, front right, rear left, rear right, each at its own
+/// load and slip: an open differential gives an axle's two wheels the same torque, and on a
+/// bank or in a turn the lighter one spins while the other grips. The mean of their slips
+/// then carries more force on the concave curve than the two do (the SUV's wheel spin on a
+/// 3 % bank read μ 0.2 as 0.17, valid).
 #[derive(Debug, Clone, Copy)]
 struct CarModel {
-    axles: Axles<AxleModel>,
-    kappa: Axles<f64>,
+    wheels: [WheelModel; 4],
 }
 
 impl CarModel {
-    #[cfg(test)]
-    fn force(&self, mu: f64) -> f64 {
-        self.axles.front.force(self.kappa.front, mu) + self.axles.rear.force(self.kappa.rear, mu)
+    /// The wheels of each axle at their loads, slips and the axle's slip angle.
+    fn new(
+        p: &TireParams,
+        loads: Axles<Sides<f64>>,
+        kappa: Axles<Sides<f64>>,
+        alpha: Axles<f64>,
+    ) -> Self {
+        let axle = |loads: Sides<f64>, kappa: Sides<f64>, alpha: f64| {
+            loads
+                .zip(kappa)
+                .map(|(load, kappa)| WheelModel::new(p, load, kappa, alpha))
+        };
+        let front = axle(loads.front, kappa.front, alpha.front);
+        let rear = axle(loads.rear, kappa.rear, alpha.rear);
+        CarModel {
+            wheels: [front.left, front.right, rear.left, rear.right],
+        }
     }
 
-    /// The car's force, its `∂F/∂μ`, and its `∂F/∂κ` with both slips moving together (what a
+    #[cfg(test)]
+    fn force(&self, mu: f64) -> f64 {
+        self.wheels.iter().map(|w| w.force(w.kappa, mu)).sum()
+    }
+
+    /// The car's force, its `∂F/∂μ`, and its `∂F/∂κ` with every slip moving together (what a
     /// slip error costs in force).
     fn force_and_slopes(&self, mu: f64) -> Slopes {
-        self.axles.front.force_and_slopes(self.kappa.front, mu)
-            + self.axles.rear.force_and_slopes(self.kappa.rear, mu)
+        (self.wheels.iter())
+            .map(|w| w.force_and_slopes(w.kappa, mu))
+            .fold(Slopes::default(), |a, b| a + b)
     }
 
     /// The share of their pure-slip stiffness the tires keep at their slip angles (the
-    /// combined-slip weights `G_xα`, weighted by each axle's stiffness and slip).
-    fn stiffness_share(&self, kappa: Axles<f64>) -> f64 {
-        let (f, r) = (&self.axles.front, &self.axles.rear);
-        let (kf, kr) = (kappa.front.abs(), kappa.rear.abs());
-        let pure = 2.0 * (f.tire.kx * kf + r.tire.kx * kr);
-        let kept = f.stiffness() * kf + r.stiffness() * kr;
+    /// combined-slip weights `G_xα`, weighted by each tire's stiffness and the size of
+    /// `kappa`, one slip per wheel).
+    fn stiffness_share(&self, kappa: [f64; 4]) -> f64 {
+        let (pure, kept) = (self.wheels.iter().zip(kappa))
+            .fold((0.0, 0.0), |(pure, kept), (w, k)| {
+                (pure + w.tire.kx * k.abs(), kept + w.stiffness() * k.abs())
+            });
         if pure > f64::EPSILON {
             kept / pure
         } else {
@@ -404,27 +424,44 @@ impl CarModel {
     /// combined-slip weights could be wrong by: [`CarModel::nonlinearity`] less
     /// `combined_slip_error` times what the weights take from the stiffness. In a straight
     /// line the weights are 1 and this is the nonlinearity.
-    fn saturation(&self, t: &LongitudinalTuning, kappa: Axles<f64>, fx: f64) -> f64 {
+    fn saturation(&self, t: &LongitudinalTuning, kappa: [f64; 4], fx: f64) -> f64 {
         let doubt = t.combined_slip_error * (1.0 - self.stiffness_share(kappa));
         self.nonlinearity(kappa, fx) - doubt
     }
 
-    /// `1 − F/Σ(K_x κ)` at slips `kappa`, as [`AxleModel::nonlinearity`].
-    fn nonlinearity(&self, kappa: Axles<f64>, fx: f64) -> f64 {
-        let linear =
-            self.axles.front.stiffness() * kappa.front + self.axles.rear.stiffness() * kappa.rear;
+    /// `1 − F/Σ(K_x κ)` at slips `kappa`: 0 in the linear range, towards 1 sliding. A force
+    /// of the other sign than the slips' linear force gives 0.
+    fn nonlinearity(&self, kappa: [f64; 4], fx: f64) -> f64 {
+        let linear: f64 = (self.wheels.iter().zip(kappa))
+            .map(|(w, k)| w.stiffness() * k)
+            .sum();
         if linear.abs() <= f64::EPSILON || fx * linear <= 0.0 {
             return 0.0;
         }
         (1.0 - fx / linear).clamp(0.0, 1.0)
     }
 
-    /// As [`AxleModel::solve_mu`], for the sum of the axles' forces; Newton starts at the μ
-    /// whose peak force is `fx`, a lower bound of the root, from which the concave residual
-    /// rises to it without overshoot.
+    /// The wheels' slips.
+    fn slips(&self) -> [f64; 4] {
+        self.wheels.map(|w| w.kappa)
+    }
+
+    /// The most force the tires can carry per unit μ.
+    fn peak_per_mu(&self) -> f64 {
+        self.wheels.iter().map(WheelModel::peak_per_mu).sum()
+    }
+
+    /// The μ in `[lo, hi]` at which the tires carry `fx` between them, as [`newton_mu`],
+    /// which starts at the μ whose peak force is `fx`, a lower bound of the root, from which
+    /// the concave residual rises to it without overshoot.
     fn solve_mu(&self, fx: f64, lo: f64, hi: f64) -> Option<f64> {
-        let peak = self.axles.front.peak_per_mu() + self.axles.rear.peak_per_mu();
-        newton_mu(|mu| self.force_and_slopes(mu), fx, lo, hi, fx.abs() / peak)
+        newton_mu(
+            |mu| self.force_and_slopes(mu),
+            fx,
+            lo,
+            hi,
+            fx.abs() / self.peak_per_mu(),
+        )
     }
 }
 
@@ -444,15 +481,28 @@ pub fn axle_forces(v: &VehicleParams, m: &Measurement, fy_front: f64) -> Axles<f
     }
 }
 
-/// The slip ratio of each axle's wheels against the ground: the front wheels roll along
-/// their own heading, at `v cos δ + (V_y + r l_f) sin δ`.
-pub fn slip_ratios(v: &VehicleParams, m: &Measurement, wheels: Axles<f64>, vy: f64) -> Axles<f64> {
+/// The slip ratio of each wheel against the ground under it: a wheel `y` to the left of
+/// the centre line moves at `v − r y` (in a turn the outer wheels roll faster), and the front
+/// wheels roll along their own heading, at `(v − r y) cos δ + (V_y + r l_f) sin δ`.
+pub fn slip_ratios(
+    v: &VehicleParams,
+    m: &Measurement,
+    wheels: Axles<Sides<f64>>,
+    vy: f64,
+) -> Axles<Sides<f64>> {
     let (sin, cos) = m.steer.sin_cos();
+    let half_track = 0.5 * v.track_width;
+    let along = Sides::new(
+        m.speed - m.yaw_rate * half_track,
+        m.speed + m.yaw_rate * half_track,
+    );
     let ground = Axles {
-        front: m.speed * cos + (vy + m.yaw_rate * v.lf) * sin,
-        rear: m.speed,
+        front: along.map(|u| u * cos + (vy + m.yaw_rate * v.lf) * sin),
+        rear: along,
     };
-    wheels.zip(ground).map(|(w, g)| (w - g) / g.abs().max(1.0))
+    wheels
+        .zip(ground)
+        .map(|(w, g)| w.zip(g).map(|(w, g)| (w - g) / g.abs().max(1.0)))
 }
 
 /// The vehicle speed the slip ratios are taken against, and the offset of a_x against the
@@ -765,9 +815,14 @@ fn sample(
     fy_front: f64,
 ) -> Observation {
     let f = &p.friction;
+    let finite = |w: &Axles<Sides<f64>>| {
+        [w.front.left, w.front.right, w.rear.left, w.rear.right]
+            .iter()
+            .all(|s| s.is_finite())
+    };
     let Some(wheels) = m
         .wheel_speeds
-        .filter(|w| w.front.is_finite() && w.rear.is_finite() && m.speed >= t.min_speed)
+        .filter(|w| finite(w) && m.speed >= t.min_speed)
     else {
         return Observation::Nothing;
     };
@@ -776,25 +831,17 @@ fn sample(
     // ABS cycles them) is only known roughly.
     let fx = axle_forces(&p.vehicle, m, fy_front);
     let total = fx.front + fx.rear;
-    let loads = p.vehicle.axle_loads(m.ax);
     // Checked before the tire models are built, which most steps of a drive would build for
     // nothing (issue 12). A NaN force is weak.
-    let strong = total.abs() >= t.force_share_min * (loads.front + loads.rear);
+    let strong = total.abs() >= t.force_share_min * p.vehicle.mass * GRAVITY;
     if !strong {
         return Observation::Nothing;
     }
     let kappa = slip_ratios(&p.vehicle, m, wheels, vy);
-    let model = CarModel {
-        axles: loads.zip(kappa).zip(alpha).map(|((load, kappa), alpha)| {
-            let tire = LongitudinalTire::new(&p.tire, 0.5 * load);
-            AxleModel {
-                weight: tire.g.weight(kappa, alpha),
-                tire,
-            }
-        }),
-        kappa,
-    };
-    let shrunk = kappa.map(|k| k.signum() * (k.abs() - t.slip_noise).max(0.0));
+    let model = CarModel::new(&p.tire, p.vehicle.wheel_loads(m.ax, m.ay), kappa, alpha);
+    let shrunk = model
+        .slips()
+        .map(|k| k.signum() * (k.abs() - t.slip_noise).max(0.0));
     let nonlinearity = model.saturation(t, shrunk, total);
     let nonlinear = nonlinearity >= t.nonlinearity_min;
     if !nonlinear {
@@ -840,29 +887,68 @@ pub fn merge(lateral: AxleView, longitudinal: AxleView) -> (f64, f64) {
 mod tests {
     use super::*;
 
-    fn axle(load: f64) -> AxleModel {
-        AxleModel {
-            tire: LongitudinalTire::new(&TireParams::default(), 0.5 * load),
-            weight: 1.0,
-        }
+    /// Four tires at `load` each, all at slip `kappa`, in a straight line.
+    fn straight(load: f64, kappa: f64) -> CarModel {
+        let p = TireParams::default();
+        CarModel::new(
+            &p,
+            Axles::both(Sides::both(load)),
+            Axles::both(Sides::both(kappa)),
+            Axles::both(0.0),
+        )
     }
 
     #[test]
     fn the_inverse_returns_the_friction_of_a_saturating_force_either_way() {
-        let a = axle(7000.0);
         for mu in [0.15, 0.3, 0.5, 0.9] {
             for kappa in [-0.15, -0.05, 0.05, 0.2] {
-                let fx = a.force(kappa, mu);
-                if a.nonlinearity(kappa, fx) < 0.1 {
+                let car = straight(1750.0, kappa);
+                let fx = car.force(mu);
+                if car.nonlinearity([kappa; 4], fx) < 0.1 {
                     continue;
                 }
-                let got = a.solve_mu(kappa, fx, 0.05, 2.0).unwrap();
+                let got = car.solve_mu(fx, 0.05, 2.0).unwrap();
                 assert!((got - mu).abs() < 1e-6, "μ {mu} κ {kappa}: {got}");
             }
         }
         // Linear range: the force hardly depends on μ, and it says so.
-        let fx = a.force(0.002, 0.9);
-        assert!(a.nonlinearity(0.002, fx) < 0.05);
+        let car = straight(1750.0, 0.002);
+        assert!(car.nonlinearity([0.002; 4], car.force(0.9)) < 0.05);
+    }
+
+    /// An open differential on a bank: the driven axle's two wheels carry the same force, the
+    /// lighter one spinning far past its peak while the heavier one grips. The inverse at
+    /// each wheel's own slip and load returns the road's μ; the mean of the slips at the
+    /// mean load, what an axle's mean wheel speed gives, reads it low.
+    #[test]
+    fn wheels_that_spin_apart_read_the_road_at_their_own_slips() {
+        let p = TireParams::default();
+        let mu = 0.2;
+        let (heavy, light) = (3300.0, 2900.0);
+        let tire = |load| LongitudinalTire::new(&p, load);
+        // Each wheel's slip at the force the lighter one carries at 15 % (past its peak).
+        let force = tire(light).force(0.15, mu);
+        let heavy_slip = (1..2000)
+            .map(|i| i as f64 * 1e-5)
+            .find(|&k| tire(heavy).force(k, mu) >= force)
+            .unwrap();
+        let loads = Axles::new(Sides::new(heavy, light), Sides::both(0.0));
+        let slips = Axles::new(Sides::new(heavy_slip, 0.15), Sides::both(0.0));
+        let own = CarModel::new(&p, loads, slips, Axles::both(0.0));
+        let got = own.solve_mu(2.0 * force, 0.05, 1.2).unwrap();
+        // Within what the heavy wheel's slip, found on a grid of 1e-5, leaves.
+        assert!((got - mu).abs() < 1e-3, "{got}");
+        let mean_load = Sides::both(0.5 * (heavy + light));
+        let mean_slip = Sides::both(0.5 * (heavy_slip + 0.15));
+        let averaged = CarModel::new(
+            &p,
+            Axles::new(mean_load, Sides::both(0.0)),
+            Axles::new(mean_slip, Sides::both(0.0)),
+            Axles::both(0.0),
+        );
+        let low = averaged.solve_mu(2.0 * force, 0.05, 1.2).unwrap();
+        println!("own slips {got:.4}, the mean slip {low:.4}, on μ {mu}");
+        assert!(low < 0.95 * mu, "{low}");
     }
 
     /// A driven axle's wheels that stop slipping at the same force (onto a grippier road)
@@ -877,10 +963,7 @@ mod tests {
             let m = Measurement {
                 speed,
                 ax,
-                wheel_speeds: Some(Axles {
-                    front: speed * (1.0 + slip),
-                    rear: speed * (1.0 + slip),
-                }),
+                wheel_speeds: Some(Axles::both(Sides::both(speed * (1.0 + slip)))),
                 ..Default::default()
             };
             path.step(&p, &m, Axles::default(), 0.0, 0.0, &decay);
@@ -989,23 +1072,20 @@ mod tests {
     #[test]
     fn a_turn_s_combined_slip_must_be_exceeded_before_a_sample_counts() {
         let t = LongitudinalTuning::default();
-        let kappa = Axles::both(0.01);
+        let kappa = [0.01; 4];
         // Either turn: the weights are near even in α (`r_Hx1` shifts them a little).
         for alpha in [0.0, 0.1, -0.1] {
-            let axles = Axles::new(6000.0, 5000.0).map(|load| {
-                let tire = LongitudinalTire::new(&TireParams::default(), 0.5 * load);
-                AxleModel {
-                    weight: tire.g.weight(kappa.front, alpha),
-                    tire,
-                }
-            });
-            let car = CarModel { axles, kappa };
+            let car = CarModel::new(
+                &TireParams::default(),
+                Axles::new(Sides::both(3000.0), Sides::both(2500.0)),
+                Axles::both(Sides::both(0.01)),
+                Axles::both(alpha),
+            );
             // Slips of opposite signs (one axle braking, one driving) weigh by their size.
-            let mixed = car.stiffness_share(Axles::new(0.01, -0.009));
-            let (low, high) = (axles.front.weight.min(axles.rear.weight), 1.0);
-            assert!(mixed >= low - 1e-12 && mixed <= high + 1e-12, "{mixed}");
-            let linear =
-                axles.front.stiffness() * kappa.front + axles.rear.stiffness() * kappa.rear;
+            let mixed = car.stiffness_share([0.01, 0.01, -0.009, -0.009]);
+            let low = car.wheels.iter().map(|w| w.weight).fold(1.0, f64::min);
+            assert!(mixed >= low - 1e-12 && mixed <= 1.0 + 1e-12, "{mixed}");
+            let linear: f64 = car.wheels.iter().map(|w| w.stiffness() * w.kappa).sum();
             let fx = 0.8 * linear;
             let share = car.stiffness_share(kappa);
             assert!((car.nonlinearity(kappa, fx) - 0.2).abs() < 1e-12);
@@ -1050,27 +1130,18 @@ mod tests {
         (state.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 / (1u64 << 53) as f64
     }
 
-    /// A car of random axle loads, slips (both signs) and slip angles, and a force that some
-    /// μ in [0.02, 1.5] gives, a few per cent off: some outside [0.05, 1.2], some linear.
+    /// A car of random wheel loads and slips (all of one sign), random slip angles, and a
+    /// force that some μ in [0.02, 1.5] gives, a few per cent off: some outside [0.05, 1.2],
+    /// some linear.
     fn random_case(state: &mut u64) -> (CarModel, f64) {
         let mut u = |lo: f64, hi: f64| lo + (hi - lo) * uniform(state);
         let sign = if u(0.0, 1.0) < 0.5 { -1.0 } else { 1.0 };
-        let kappa = Axles {
-            front: sign * u(0.001, 0.4),
-            rear: sign * u(0.001, 0.4),
-        };
-        let axles = Axles {
-            front: (u(1500.0, 13000.0), u(-0.1, 0.1)),
-            rear: (u(1500.0, 13000.0), u(-0.1, 0.1)),
-        };
-        let axles = axles.zip(kappa).map(|((load, alpha), kappa)| {
-            let tire = LongitudinalTire::new(&TireParams::default(), 0.5 * load);
-            AxleModel {
-                weight: tire.g.weight(kappa, alpha),
-                tire,
-            }
-        });
-        let car = CarModel { axles, kappa };
+        let mut sides =
+            |lo: f64, hi: f64, scale: f64| Sides::new(scale * u(lo, hi), scale * u(lo, hi));
+        let kappa = Axles::new(sides(0.001, 0.4, sign), sides(0.001, 0.4, sign));
+        let loads = Axles::new(sides(750.0, 6500.0, 1.0), sides(750.0, 6500.0, 1.0));
+        let alpha = Axles::new(u(-0.1, 0.1), u(-0.1, 0.1));
+        let car = CarModel::new(&TireParams::default(), loads, kappa, alpha);
         let fx = car.force(u(0.02, 1.5)) * u(0.97, 1.03);
         (car, fx)
     }
@@ -1087,14 +1158,13 @@ mod tests {
                 count.set(count.get() + 1);
                 car.force_and_slopes(mu)
             };
-            let peak = car.axles.front.peak_per_mu() + car.axles.rear.peak_per_mu();
-            let new = newton_mu(counted, fx, 0.05, 1.2, fx.abs() / peak);
+            let new = newton_mu(counted, fx, 0.05, 1.2, fx.abs() / car.peak_per_mu());
             match (old, new) {
                 (Some(old), Some(new)) => {
                     assert!(
                         (old - new).abs() <= 1e-10,
                         "κ {:?} fx {fx}: bisection {old}, Newton {new}",
-                        car.kappa
+                        car.slips()
                     );
                     solved += 1;
                     evaluations += count.get();
@@ -1102,7 +1172,7 @@ mod tests {
                 (None, None) => outside += 1,
                 _ => panic!(
                     "κ {:?} fx {fx}: bisection {old:?}, Newton {new:?}",
-                    car.kappa
+                    car.slips()
                 ),
             }
         }
@@ -1122,12 +1192,13 @@ mod tests {
             assert_eq!(s.force, car.force(mu));
             let h = 1e-6;
             let per_mu = (car.force(mu + h) - car.force(mu - h)) / (2.0 * h);
-            let at = |k: Axles<f64>| {
-                car.axles.front.force(k.front, mu) + car.axles.rear.force(k.rear, mu)
+            let at = |shift: f64| -> f64 {
+                (car.wheels.iter())
+                    .map(|w| w.force(w.kappa + shift, mu))
+                    .sum()
             };
             let d = 1e-7;
-            let per_kappa =
-                (at(car.kappa.map(|k| k + d)) - at(car.kappa.map(|k| k - d))) / (2.0 * d);
+            let per_kappa = (at(d) - at(-d)) / (2.0 * d);
             let close = |a: f64, b: f64| (a - b).abs() <= 1e-5 * b.abs().max(1.0);
             assert!(
                 close(s.per_mu, per_mu),

@@ -35,7 +35,7 @@ pub mod tire;
 pub mod transients;
 pub mod vehicle;
 
-pub use axles::{Axle, Axles};
+pub use axles::{Axle, Axles, Sides};
 pub use hierarchical::Hierarchical;
 pub use mhe::TraditionalMhe;
 pub use tire::TireParams;
@@ -58,10 +58,11 @@ pub struct Measurement {
     pub ay: f64,
     /// Longitudinal acceleration, m/s².
     pub ax: f64,
-    /// Mean circumferential wheel speed `ω R` of each axle's two wheels, m/s, when the car
-    /// sends wheel speeds: what the longitudinal path ([`longitudinal`]) takes the slip ratio
-    /// from. None leaves that path out.
-    pub wheel_speeds: Option<Axles<f64>>,
+    /// Circumferential wheel speed `ω R` of each wheel, m/s, when the car sends wheel
+    /// speeds: what the longitudinal path ([`longitudinal`]) takes each wheel's slip ratio
+    /// from. A source that has only an axle's mean gives it to both sides. None leaves that
+    /// path out.
+    pub wheel_speeds: Option<Axles<Sides<f64>>>,
 }
 
 impl Measurement {

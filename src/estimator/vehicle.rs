@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 use super::Measurement;
 
 /// Also here, where the simulator has always found it.
-pub use super::axles::Axles;
+pub use super::axles::{Axles, Sides};
 
 /// Standard gravity, as the paper uses it.
 pub const GRAVITY: f64 = 9.81;
@@ -172,6 +172,19 @@ impl VehicleParams {
             front: total * front,
             rear: total * (1.0 - front),
         }
+    }
+
+    /// Each wheel's load (N) at accelerations `ax` and `ay` (m/s²): its axle's ([`Self::axle_loads`])
+    /// shared between the sides, the lateral transfer ([`Self::lateral_transfer`]) moved onto
+    /// the outer wheel (the right one when `ay` is positive, a left turn). A wheel does not
+    /// pull: past the lift-off point the axle's whole load is on the outer one.
+    pub fn wheel_loads(&self, ax: f64, ay: f64) -> Axles<Sides<f64>> {
+        let transfer = self.lateral_transfer(ay);
+        self.axle_loads(ax).zip(transfer).map(|(load, moved)| {
+            let half = 0.5 * load;
+            let to_the_right = (moved * ay.signum()).clamp(-half, half);
+            Sides::new(half - to_the_right, half + to_the_right)
+        })
     }
 
     /// Longitudinal tire forces (N per axle) from the x force balance

@@ -50,7 +50,13 @@ pub enum Quantity {
     YawRate,
     LateralAcceleration,
     LongitudinalAcceleration,
-    /// The mean wheel speed of an axle (optional, for the longitudinal path).
+    /// The speed of one wheel (optional, for the longitudinal path).
+    WheelSpeedFrontLeft,
+    WheelSpeedFrontRight,
+    WheelSpeedRearLeft,
+    WheelSpeedRearRight,
+    /// The mean wheel speed of an axle, where the bus gives no more (optional, instead of
+    /// the four).
     WheelSpeedFront,
     WheelSpeedRear,
 }
@@ -73,6 +79,10 @@ impl Quantity {
             Quantity::YawRate => "yaw_rate",
             Quantity::LateralAcceleration => "lateral_acceleration",
             Quantity::LongitudinalAcceleration => "longitudinal_acceleration",
+            Quantity::WheelSpeedFrontLeft => "wheel_speed_fl",
+            Quantity::WheelSpeedFrontRight => "wheel_speed_fr",
+            Quantity::WheelSpeedRearLeft => "wheel_speed_rl",
+            Quantity::WheelSpeedRearRight => "wheel_speed_rr",
             Quantity::WheelSpeedFront => "wheel_speed_front",
             Quantity::WheelSpeedRear => "wheel_speed_rear",
         }
@@ -81,8 +91,7 @@ impl Quantity {
     /// Its short name and the range a road vehicle can reach, SI.
     pub fn plausible(self) -> (&'static str, f64, f64) {
         match self {
-            Quantity::WheelSpeedFront => ("wheel_speed_front", 0.0, estimator::PLAUSIBLE[0].2),
-            Quantity::WheelSpeedRear => ("wheel_speed_rear", 0.0, estimator::PLAUSIBLE[0].2),
+            wheel if wheel.optional() => (wheel.config_name(), 0.0, estimator::PLAUSIBLE[0].2),
             _ => estimator::PLAUSIBLE[self as usize],
         }
     }
@@ -90,13 +99,16 @@ impl Quantity {
     /// Whether the estimator steps without it: a stale wheel speed only leaves out the
     /// longitudinal path.
     fn optional(self) -> bool {
-        matches!(self, Quantity::WheelSpeedFront | Quantity::WheelSpeedRear)
+        self as usize >= Quantity::WheelSpeedFrontLeft as usize
     }
 }
 
 /// One value per quantity, indexed by [`Quantity`].
 #[derive(Debug, Clone, Copy, Default)]
-struct PerQuantity<T>([T; 7]);
+struct PerQuantity<T>([T; QUANTITIES]);
+
+/// How many quantities there are.
+const QUANTITIES: usize = Quantity::WheelSpeedRear as usize + 1;
 
 impl<T> Index<Quantity> for PerQuantity<T> {
     type Output = T;
@@ -498,7 +510,18 @@ impl Pipeline {
                 Quantity::LongitudinalAcceleration,
             )?);
         }
-        // Config::check made sure they come as a pair.
+        // Config::check made sure they come all four or as a pair, not both.
+        let wheels = [
+            Quantity::WheelSpeedFrontLeft,
+            Quantity::WheelSpeedFrontRight,
+            Quantity::WheelSpeedRearLeft,
+            Quantity::WheelSpeedRearRight,
+        ];
+        for (input, quantity) in inputs_cfg.wheels().into_iter().zip(wheels) {
+            if let Some(input) = input {
+                inputs.push(resolve(&db, config, input, quantity)?);
+            }
+        }
         if let (Some(front), Some(rear)) =
             (&inputs_cfg.wheel_speed_front, &inputs_cfg.wheel_speed_rear)
         {
@@ -712,7 +735,7 @@ impl Pipeline {
             }
         }
         // Decode everything first, so that one implausible signal rejects the whole frame.
-        let mut values = PerQuantity([f64::NAN; 7]);
+        let mut values = PerQuantity([f64::NAN; QUANTITIES]);
         for &i in &self.by_message[index] {
             let r = &self.inputs[i];
             if let Some((q, valid)) = r.qualifier {
@@ -777,14 +800,25 @@ impl Pipeline {
             .is_some_and(|t| time - t <= r.timeout && time >= t)
     }
 
-    /// Both axles' wheel speeds, when they are configured and fresh.
-    fn wheel_speeds(&self, time: f64) -> Option<estimator::Axles<f64>> {
+    /// The four wheel speeds, when they are configured and fresh; from axle means, each
+    /// axle's mean on both its sides.
+    fn wheel_speeds(&self, time: f64) -> Option<estimator::Axles<estimator::Sides<f64>>> {
+        use estimator::{Axles, Sides};
         let mut wheels = (self.inputs.iter()).filter(|r| r.quantity.optional());
-        let (front, rear) = (wheels.next()?, wheels.next()?);
-        (self.is_fresh(front, time) && self.is_fresh(rear, time)).then(|| estimator::Axles {
-            front: self.held[front.quantity].value,
-            rear: self.held[rear.quantity].value,
-        })
+        let first = wheels.next()?;
+        let per_axle = first.quantity == Quantity::WheelSpeedFront;
+        let mut wheels = std::iter::once(first).chain(wheels);
+        let mut value = || {
+            let r = wheels.next()?;
+            self.is_fresh(r, time).then(|| self.held[r.quantity].value)
+        };
+        if per_axle {
+            return Some(Axles::new(Sides::both(value()?), Sides::both(value()?)));
+        }
+        Some(Axles::new(
+            Sides::new(value()?, value()?),
+            Sides::new(value()?, value()?),
+        ))
     }
 
     /// Advances to `time`: runs the estimator step if one is due, and appends the output
@@ -1210,6 +1244,60 @@ mod tests {
                 .map(|o| (o.time, o.status))
                 .collect::<Vec<_>>()
         );
+    }
+
+    /// WHEEL_SPEEDS with front left, front right, rear left, rear right in km/h.
+    fn wheel_frame(kph: [f64; 4]) -> [u8; 8] {
+        let mut data = [0; 8];
+        for (i, v) in kph.iter().enumerate() {
+            let raw = (v / 0.01).round() as u16;
+            data[2 * i..2 * i + 2].copy_from_slice(&raw.to_le_bytes());
+        }
+        data
+    }
+
+    /// The example config's four wheel inputs reach the estimator wheel by wheel, each in
+    /// its place; the axle-mean form gives each axle's mean to both its sides; one stale
+    /// wheel leaves them all out.
+    #[test]
+    fn wheel_speeds_reach_the_estimator_wheel_by_wheel() {
+        use estimator::{Axles, Sides};
+        let kph = [36.0, 39.6, 43.2, 46.8];
+        let mps = kph.map(|v| v / 3.6);
+        let mut p = pipeline();
+        assert_eq!(p.wheel_speeds(0.0), None, "none received");
+        let decoded = p.on_frame(0.0, 0x103, false, &wheel_frame(kph));
+        assert_eq!(decoded, FrameOutcome::Decoded);
+        let close = |a: Axles<Sides<f64>>, b: Axles<Sides<f64>>| {
+            let flat =
+                |w: Axles<Sides<f64>>| [w.front.left, w.front.right, w.rear.left, w.rear.right];
+            flat(a)
+                .iter()
+                .zip(flat(b))
+                .all(|(x, y)| (x - y).abs() < 1e-9)
+        };
+        let got = p.wheel_speeds(0.01).unwrap();
+        let want = Axles::new(Sides::new(mps[0], mps[1]), Sides::new(mps[2], mps[3]));
+        assert!(close(got, want), "{got:?}");
+        assert_eq!(p.wheel_speeds(0.2), None, "stale after its 50 ms");
+
+        let text = include_str!("../../examples/frictiond.toml");
+        let start = text.find("[inputs.wheel_speed_fl]").unwrap();
+        let end = text.find("[output]").unwrap();
+        let per_axle = "[inputs.wheel_speed_front]\nmessage = \"WHEEL_SPEEDS\"\n\
+            signals = [\"WHEEL_SPEED_FL\", \"WHEEL_SPEED_FR\"]\ncombine = \"mean\"\n\
+            unit = \"km/h\"\n\n[inputs.wheel_speed_rear]\nmessage = \"WHEEL_SPEEDS\"\n\
+            signals = [\"WHEEL_SPEED_RL\", \"WHEEL_SPEED_RR\"]\ncombine = \"mean\"\n\
+            unit = \"km/h\"\n\n";
+        let text = format!("{}{per_axle}{}", &text[..start], &text[end..]);
+        let config = Config::parse(&text).unwrap();
+        let mut p =
+            Pipeline::new(&config, crate::gateway::project_database().clone(), None).unwrap();
+        p.on_frame(0.0, 0x103, false, &wheel_frame(kph));
+        let got = p.wheel_speeds(0.01).unwrap();
+        let (front, rear) = (0.5 * (mps[0] + mps[1]), 0.5 * (mps[2] + mps[3]));
+        let want = Axles::new(Sides::both(front), Sides::both(rear));
+        assert!(close(got, want), "{got:?}");
     }
 
     #[test]
