@@ -698,7 +698,7 @@ pub enum ValueProblem {
     TopicLevel,
     #[error("and uplink.client_key_file go together: give both or neither")]
     CertWithoutKey,
-    #[error("needs [inputs.{0}] too: wheel speeds come per axle, front and rear")]
+    #[error("needs [inputs.{0}] too: the axles' mean wheel speeds come as a pair, front and rear")]
     WheelSpeedUnpaired(&'static str),
     #[error("needs [inputs.{0}] too: wheel speeds come for all four wheels or none")]
     WheelSpeedMissing(&'static str),

@@ -7,7 +7,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::estimator::{Axles, Estimate, Measurement, Sides};
+use crate::estimator::{Axles, Estimate, Measurement, Sides, WheelSpeeds};
 
 /// One sensor sample, with the simulator's truth where it is known.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -53,11 +53,11 @@ impl SensorSample {
     }
 
     /// The four wheel speeds, when the sample has all four.
-    pub fn wheel_speeds(&self) -> Option<Axles<Sides<f64>>> {
-        Some(Axles {
+    pub fn wheel_speeds(&self) -> Option<WheelSpeeds> {
+        Some(WheelSpeeds::Wheels(Axles {
             front: Sides::new(self.wheel_fl?, self.wheel_fr?),
             rear: Sides::new(self.wheel_rl?, self.wheel_rr?),
-        })
+        }))
     }
 
     /// The same sample without its wheel speeds: the estimator's lateral path alone.
@@ -233,7 +233,7 @@ mod tests {
         let w = s[0].measurement().wheel_speeds.unwrap();
         assert_eq!(
             w,
-            Axles::new(Sides::new(9.8, 10.0), Sides::new(10.2, 10.4)),
+            WheelSpeeds::Wheels(Axles::new(Sides::new(9.8, 10.0), Sides::new(10.2, 10.4))),
             "in the columns' order: front left, front right, rear left, rear right"
         );
         assert_eq!(s[1].measurement().wheel_speeds, None);

@@ -325,7 +325,7 @@ fn longitudinal_failures(m: &Manoeuvre, roads: &[(String, Slopes)]) -> Vec<Strin
 /// level), on 2 % and 6 % climbs and descents and on a road that goes from level to 6 % over
 /// 15–20 m during the manoeuvre (a sharp sag or crest), and on ±3 % banks (none more than
 /// 10 % off; before each wheel's own slip, the SUV's wheel spin there read 0.17–0.18 on μ
-/// 0.2, valid, on 52–88 valid steps of a drive). Asserted: on
+/// 0.2, valid and more than 10 % off on 107 and 140 of its about 700 valid steps). Asserted: on
 /// every row at most 0.5 % of the valid steps more than 10 % off, and each car valid at
 /// least half as often as on the level road. Before the speed filter was a Kalman filter,
 /// wheel spin on ±6 % was valid and more than 10 % off on 28–100 % of its valid steps on

@@ -28,7 +28,8 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
         "estimator: {:?} at {} Hz",
         config.estimator.method, config.estimator.rate_hz
     )?;
-    for (quantity, input) in Quantity::ALL.iter().filter_map(|&q| {
+    let quantities = Quantity::ALL.iter().chain(&Quantity::WHEEL_SPEEDS);
+    for (quantity, input) in quantities.filter_map(|&q| {
         let name = q.config_name();
         let (_, input) = config.inputs.iter().find(|(n, _)| *n == name)?;
         Some((q, input))

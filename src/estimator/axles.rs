@@ -125,13 +125,6 @@ impl<T> Sides<T> {
     }
 }
 
-impl Sides<f64> {
-    /// The mean of the two sides.
-    pub fn mean(&self) -> f64 {
-        0.5 * (self.left + self.right)
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

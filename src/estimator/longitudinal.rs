@@ -52,14 +52,15 @@ use super::axles::Axles;
 use super::friction::{Decay, FrictionTuning, Observability};
 use super::tire::TireParams;
 use super::vehicle::{GRAVITY, Sides, VehicleParams};
-use super::{EstimatorParams, Measurement};
+use super::{EstimatorParams, Measurement, WheelSpeeds};
 use nalgebra::{Matrix2, RowVector2, Vector2};
 
 /// Tuning of the longitudinal path.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LongitudinalTuning {
-    /// Noise of one axle's slip ratio: two wheel-speed sensors averaged, over the speed, plus
-    /// what a rolling radius a fraction of a per cent off does.
+    /// Noise of a wheel's slip ratio: its wheel-speed sensor over the speed, plus what a
+    /// rolling radius a fraction of a per cent off does. Taken as one error that every wheel
+    /// shares (tuned when the slip was an axle's mean of two sensors).
     pub slip_noise: f64,
     /// Noise of one axle's longitudinal force, N (the IMU's a_x noise times the mass, and
     /// the brake balance's error).
@@ -70,7 +71,7 @@ pub struct LongitudinalTuning {
     pub nonlinearity_min: f64,
     /// Nonlinearity at which a sample counts as fully excited.
     pub nonlinearity_full: f64,
-    /// A force below this share of the axle's load carries no information worth the noise.
+    /// A force below this share of the car's weight carries no information worth the noise.
     pub force_share_min: f64,
     /// Below this speed (m/s) the slip ratio is meaningless.
     pub min_speed: f64,
@@ -483,26 +484,35 @@ pub fn axle_forces(v: &VehicleParams, m: &Measurement, fy_front: f64) -> Axles<f
 
 /// The slip ratio of each wheel against the ground under it: a wheel `y` to the left of
 /// the centre line moves at `v − r y` (in a turn the outer wheels roll faster), and the front
-/// wheels roll along their own heading, at `(v − r y) cos δ + (V_y + r l_f) sin δ`.
+/// wheels roll along their own heading, at `(v − r y) cos δ + (V_y + r l_f) sin δ`. An axle's
+/// mean wheel speed is taken against the axle's centre (`y` = 0), its slip on both sides.
 pub fn slip_ratios(
     v: &VehicleParams,
     m: &Measurement,
-    wheels: Axles<Sides<f64>>,
+    wheels: WheelSpeeds,
     vy: f64,
 ) -> Axles<Sides<f64>> {
     let (sin, cos) = m.steer.sin_cos();
-    let half_track = 0.5 * v.track_width;
-    let along = Sides::new(
-        m.speed - m.yaw_rate * half_track,
-        m.speed + m.yaw_rate * half_track,
-    );
-    let ground = Axles {
-        front: along.map(|u| u * cos + (vy + m.yaw_rate * v.lf) * sin),
-        rear: along,
+    let ground = |y: f64| {
+        let along = m.speed - m.yaw_rate * y;
+        Axles {
+            front: along * cos + (vy + m.yaw_rate * v.lf) * sin,
+            rear: along,
+        }
     };
-    wheels
-        .zip(ground)
-        .map(|(w, g)| w.zip(g).map(|(w, g)| (w - g) / g.abs().max(1.0)))
+    let slip = |w: f64, g: f64| (w - g) / g.abs().max(1.0);
+    match wheels {
+        WheelSpeeds::Wheels(w) => {
+            let half_track = 0.5 * v.track_width;
+            let (left, right) = (ground(half_track), ground(-half_track));
+            let sides = Axles::new(
+                Sides::new(left.front, right.front),
+                Sides::new(left.rear, right.rear),
+            );
+            w.zip(sides).map(|(w, g)| w.zip(g).map(|(w, g)| slip(w, g)))
+        }
+        WheelSpeeds::AxleMeans(a) => a.zip(ground(0.0)).map(|(w, g)| Sides::both(slip(w, g))),
+    }
 }
 
 /// The vehicle speed the slip ratios are taken against, and the offset of a_x against the
@@ -815,14 +825,9 @@ fn sample(
     fy_front: f64,
 ) -> Observation {
     let f = &p.friction;
-    let finite = |w: &Axles<Sides<f64>>| {
-        [w.front.left, w.front.right, w.rear.left, w.rear.right]
-            .iter()
-            .all(|s| s.is_finite())
-    };
     let Some(wheels) = m
         .wheel_speeds
-        .filter(|w| finite(w) && m.speed >= t.min_speed)
+        .filter(|w| w.is_finite() && m.speed >= t.min_speed)
     else {
         return Observation::Nothing;
     };
@@ -951,6 +956,43 @@ mod tests {
         assert!(low < 0.95 * mu, "{low}");
     }
 
+    /// In a left turn the right wheels roll faster than the left: four wheel speeds at each
+    /// wheel's own ground speed slip by nothing, and so do the axles' means at the axles'
+    /// centres, without the `±r t/(2v)` (here ±1.5 %) a mean taken against each wheel's
+    /// ground would give.
+    #[test]
+    fn a_turn_s_wheel_speeds_slip_by_nothing_per_wheel_or_per_axle() {
+        let p = EstimatorParams::default();
+        let v = &p.vehicle;
+        let (speed, yaw_rate) = (15.0, 0.3);
+        let m = Measurement {
+            speed,
+            yaw_rate,
+            ..Default::default()
+        };
+        let half = 0.5 * v.track_width;
+        let (left, right) = (speed - yaw_rate * half, speed + yaw_rate * half);
+        let wheels = WheelSpeeds::Wheels(Axles::both(Sides::new(left, right)));
+        let per_wheel = slip_ratios(v, &m, wheels, 0.0);
+        let means = WheelSpeeds::AxleMeans(Axles::both(speed));
+        let per_axle = slip_ratios(v, &m, means, 0.0);
+        for kappa in [per_wheel, per_axle] {
+            for s in [kappa.front, kappa.rear] {
+                assert!(s.left.abs() < 1e-12 && s.right.abs() < 1e-12, "{kappa:?}");
+            }
+        }
+        let split = slip_ratios(
+            v,
+            &m,
+            WheelSpeeds::Wheels(Axles::both(Sides::both(speed))),
+            0.0,
+        );
+        assert!(
+            split.rear.left > 0.01 && split.rear.right < -0.01,
+            "{split:?}"
+        );
+    }
+
     /// A driven axle's wheels that stop slipping at the same force (onto a grippier road)
     /// leave the held μ unchecked; a weak force does not, nor does a saturating one.
     #[test]
@@ -963,7 +1005,9 @@ mod tests {
             let m = Measurement {
                 speed,
                 ax,
-                wheel_speeds: Some(Axles::both(Sides::both(speed * (1.0 + slip)))),
+                wheel_speeds: Some(WheelSpeeds::Wheels(Axles::both(Sides::both(
+                    speed * (1.0 + slip),
+                )))),
                 ..Default::default()
             };
             path.step(&p, &m, Axles::default(), 0.0, 0.0, &decay);

@@ -58,11 +58,31 @@ pub struct Measurement {
     pub ay: f64,
     /// Longitudinal acceleration, m/s².
     pub ax: f64,
-    /// Circumferential wheel speed `ω R` of each wheel, m/s, when the car sends wheel
-    /// speeds: what the longitudinal path ([`longitudinal`]) takes each wheel's slip ratio
-    /// from. A source that has only an axle's mean gives it to both sides. None leaves that
-    /// path out.
-    pub wheel_speeds: Option<Axles<Sides<f64>>>,
+    /// The wheel speeds, when the car sends them: what the longitudinal path
+    /// ([`longitudinal`]) takes the slip ratios from. None leaves that path out.
+    pub wheel_speeds: Option<WheelSpeeds>,
+}
+
+/// Circumferential wheel speeds `ω R`, m/s.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum WheelSpeeds {
+    /// Each wheel's: each at its own slip against the ground under it.
+    Wheels(Axles<Sides<f64>>),
+    /// Each axle's mean, where the source gives no more: both wheels of an axle at the slip
+    /// of the mean against the axle's centre (not against each wheel's own ground speed,
+    /// which would invent a split of `±r t/(2v)` in a turn).
+    AxleMeans(Axles<f64>),
+}
+
+impl WheelSpeeds {
+    pub fn is_finite(&self) -> bool {
+        match self {
+            WheelSpeeds::Wheels(w) => [w.front.left, w.front.right, w.rear.left, w.rear.right]
+                .iter()
+                .all(|s| s.is_finite()),
+            WheelSpeeds::AxleMeans(a) => a.front.is_finite() && a.rear.is_finite(),
+        }
+    }
 }
 
 impl Measurement {

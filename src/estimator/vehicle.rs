@@ -182,7 +182,8 @@ impl VehicleParams {
         let transfer = self.lateral_transfer(ay);
         self.axle_loads(ax).zip(transfer).map(|(load, moved)| {
             let half = 0.5 * load;
-            let to_the_right = (moved * ay.signum()).clamp(-half, half);
+            // max/min, not clamp: a NaN load leaves NaN loads, not a panic.
+            let to_the_right = (moved * ay.signum()).max(-half).min(half);
             Sides::new(half - to_the_right, half + to_the_right)
         })
     }

@@ -24,7 +24,9 @@ use std::ops::{Index, IndexMut};
 use crate::can::dbc::{Database, IdText, MessageDef, SignalDef};
 use crate::config::{Combine, Config, InputSignal, StepOn, Unit};
 use crate::estimator::calibration::{Calibration, CalibrationTuning, Calibrator};
-use crate::estimator::{self, Estimate, EstimatorParams, FrictionEstimator, Measurement};
+use crate::estimator::{
+    self, Estimate, EstimatorParams, FrictionEstimator, Measurement, WheelSpeeds,
+};
 
 use super::e2e::frame_crc;
 use super::integrity::{CheckError, Integrity, IntegrityFault};
@@ -62,6 +64,17 @@ pub enum Quantity {
 }
 
 impl Quantity {
+    /// The wheel speeds, per wheel (front left, front right, rear left, rear right) and per
+    /// axle: optional, for the longitudinal path.
+    pub const WHEEL_SPEEDS: [Quantity; 6] = [
+        Quantity::WheelSpeedFrontLeft,
+        Quantity::WheelSpeedFrontRight,
+        Quantity::WheelSpeedRearLeft,
+        Quantity::WheelSpeedRearRight,
+        Quantity::WheelSpeedFront,
+        Quantity::WheelSpeedRear,
+    ];
+
     /// In the order of [`estimator::PLAUSIBLE`].
     pub const ALL: [Quantity; 5] = [
         Quantity::Speed,
@@ -99,7 +112,7 @@ impl Quantity {
     /// Whether the estimator steps without it: a stale wheel speed only leaves out the
     /// longitudinal path.
     fn optional(self) -> bool {
-        self as usize >= Quantity::WheelSpeedFrontLeft as usize
+        Quantity::WHEEL_SPEEDS.contains(&self)
     }
 }
 
@@ -108,7 +121,7 @@ impl Quantity {
 struct PerQuantity<T>([T; QUANTITIES]);
 
 /// How many quantities there are.
-const QUANTITIES: usize = Quantity::WheelSpeedRear as usize + 1;
+const QUANTITIES: usize = Quantity::ALL.len() + Quantity::WHEEL_SPEEDS.len();
 
 impl<T> Index<Quantity> for PerQuantity<T> {
     type Output = T;
@@ -511,13 +524,7 @@ impl Pipeline {
             )?);
         }
         // Config::check made sure they come all four or as a pair, not both.
-        let wheels = [
-            Quantity::WheelSpeedFrontLeft,
-            Quantity::WheelSpeedFrontRight,
-            Quantity::WheelSpeedRearLeft,
-            Quantity::WheelSpeedRearRight,
-        ];
-        for (input, quantity) in inputs_cfg.wheels().into_iter().zip(wheels) {
+        for (input, quantity) in inputs_cfg.wheels().into_iter().zip(Quantity::WHEEL_SPEEDS) {
             if let Some(input) = input {
                 inputs.push(resolve(&db, config, input, quantity)?);
             }
@@ -800,9 +807,9 @@ impl Pipeline {
             .is_some_and(|t| time - t <= r.timeout && time >= t)
     }
 
-    /// The four wheel speeds, when they are configured and fresh; from axle means, each
-    /// axle's mean on both its sides.
-    fn wheel_speeds(&self, time: f64) -> Option<estimator::Axles<estimator::Sides<f64>>> {
+    /// The wheel speeds, each wheel's or each axle's mean, when they are configured and
+    /// fresh.
+    fn wheel_speeds(&self, time: f64) -> Option<WheelSpeeds> {
         use estimator::{Axles, Sides};
         let mut wheels = (self.inputs.iter()).filter(|r| r.quantity.optional());
         let first = wheels.next()?;
@@ -813,12 +820,12 @@ impl Pipeline {
             self.is_fresh(r, time).then(|| self.held[r.quantity].value)
         };
         if per_axle {
-            return Some(Axles::new(Sides::both(value()?), Sides::both(value()?)));
+            return Some(WheelSpeeds::AxleMeans(Axles::new(value()?, value()?)));
         }
-        Some(Axles::new(
+        Some(WheelSpeeds::Wheels(Axles::new(
             Sides::new(value()?, value()?),
             Sides::new(value()?, value()?),
-        ))
+        )))
     }
 
     /// Advances to `time`: runs the estimator step if one is due, and appends the output
@@ -1257,28 +1264,22 @@ mod tests {
     }
 
     /// The example config's four wheel inputs reach the estimator wheel by wheel, each in
-    /// its place; the axle-mean form gives each axle's mean to both its sides; one stale
-    /// wheel leaves them all out.
+    /// its place; the axle-mean form gives each axle's mean; one stale wheel leaves them all
+    /// out.
     #[test]
     fn wheel_speeds_reach_the_estimator_wheel_by_wheel() {
-        use estimator::{Axles, Sides};
         let kph = [36.0, 39.6, 43.2, 46.8];
         let mps = kph.map(|v| v / 3.6);
+        let close = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-9);
         let mut p = pipeline();
         assert_eq!(p.wheel_speeds(0.0), None, "none received");
         let decoded = p.on_frame(0.0, 0x103, false, &wheel_frame(kph));
         assert_eq!(decoded, FrameOutcome::Decoded);
-        let close = |a: Axles<Sides<f64>>, b: Axles<Sides<f64>>| {
-            let flat =
-                |w: Axles<Sides<f64>>| [w.front.left, w.front.right, w.rear.left, w.rear.right];
-            flat(a)
-                .iter()
-                .zip(flat(b))
-                .all(|(x, y)| (x - y).abs() < 1e-9)
+        let Some(WheelSpeeds::Wheels(w)) = p.wheel_speeds(0.01) else {
+            panic!("{:?}", p.wheel_speeds(0.01));
         };
-        let got = p.wheel_speeds(0.01).unwrap();
-        let want = Axles::new(Sides::new(mps[0], mps[1]), Sides::new(mps[2], mps[3]));
-        assert!(close(got, want), "{got:?}");
+        let got = [w.front.left, w.front.right, w.rear.left, w.rear.right];
+        assert!(close(&got, &mps), "{w:?}");
         assert_eq!(p.wheel_speeds(0.2), None, "stale after its 50 ms");
 
         let text = include_str!("../../examples/frictiond.toml");
@@ -1294,10 +1295,11 @@ mod tests {
         let mut p =
             Pipeline::new(&config, crate::gateway::project_database().clone(), None).unwrap();
         p.on_frame(0.0, 0x103, false, &wheel_frame(kph));
-        let got = p.wheel_speeds(0.01).unwrap();
-        let (front, rear) = (0.5 * (mps[0] + mps[1]), 0.5 * (mps[2] + mps[3]));
-        let want = Axles::new(Sides::both(front), Sides::both(rear));
-        assert!(close(got, want), "{got:?}");
+        let Some(WheelSpeeds::AxleMeans(a)) = p.wheel_speeds(0.01) else {
+            panic!("{:?}", p.wheel_speeds(0.01));
+        };
+        let want = [0.5 * (mps[0] + mps[1]), 0.5 * (mps[2] + mps[3])];
+        assert!(close(&[a.front, a.rear], &want), "{a:?}");
     }
 
     #[test]
