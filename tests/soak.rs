@@ -60,7 +60,9 @@ fn an_hour_of_synthetic_driving_runs_in_flat_memory() {
     ]);
     assert_counts_add_up(&s);
     assert_eq!(s["counts"]["rejected"], 0);
-    assert_eq!(s["steps"], 360_000, "100 Hz for an hour");
+    // 100 Hz for an hour: a step at each of a loop's 60,001 instants (0 to 600 s), the first
+    // too, whose frames are all in before it steps.
+    assert_eq!(s["steps"], 6 * 60_001, "100 Hz for an hour");
     // FRICTION_ESTIMATE and FRICTION_BOUNDS, each at 10 Hz.
     let frames = s["output_frames"].as_u64().unwrap();
     assert!(

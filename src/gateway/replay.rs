@@ -1,5 +1,14 @@
 //! Replay of a candump log through the same pipeline as the daemon, on the log's timestamps.
 //!
+//! A step due at an instant takes every frame stamped up to it, as the live daemon's tick
+//! takes every frame received before it: the frames of one instant are all decoded before
+//! the instant is advanced to, in whatever order the log has them. A log written by a
+//! program (`frictiond simulate --candump`, a resampler) stamps a whole period's frames
+//! alike; stepping at its first, `VEHICLE_DYNAMICS`, took the wheel speeds and the speed from
+//! the period before, 10 ms behind `a_x`, and wheel spin on μ 0.2 replayed valid on 20 of 700
+//! steps where the same drive's CSV was valid on 184. With `[output] step_on` the trigger
+//! frame steps as it comes, as it does live.
+//!
 //! Estimates and output frames are handed to a [`ReplaySink`] as they are made, so a replay
 //! of any length runs in constant memory (the soak test relies on it). The library prints
 //! nothing: progress goes to the sink, and what the replay saw comes back in a
@@ -98,6 +107,7 @@ pub fn replay(
     sink: &mut dyn ReplaySink,
     summary: &mut ReplaySummary,
 ) -> io::Result<()> {
+    let on_trigger = pipeline.trigger_message().is_some();
     let mut replayer = Replayer {
         // For a lookup cheaper than the DBC's.
         inputs: IdSet::new(pipeline.input_ids()),
@@ -109,6 +119,7 @@ pub fn replay(
         lines_to_progress: PROGRESS_EVERY - summary.counts.lines % PROGRESS_EVERY,
         lines_before: summary.counts.lines,
         other_interface_countdown: 0,
+        on_trigger,
         summary,
         due: Vec::new(),
         frame: LogFrame::EMPTY,
@@ -160,6 +171,8 @@ pub fn replay(
     if !split_line.is_empty() {
         replayer.line(&split_line)?;
     }
+    // The last instant is complete.
+    replayer.advance_to_last_instant()?;
     let last_time = replayer.last_time;
     replayer.summary.last_time = last_time.is_finite().then_some(last_time);
     Ok(())
@@ -198,6 +211,9 @@ struct Replayer<'a, 'i> {
     lines_before: u64,
     /// Lines of other interfaces until the next one is looked at for its name.
     other_interface_countdown: u32,
+    /// Whether a trigger frame steps the pipeline (`[output] step_on`), at once, rather than
+    /// the step times, once their instant is complete.
+    on_trigger: bool,
 }
 
 impl Replayer<'_, '_> {
@@ -238,7 +254,6 @@ impl Replayer<'_, '_> {
         let summary = &mut *self.summary;
         let counts = &mut summary.counts;
         let n = counts.lines - self.lines_before;
-        let frame = &self.frame;
         if let Some(wanted) = self.interface
             && other_interface(wanted, interface)
         {
@@ -252,7 +267,7 @@ impl Replayer<'_, '_> {
             }
             return Ok(());
         }
-        if !matches!(frame.kind, FrameKind::Data | FrameKind::Fd) {
+        if !matches!(self.frame.kind, FrameKind::Data | FrameKind::Fd) {
             counts.ignored += 1;
             return Ok(());
         }
@@ -261,9 +276,15 @@ impl Replayer<'_, '_> {
             counts.reject(n, "timestamp goes backwards");
             return Ok(());
         }
+        if time > self.last_time && !self.on_trigger {
+            // Every frame of the instant before is in.
+            self.advance_to_last_instant()?;
+        }
+        let summary = &mut *self.summary;
+        let counts = &mut summary.counts;
         self.last_time = time;
         summary.first_time.get_or_insert(time);
-        let f = frame;
+        let f = &self.frame;
         if self.inputs.contains(f.id, f.extended) {
             match self.pipeline.on_frame(time, f.id, f.extended, f.data()) {
                 FrameOutcome::Decoded => counts.decoded += 1,
@@ -273,6 +294,24 @@ impl Replayer<'_, '_> {
         } else {
             counts.ignored += 1;
         }
+        if self.on_trigger {
+            self.advance(time)?;
+        }
+        Ok(())
+    }
+
+    /// Advances the pipeline to the instant of the last frame, once every frame of it is in
+    /// (nothing before the first frame).
+    fn advance_to_last_instant(&mut self) -> io::Result<()> {
+        if self.last_time.is_finite() {
+            self.advance(self.last_time)?;
+        }
+        Ok(())
+    }
+
+    /// Advances the pipeline to `time`, handing what it made to the sink.
+    fn advance(&mut self, time: f64) -> io::Result<()> {
+        let summary = &mut *self.summary;
         self.due.clear();
         if self.pipeline.advance(time, &mut self.due)
             && let Some(e) = self.pipeline.last_estimate()
@@ -320,24 +359,7 @@ mod tests {
             duration: Some(3.0),
             ..Overrides::default()
         };
-        let samples = simulate(
-            &Scenario::new(ScenarioKind::Ramp, &o),
-            &TruthParams::default(),
-            &SensorModel::default(),
-        );
-        let mut log = Vec::new();
-        let config = Config::parse(include_str!("../../examples/frictiond.toml")).unwrap();
-        let db = project_database();
-        write_candump(
-            db,
-            &samples,
-            &config.vehicle,
-            LOG_EPOCH,
-            LOG_INTERFACE,
-            &mut log,
-        )
-        .unwrap();
-        let text = String::from_utf8(log).unwrap();
+        let text = candump_of(ScenarioKind::Ramp, &o, &SensorModel::default());
         let lines = text.lines().count() as u64;
         let mut log = text.replacen('\n', "\r\n", 100).into_bytes();
         log.extend_from_slice(b"(1.0) vcan0 12#00\n# a comment\n(1.0) vcan0 7FF#00");
@@ -356,5 +378,56 @@ mod tests {
             assert_eq!(parts.estimates, whole.estimates, "capacity {capacity}");
             assert_eq!(parts.outputs, whole.outputs, "capacity {capacity}");
         }
+    }
+
+    /// The candump log of a simulated drive, as `frictiond simulate --candump` writes it: every
+    /// period's frames stamped alike, `VEHICLE_DYNAMICS` (a_x) first.
+    fn candump_of(kind: ScenarioKind, o: &Overrides, sensors: &SensorModel) -> String {
+        let samples = simulate(&Scenario::new(kind, o), &TruthParams::default(), sensors);
+        let config = Config::parse(include_str!("../../examples/frictiond.toml")).unwrap();
+        let mut log = Vec::new();
+        write_candump(
+            project_database(),
+            &samples,
+            &config.vehicle,
+            LOG_EPOCH,
+            LOG_INTERFACE,
+            &mut log,
+        )
+        .unwrap();
+        String::from_utf8(log).unwrap()
+    }
+
+    /// The frames of each instant in reverse order (a_x last): the same steps, the same
+    /// estimates and frames, since a step takes every frame of its instant. Stepping at the
+    /// first frame of an instant, with the wheel speeds of the period before, this wheel spin
+    /// was valid on 20 steps; with every frame in, on 181 (184 from its CSV).
+    #[test]
+    fn a_step_takes_every_frame_of_its_instant_in_any_order() {
+        let o = Overrides {
+            mu: Some(0.2),
+            ..Overrides::default()
+        };
+        let sensors = SensorModel::default().with_wheel_speeds();
+        let log = candump_of(ScenarioKind::Accelerate, &o, &sensors);
+        let mut reversed: Vec<&str> = Vec::new();
+        let lines: Vec<&str> = log.lines().collect();
+        for instant in lines.chunk_by(|a, b| a.split(' ').next() == b.split(' ').next()) {
+            reversed.extend(instant.iter().rev().copied());
+        }
+        let reversed = reversed.join("\n") + "\n";
+        assert_ne!(reversed, log, "the instants have several frames");
+        let (forward, forward_summary) = replay_text(log.as_bytes(), 1 << 16);
+        let (backward, backward_summary) = replay_text(reversed.as_bytes(), 1 << 16);
+        assert_eq!(forward_summary.steps, backward_summary.steps);
+        let differ = (forward.estimates.iter().zip(&backward.estimates)).position(|(a, b)| a != b);
+        assert_eq!(
+            differ.map(|i| forward.estimates[i].t),
+            None,
+            "the first step that differs"
+        );
+        assert_eq!(forward.outputs, backward.outputs);
+        let valid = forward.estimates.iter().filter(|e| e.valid).count();
+        assert!(valid > 150, "{valid} valid steps");
     }
 }
