@@ -149,6 +149,24 @@ fn check_prints_the_resolved_mapping() {
     );
 }
 
+/// The optional wheel speeds are part of the mapping too, each wheel's own signal.
+#[test]
+fn check_prints_the_wheel_speeds_wheel_by_wheel() {
+    let o = frictiond()
+        .args(["check", "--config", "examples/frictiond.toml"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    for wheel in ["fl", "fr", "rl", "rr"] {
+        let line = format!(
+            "input wheel_speed_{wheel}: WHEEL_SPEEDS (0x103) signal WHEEL_SPEED_{} unit km/h",
+            wheel.to_uppercase()
+        );
+        assert!(text.contains(&line), "{line}\n{text}");
+    }
+}
+
 #[test]
 fn every_simulated_car_is_estimated_with_its_own_parameters_turning_either_way() {
     let dir = temp_dir();
