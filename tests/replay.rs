@@ -394,8 +394,10 @@ fn a_gap_in_a_turn_at_the_limit_is_recovered_from_on_time_or_in_bursts_turning_e
     }
     for (case, log) in &cases {
         let steps = replayed_steps(log, &dir.path().join("steps.csv"));
-        // Measured: 6.01–7.06 s, and 6.68 s on the capture (6.01–6.98 and 6.62 before a
-        // restart's V_y was as unknown as a turn's); before the observer kept its μ
+        // Measured: 6.40–7.00 s, and 6.62 s on the capture, since a step takes every frame of
+        // its instant (6.01–7.06 and 6.68 before, when it took the steering and speed of the
+        // period before; 6.01–6.98 and 6.62 before a restart's V_y was as unknown as a
+        // turn's); before the observer kept its μ
         // and the S-MHE restarted at the turn's forces, 7.40–8.26 s on the simulated drives,
         // which fail here, and 7.27 s on the capture, which guards against regressions only.
         assert_recovers_from_the_gap(case, &steps, 7.3);
@@ -405,7 +407,7 @@ fn a_gap_in_a_turn_at_the_limit_is_recovered_from_on_time_or_in_bursts_turning_e
 /// The same gap on each simulated car with its own parameters (`estimate --vehicle`), turning
 /// either way on the 3° ramp at μ 0.4 (the hatchback is not valid at 2.5°): valid again to the
 /// end within 0.6 s of the inputs' return, only within 5 %, the truth within the bounds from
-/// 1 s after. Measured 0.01–0.45 s (0.41 before a restart's V_y was as unknown as a turn's);
+/// 1 s after. Measured 0.01–0.43 s (0.41 before a restart's V_y was as unknown as a turn's);
 /// before the restart kept μ and the turn's forces,
 /// 0.66–1.18 s.
 #[test]

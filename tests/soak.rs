@@ -1,7 +1,8 @@
 //! Soak: long replays in constant memory, with every frame accounted for.
 //!
 //! `replay --loop N` plays a log N times in a row on one pipeline and reports the resident
-//! memory after each loop; after the first loop it must not grow.
+//! memory after each loop; after the first loop it must stay within 256 KiB of it (the
+//! allocator's arenas grow by a 64 KiB step now and then, a leak by every loop).
 
 mod support;
 
@@ -49,7 +50,7 @@ fn the_rav4_drive_looped_for_ten_minutes_runs_in_flat_memory() {
 #[test]
 fn an_hour_of_synthetic_driving_runs_in_flat_memory() {
     let dir = temp_dir();
-    let log = dir.path().join("sine.log");
+    let log = dir.path().join("ramp.log");
     simulate_candump("ramp", 600, &["--steer-deg", "3"], &log);
     let s = replay_json(&[
         log.to_str().unwrap(),

@@ -97,7 +97,7 @@ pub fn run(a: &Args) -> anyhow::Result<()> {
     writeln!(
         stdout,
         "replayed through the gateway: {} estimator steps, {:.0} % valid, mean |error| {:.4} \
-         over the valid ones; {} FRICTION_ESTIMATE frames in {}",
+         over the valid ones; {} output frames (FRICTION_ESTIMATE and FRICTION_BOUNDS) in {}",
         result.estimates.len(),
         100.0 * errors.len() as f64 / result.estimates.len().max(1) as f64,
         mae,

@@ -924,7 +924,7 @@ mod tests {
     /// An open differential on a bank: the driven axle's two wheels carry the same force, the
     /// lighter one spinning far past its peak while the heavier one grips. The inverse at
     /// each wheel's own slip and load returns the road's μ; the mean of the slips at the
-    /// mean load, what an axle's mean wheel speed gives, reads it low.
+    /// mean load (the axle model this replaced) reads it low.
     #[test]
     fn wheels_that_spin_apart_read_the_road_at_their_own_slips() {
         let p = TireParams::default();

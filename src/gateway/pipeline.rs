@@ -112,7 +112,15 @@ impl Quantity {
     /// Whether the estimator steps without it: a stale wheel speed only leaves out the
     /// longitudinal path.
     fn optional(self) -> bool {
-        Quantity::WHEEL_SPEEDS.contains(&self)
+        matches!(
+            self,
+            Quantity::WheelSpeedFrontLeft
+                | Quantity::WheelSpeedFrontRight
+                | Quantity::WheelSpeedRearLeft
+                | Quantity::WheelSpeedRearRight
+                | Quantity::WheelSpeedFront
+                | Quantity::WheelSpeedRear
+        )
     }
 }
 
@@ -120,8 +128,10 @@ impl Quantity {
 #[derive(Debug, Clone, Copy, Default)]
 struct PerQuantity<T>([T; QUANTITIES]);
 
-/// How many quantities there are.
+/// How many quantities there are: those of [`Quantity::ALL`] and [`Quantity::WHEEL_SPEEDS`],
+/// every variant once, the last one last.
 const QUANTITIES: usize = Quantity::ALL.len() + Quantity::WHEEL_SPEEDS.len();
+const _: () = assert!(QUANTITIES == Quantity::WheelSpeedRear as usize + 1);
 
 impl<T> Index<Quantity> for PerQuantity<T> {
     type Output = T;
