@@ -107,6 +107,38 @@ pub fn static_stiffness(p: &EstimatorParams) -> Axles<f64> {
         .map(|(terms, scale)| -terms.cornering_stiffness() * scale)
 }
 
+/// Each axle's cornering stiffness at lateral acceleration `ay` relative to its static one,
+/// as the configured tire has it: the lateral load transfer moves load onto the outer tire,
+/// whose stiffness grows less than the inner one's falls, and roll cambers both. The
+/// regression divides this out of its forces, so that what it learns is the stiffness at the
+/// static load (what `tire_stiffness_front/rear` mean), which the estimator's model then
+/// lowers in a turn by the same ratio. Learnt as it came, the stiffness of the turns it was
+/// learnt in was lowered twice: calibrated cars read μ 0.8 6–8 % high at 6° of steer.
+pub fn relative_stiffness(p: &EstimatorParams, ay: f64) -> Axles<f64> {
+    let at = |ay: f64| {
+        let loads = p.vehicle.axle_loads(0.0);
+        let transfer = if p.lateral_load_transfer {
+            p.vehicle.lateral_transfer(ay)
+        } else {
+            Axles::default()
+        };
+        loads
+            .zip(transfer)
+            .zip(p.vehicle.wheel_cambers(ay))
+            .map(|((load, transfer), cambers)| {
+                AxleTerms::cambered(&p.tire, load, transfer, cambers).cornering_stiffness()
+            })
+    };
+    at(ay).zip(at(0.0)).map(|(turning, straight)| {
+        let ratio = turning / straight;
+        if ratio.is_finite() && ratio > 0.0 {
+            ratio
+        } else {
+            1.0
+        }
+    })
+}
+
 /// One linear-range sample of the regression: the equation of the module doc with its
 /// regressors, all taken through the same low-pass filter (see [`SampleFilter`]).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -303,7 +335,11 @@ impl Calibrator {
             .observe(&p.offsets, m.t, m.steer, m.yaw_rate, m.ay, dt);
         let m = p.vehicle.level_imu(m.corrected(&self.offsets));
         match self.filter.step(&p.vehicle, &m, dt) {
-            Some(x) => self.regression.observe(p.vehicle.wheelbase(), &x),
+            Some(mut x) => {
+                let relative = relative_stiffness(p, x.ay);
+                x.forces = x.forces.zip(relative).map(|(force, k)| force / k);
+                self.regression.observe(p.vehicle.wheelbase(), &x)
+            }
             None => false,
         }
     }

@@ -221,27 +221,38 @@ impl EstimatorParams {
         p
     }
 
+    /// The load (N) the lateral model moves from each axle's inner tire to its outer one at
+    /// lateral acceleration `ay`: half of [`VehicleParams::lateral_transfer`], as the truth
+    /// simulator moves it (README, "What is not done yet": the physical transfer is the
+    /// whole, and both move to it together); none with `lateral_load_transfer` off.
+    pub fn modelled_transfer(&self, ay: f64) -> Axles<f64> {
+        if self.lateral_load_transfer {
+            self.vehicle.lateral_transfer(ay).map(|t| 0.5 * t)
+        } else {
+            Axles::default()
+        }
+    }
+
     /// Loads (Eq. 17) and tire models of both axles for a measurement, with the lateral load
     /// transfer and the wheel cambers (body roll) of its `a_y`, and the drive force that the
     /// front lateral force `fy_front` implies with it.
     pub fn axle_models(&self, m: &Measurement, fy_front: f64) -> AxleModels {
         let loads = self.vehicle.axle_loads(m.ax);
-        let transfer = if self.lateral_load_transfer {
-            self.vehicle.lateral_transfer(m.ay)
-        } else {
-            Axles::default()
-        };
+        let transfer = self.modelled_transfer(m.ay);
         let fx = self
             .vehicle
             .longitudinal_forces(m.ax, m.speed, fy_front, m.steer);
         let cambers = self.vehicle.wheel_cambers(m.ay);
+        let slips = self.vehicle.tire_slips(m.speed, m.yaw_rate, m.steer, m.ay);
         let terms = loads
             .zip(transfer)
             .zip(fx)
             .zip(cambers)
-            .map(|(((load, transfer), fx), cambers)| {
-                tire::AxleTerms::cambered(&self.tire, load, 0.5 * transfer, cambers)
+            .zip(slips)
+            .map(|((((load, transfer), fx), cambers), slips)| {
+                tire::AxleTerms::cambered(&self.tire, load, transfer, cambers)
                     .with_longitudinal(fx)
+                    .with_tire_slips(slips)
             })
             .zip(self.stiffness_scale)
             .map(|(terms, scale)| terms.with_stiffness_scale(scale));
@@ -258,8 +269,8 @@ pub struct SmheTuning {
     pub yaw_rate_noise: f64,
     /// Model error of the single-track `a_y` (roll, load transfer, …), m/s².
     pub ay_model_error: f64,
-    /// The yaw moment the yaw equation leaves out (aligning torques, left and right tires'
-    /// different forces), N·m. A step's yaw rate is off by `dt M / I_z`: a moment, not a
+    /// The yaw moment the yaw equation leaves out (aligning torques, the rear tires' and the
+    /// drive's left/right differences), N·m. A step's yaw rate is off by `dt M / I_z`: a moment, not a
     /// yaw rate, so that a heavy car's yaw equation is trusted as much as a light one's
     /// (at 0.005 rad/s a step on every car, the SUV's axle split lagged its yaw moment and
     /// its rear read μ 0.3 on a 0.9 road in slaloms; at 0.0025, the paper car's split was

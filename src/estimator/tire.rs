@@ -14,7 +14,7 @@ use std::array::from_fn;
 
 use serde::{Deserialize, Serialize};
 
-use super::vehicle::WheelCambers;
+use super::vehicle::{SlipMap, TireSlips, WheelCambers};
 
 /// Coefficients of the lateral MF 5.2 model. The defaults are Table 4 of the paper, with its
 /// `F_0` read as the nominal load `F_z0`, its `p_Dx3` as `p_Dy3` (it only multiplies `γ²`,
@@ -467,6 +467,8 @@ pub struct AxleTerms {
     outer: LoadTerms,
     /// Longitudinal (drive or brake) force on each tire, N.
     fx_per_tire: f64,
+    /// Each tire's slip angle from the axle's.
+    slips: TireSlips,
 }
 
 impl AxleTerms {
@@ -488,7 +490,24 @@ impl AxleTerms {
             inner: tire.load_terms_at(half - transfer, cambers.inner),
             outer: tire.load_terms_at(half + transfer, cambers.outer),
             fx_per_tire: 0.0,
+            slips: TireSlips::default(),
         }
+    }
+
+    /// The same axle with each tire at its own slip angle (see
+    /// [`VehicleParams::tire_slips`](super::vehicle::VehicleParams::tire_slips)): everything
+    /// here still takes the axle's slip angle, and its derivatives are with respect to it.
+    pub fn with_tire_slips(mut self, slips: TireSlips) -> Self {
+        let sane = |m: &SlipMap| m.gain.is_finite() && m.offset.is_finite();
+        if sane(&slips.inner) && sane(&slips.outer) {
+            self.slips = slips;
+        }
+        self
+    }
+
+    /// The inner and the outer tire's slip angle at the axle's `alpha`.
+    fn tire_alphas(&self, alpha: f64) -> [f64; 2] {
+        [self.slips.inner.apply(alpha), self.slips.outer.apply(alpha)]
     }
 
     /// The same axle with a longitudinal force `fx` (N, whole axle) on it, shared by its two
@@ -511,26 +530,30 @@ impl AxleTerms {
         t.combined.weight(kappa, alpha)
     }
 
-    /// The weights of the inner and the outer tire.
+    /// The weights of the inner and the outer tire at the axle's slip `alpha`.
     fn combined_weights(&self, alpha: f64) -> (f64, f64) {
+        let [inner, outer] = self.tire_alphas(alpha);
         (
-            self.combined_weight(&self.inner, alpha),
-            self.combined_weight(&self.outer, alpha),
+            self.combined_weight(&self.inner, inner),
+            self.combined_weight(&self.outer, outer),
         )
     }
 
     /// The axle's force with the tires' combined-slip weights given. κ does not depend on μ
     /// here, and ∂G/∂α is of order κ²: each tire's derivatives scale by its G.
     fn force_weighted(&self, alpha: f64, mu: f64, weights: (f64, f64)) -> ForcePoint {
-        let [a, b] = LoadTerms::forces([&self.inner, &self.outer], [alpha; 2], [mu; 2]);
-        Self::weighted(weights, a, b)
+        let alphas = self.tire_alphas(alpha);
+        let [a, b] = LoadTerms::forces([&self.inner, &self.outer], alphas, [mu; 2]);
+        self.weighted(weights, a, b)
     }
 
-    /// The axle's point from its tires' `a` (inner) and `b` (outer), weighted by `G_yκ`.
-    fn weighted((g_inner, g_outer): (f64, f64), a: ForcePoint, b: ForcePoint) -> ForcePoint {
+    /// The axle's point from its tires' `a` (inner) and `b` (outer), weighted by `G_yκ`;
+    /// the slopes in slip are the axle's (each tire's slip moves by its map's gain).
+    fn weighted(&self, (g_inner, g_outer): (f64, f64), a: ForcePoint, b: ForcePoint) -> ForcePoint {
+        let (k_inner, k_outer) = (self.slips.inner.gain, self.slips.outer.gain);
         ForcePoint {
             fy: g_inner * a.fy + g_outer * b.fy,
-            dfy_dalpha: g_inner * a.dfy_dalpha + g_outer * b.dfy_dalpha,
+            dfy_dalpha: g_inner * k_inner * a.dfy_dalpha + g_outer * k_outer * b.dfy_dalpha,
             dfy_dmu: g_inner * a.dfy_dmu + g_outer * b.dfy_dmu,
             d2fy_dmu2: g_inner * a.d2fy_dmu2 + g_outer * b.d2fy_dmu2,
         }
@@ -546,7 +569,8 @@ impl AxleTerms {
 
     /// Cornering stiffness of the axle, N/rad (negative with the paper's signs).
     pub fn cornering_stiffness(&self) -> f64 {
-        self.inner.cornering_stiffness() + self.outer.cornering_stiffness()
+        self.inner.cornering_stiffness() * self.slips.inner.gain
+            + self.outer.cornering_stiffness() * self.slips.outer.gain
     }
 
     /// How far a force is from the linear range at slip `alpha`: `1 − F/(K_y α)`, which is 0
@@ -554,7 +578,9 @@ impl AxleTerms {
     /// needs no estimate of μ, so a wrong estimate cannot make a linear sample look
     /// informative. A force of the wrong sign for its slip gives 0 (the sample is inconsistent).
     pub fn nonlinearity(&self, alpha: f64, fy: f64) -> f64 {
-        let linear = self.cornering_stiffness() * alpha;
+        let [inner, outer] = self.tire_alphas(alpha);
+        let linear =
+            self.inner.cornering_stiffness() * inner + self.outer.cornering_stiffness() * outer;
         if linear.abs() <= f64::EPSILON || !fy.is_finite() || fy * linear < 0.0 {
             return 0.0;
         }
@@ -782,14 +808,17 @@ impl Newton {
 #[derive(Debug, Clone, Copy)]
 pub struct AxleAtSlip {
     terms: AxleTerms,
-    alpha: f64,
+    /// The inner and the outer tire's slip angle.
+    alphas: [f64; 2],
     weights: (f64, f64),
 }
 
 impl AxleAtSlip {
     /// The axle's force and its derivatives at friction `mu`.
     pub fn force(&self, mu: f64) -> ForcePoint {
-        self.terms.force_weighted(self.alpha, mu, self.weights)
+        let t = &self.terms;
+        let [a, b] = LoadTerms::forces([&t.inner, &t.outer], self.alphas, [mu; 2]);
+        t.weighted(self.weights, a, b)
     }
 
     /// [`AxleAtSlip::force`] of two axles, each at its `mu`, their four tires side by side.
@@ -802,12 +831,12 @@ impl AxleAtSlip {
                 &r.terms.inner,
                 &r.terms.outer,
             ],
-            [f.alpha, f.alpha, r.alpha, r.alpha],
+            [f.alphas[0], f.alphas[1], r.alphas[0], r.alphas[1]],
             [mu[0], mu[0], mu[1], mu[1]],
         );
         [
-            AxleTerms::weighted(f.weights, fi, fo),
-            AxleTerms::weighted(r.weights, ri, ro),
+            f.terms.weighted(f.weights, fi, fo),
+            r.terms.weighted(r.weights, ri, ro),
         ]
     }
 
@@ -863,7 +892,7 @@ impl AxleTerms {
     pub fn at_slip(&self, alpha: f64) -> AxleAtSlip {
         AxleAtSlip {
             terms: *self,
-            alpha,
+            alphas: self.tire_alphas(alpha),
             weights: self.combined_weights(alpha),
         }
     }
@@ -1050,6 +1079,48 @@ mod tests {
         );
         let back = driven.solve_mu(a, p.fy, 0.6, 0.05, 1.2);
         assert!((back.mu - mu).abs() < 1e-6);
+    }
+
+    #[test]
+    fn each_tire_at_its_own_slip_sums_to_the_axle_and_the_slopes_are_the_axles() {
+        let t = TireParams::default();
+        let (load, transfer) = (7000.0, 1200.0);
+        let slips = TireSlips {
+            inner: SlipMap {
+                gain: 1.03,
+                offset: 0.002,
+            },
+            outer: SlipMap {
+                gain: 0.97,
+                offset: -0.002,
+            },
+        };
+        let axle = AxleTerms::new(&t, load, transfer)
+            .with_longitudinal(1500.0)
+            .with_tire_slips(slips);
+        let (a, mu) = (-3.5 * DEG, 0.6);
+        let (inner, outer) = (slips.inner.apply(a), slips.outer.apply(a));
+        // Each tire alone: an axle of both tires at that tire's load and slip is two of it.
+        let tire_alone = |fz: f64, alpha: f64| {
+            0.5 * AxleTerms::new(&t, 2.0 * fz, 0.0)
+                .with_longitudinal(1500.0)
+                .force(alpha, mu)
+                .fy
+        };
+        let sum =
+            tire_alone(0.5 * load - transfer, inner) + tire_alone(0.5 * load + transfer, outer);
+        let p = axle.force(a, mu);
+        assert!((p.fy - sum).abs() < 1e-9 * sum.abs(), "{} {sum}", p.fy);
+        let h = 1e-7;
+        let slope = (axle.force(a + h, mu).fy - axle.force(a - h, mu).fy) / (2.0 * h);
+        // Within what the model leaves out by design: G_yκ's own slope in α (4.5e-5 here).
+        assert!(
+            (p.dfy_dalpha - slope).abs() < 1e-4 * slope.abs(),
+            "{} {slope}",
+            p.dfy_dalpha
+        );
+        let back = axle.solve_mu(a, p.fy, 0.3, 0.05, 1.2);
+        assert!((back.mu - mu).abs() < 1e-6, "{}", back.mu);
     }
 
     #[test]

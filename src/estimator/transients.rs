@@ -140,6 +140,8 @@ mod tests {
                     dt: 0.01,
                     models: p.axle_models(&m, forces.front),
                     forces,
+                    front_longitudinal: 0.0,
+                    front_side_difference: 0.0,
                 };
                 (transients.step(&prepared), forces)
             };

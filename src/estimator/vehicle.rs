@@ -84,6 +84,44 @@ pub struct WheelCambers {
     pub outer: f64,
 }
 
+/// How each tire's slip angle follows its axle's (Eq. 18 at the axle's centre): a tire at
+/// `y` from the centre line moves forwards at `V_x − ω y`, so at the same lateral velocity
+/// its slip differs from the axle's, `α_tire = gain α_axle + offset`. Inner and outer as for
+/// [`WheelCambers`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TireSlips {
+    pub inner: SlipMap,
+    pub outer: SlipMap,
+}
+
+/// `α_tire = gain α_axle + offset`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SlipMap {
+    pub gain: f64,
+    pub offset: f64,
+}
+
+impl SlipMap {
+    pub const IDENTITY: SlipMap = SlipMap {
+        gain: 1.0,
+        offset: 0.0,
+    };
+
+    pub fn apply(&self, alpha: f64) -> f64 {
+        self.gain * alpha + self.offset
+    }
+}
+
+impl Default for TireSlips {
+    /// Both tires at the axle's slip: the single-track reading.
+    fn default() -> Self {
+        TireSlips {
+            inner: SlipMap::IDENTITY,
+            outer: SlipMap::IDENTITY,
+        }
+    }
+}
+
 /// The driven axle(s).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
 #[serde(rename_all = "lowercase")]
@@ -232,6 +270,41 @@ impl VehicleParams {
         }
     }
 
+    /// Each tire's slip against its axle's (see [`TireSlips`]) at speed `vx` (m/s), yaw rate
+    /// `yaw_rate` (rad/s), road-wheel angle `steer` (rad) and lateral acceleration `ay`
+    /// (m/s², which says which tire is inner). The axle's `α = w/V_x − δ` with `w` the lateral
+    /// velocity there; a tire's is `w/(V_x − ω y) − δ`. The inner tire of a turn moves the
+    /// slower and slips the more: on the SUV at 0.65 g the rear tires' slips part by ±2.4 %,
+    /// and the outer, loaded one's smaller slip put the single-track axle 0.7 % above the
+    /// truth's force, μ 1.3 % low.
+    pub fn tire_slips(&self, vx: f64, yaw_rate: f64, steer: f64, ay: f64) -> Axles<TireSlips> {
+        let inner_y = 0.5 * self.track_width * if ay >= 0.0 { 1.0 } else { -1.0 };
+        let gain = |y: f64| {
+            let forward = vx - yaw_rate * y;
+            // A tire cannot move backwards while the car moves forwards at any sane yaw rate;
+            // near standstill (where slips mean nothing) the map stays the identity.
+            let g = vx / forward.max(0.5 * vx);
+            if g.is_finite() && vx > 0.0 { g } else { 1.0 }
+        };
+        let axle = |delta: f64| {
+            let map = |y: f64| {
+                let g = gain(y);
+                SlipMap {
+                    gain: g,
+                    offset: delta * (g - 1.0),
+                }
+            };
+            TireSlips {
+                inner: map(inner_y),
+                outer: map(-inner_y),
+            }
+        };
+        Axles {
+            front: axle(steer),
+            rear: axle(0.0),
+        }
+    }
+
     /// Lateral acceleration and yaw acceleration produced by axle forces (Eq. 1).
     pub fn accelerations(&self, forces: Axles<f64>, steer: f64) -> (f64, f64) {
         let front = forces.front * steer.cos();
@@ -366,6 +439,34 @@ impl VehicleParams {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn each_tire_slips_as_its_own_forward_speed_says_in_both_directions() {
+        let v = VehicleParams::default();
+        let (vx, vy, steer) = (20.0, -0.4, 0.05);
+        for turn in [1.0, -1.0] {
+            let (vy, yaw_rate, steer, ay) = (turn * vy, turn * 0.3, turn * steer, turn * 6.0);
+            let axle = v.slip_angles(vx, vy, yaw_rate, steer);
+            let slips = v.tire_slips(vx, yaw_rate, steer, ay);
+            // The inner tire is at +t/2 (left) in a left turn, at −t/2 in a right one.
+            let inner_y = turn * 0.5 * v.track_width;
+            for (y, map) in [(inner_y, slips.front.inner), (-inner_y, slips.front.outer)] {
+                let own = (vy + yaw_rate * v.lf) / (vx - yaw_rate * y) - steer;
+                assert!((map.apply(axle.front) - own).abs() < 1e-12, "{turn} {y}");
+            }
+            for (y, map) in [(inner_y, slips.rear.inner), (-inner_y, slips.rear.outer)] {
+                let own = (vy - yaw_rate * v.lr) / (vx - yaw_rate * y);
+                assert!((map.apply(axle.rear) - own).abs() < 1e-12, "{turn} {y}");
+            }
+            // The inner tire, slower, slips the more: the same in both directions.
+            assert!(slips.rear.inner.gain > 1.01 && slips.rear.outer.gain < 0.99);
+        }
+        // Standing still, the map is the single-track one.
+        assert_eq!(
+            v.tire_slips(0.0, 0.3, 0.1, 2.0),
+            Axles::both(TireSlips::default())
+        );
+    }
 
     /// The body-fixed IMU's reading, `a cos(k a) + g sin(k a)`, levelled back to `a` within
     /// `(k a)²/2` (0.5 % at 7°/g and 0.8 g), either way and either sign; untouched without

@@ -700,6 +700,60 @@ mod tests {
     }
 
     #[test]
+    fn the_estimators_axle_model_carries_the_truths_steady_turns() {
+        // The four-wheel truth, its tires each at its own load, camber and slip, against the
+        // estimator's axle model given what a config and the sensors would give it (and the
+        // true lateral velocity): in steady turns both ways, from the linear range to near
+        // the limit, the model's axle forces are the truth's, and its inverse reads the road.
+        // Before each tire had its own slip angle, the rear axles' forces were up to 0.45 %
+        // above the truth's near the limit on μ 0.8 (1.3 % of μ on the SUV's rear with the
+        // whole lateral load transfer).
+        for car in crate::sim::cars::Car::ALL {
+            let truth = car.truth();
+            let params = truth.estimator_params();
+            for (mu, speed) in [(0.4, 14.0), (0.8, 16.7)] {
+                let road = move |_: f64| mu;
+                for steer_deg in [2.0, 5.0, -2.0, -5.0] {
+                    let steer = f64::to_radians(steer_deg);
+                    let mut s = State::rolling(&truth, speed);
+                    let mut input = Inputs::cruise(0.0, speed);
+                    for i in 0..8_000 {
+                        input.steer = steer * (i as f64 / 2_000.0).min(1.0);
+                        s = truth.step(&s, &input, &road, 1e-3);
+                    }
+                    let o = truth.outputs(&s, &input, &road);
+                    let m = crate::estimator::Measurement {
+                        t: 0.0,
+                        speed: s.vx,
+                        steer,
+                        yaw_rate: s.yaw_rate,
+                        ay: o.ay,
+                        ax: o.ax,
+                        wheel_speeds: None,
+                    };
+                    let models = params.axle_models(&m, o.fy_front);
+                    let alpha = params.vehicle.slip_angles(s.vx, s.vy, s.yaw_rate, steer);
+                    let case = format!("{car} μ {mu} steer {steer_deg}° a_y {:.2}", o.ay);
+                    for (terms, alpha, force) in [
+                        (models.terms.front, alpha.front, o.fy_front),
+                        (models.terms.rear, alpha.rear, o.fy_rear),
+                    ] {
+                        let model = terms.force(alpha, mu).fy;
+                        assert!(
+                            (model - force).abs() < 0.003 * force.abs(),
+                            "{case}: {model} vs {force}"
+                        );
+                        let read = terms.solve_mu(alpha, force, 0.6, 0.05, 1.5).mu;
+                        if o.ay.abs() > 0.5 * mu * GRAVITY {
+                            assert!((read - mu).abs() < 0.005 * mu, "{case}: μ {read}");
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
     fn lateral_acceleration_cannot_exceed_friction() {
         let (_, o, _) = settle(0.08, 22.0, 0.3, 6.0);
         assert!(o.ay.abs() <= 0.3 * GRAVITY * 1.02, "{}", o.ay);
