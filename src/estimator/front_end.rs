@@ -22,10 +22,9 @@ pub struct Prepared {
     pub models: AxleModels,
     /// S-MHE axle forces, N.
     pub forces: Axles<f64>,
-    /// What the S-MHE's outputs had on top of Eq. 1 (see [`SmheInput`]): the front axle's
-    /// longitudinal force (N) and its tires' side difference.
+    /// The front axle's longitudinal force (N), whose push sideways the S-MHE's outputs had on
+    /// top of Eq. 1 (see [`SmheInput`]).
     pub front_longitudinal: f64,
-    pub front_side_difference: f64,
 }
 
 pub struct FrontEnd {
@@ -126,23 +125,6 @@ impl FrontEnd {
         };
         let loads = p.vehicle.axle_loads(m.ax);
         self.vy.predict(m.ay, m.yaw_rate, m.speed, dt);
-        // The tire models at this step's loads and the last forces (the drive force they imply
-        // moves by a few newtons a step), shared by the S-MHE and what follows it.
-        let models = p.axle_models(&m, self.forces.front);
-        let front_slip = p
-            .vehicle
-            .slip_angles(m.speed, self.vy.vy(), m.yaw_rate, m.steer)
-            .front;
-        // The model's inner tire is the left one in a left turn (a_y ≥ 0).
-        let outer_excess = models
-            .terms
-            .front
-            .outer_share_excess(front_slip, self.vy.mu());
-        let front_side_difference = if m.ay >= 0.0 {
-            -outer_excess
-        } else {
-            outer_excess
-        };
         let front_longitudinal = p
             .vehicle
             .longitudinal_forces(m.ax, m.speed, self.forces.front, m.steer)
@@ -159,7 +141,6 @@ impl FrontEnd {
                 dt,
                 speed: m.speed,
                 front_longitudinal,
-                front_side_difference,
             },
             self.forces,
             loads.map(|load| limit_scale * load),
@@ -176,10 +157,9 @@ impl FrontEnd {
         Some(Prepared {
             m,
             dt,
-            models,
+            models: p.axle_models(&m, self.forces.front),
             forces: self.forces,
             front_longitudinal,
-            front_side_difference,
         })
     }
 

@@ -89,12 +89,9 @@ struct WindowSample {
     ay: f64,
     yaw_rate: f64,
     steer_cos: f64,
-    /// The front force's yaw lever, m ([`VehicleParams::front_yaw_lever`]), and the steered
-    /// drive force's push sideways, `F_xf sin δ` (N): what the S-MHE's outputs have on top
-    /// of Eq. 1, which this model's must have too, or it explains their yaw moment by μ.
-    ///
-    /// [`VehicleParams::front_yaw_lever`]: super::vehicle::VehicleParams::front_yaw_lever
-    front_lever: f64,
+    /// The steered drive force's push sideways, `F_xf sin δ` (N): what the S-MHE's outputs
+    /// have on top of Eq. 1, which this model's must have too, or it explains its yaw moment
+    /// by μ.
     front_push: f64,
     speed: f64,
     /// The tire models at the sample's slip angles.
@@ -301,8 +298,9 @@ fn evaluate(
         e.ay[k] = (f.fy * s.steer_cos + r.fy + s.front_push) / v.mass;
         e.day[k] = (f.dfy_dmu * s.steer_cos + r.dfy_dmu) / v.mass;
         e.yaw[k] = yaw;
-        let yaw_acc = (s.front_lever * f.fy - v.lr * r.fy + v.lf * s.front_push) / v.yaw_inertia;
-        let dyaw = (s.front_lever * f.dfy_dmu - v.lr * r.dfy_dmu) / v.yaw_inertia;
+        let yaw_acc =
+            (v.lf * f.fy * s.steer_cos - v.lr * r.fy + v.lf * s.front_push) / v.yaw_inertia;
+        let dyaw = (v.lf * f.dfy_dmu * s.steer_cos - v.lr * r.dfy_dmu) / v.yaw_inertia;
         e.dyaw_step[k] = dyaw * s.dt;
         yaw += yaw_acc * s.dt;
         e.cost += t.output_weight[0] * (s.ay - e.ay[k]).powi(2)
@@ -489,10 +487,6 @@ impl FrictionEstimator for TraditionalMhe {
             ay: s.m.ay,
             yaw_rate: s.m.yaw_rate,
             steer_cos: s.m.steer.cos(),
-            front_lever: self
-                .p
-                .vehicle
-                .front_yaw_lever(s.m.steer, s.front_side_difference),
             front_push: Some(s.front_longitudinal * s.m.steer.sin())
                 .filter(|push| push.is_finite())
                 .unwrap_or(0.0),

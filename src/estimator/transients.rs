@@ -141,7 +141,6 @@ mod tests {
                     models: p.axle_models(&m, forces.front),
                     forces,
                     front_longitudinal: 0.0,
-                    front_side_difference: 0.0,
                 };
                 (transients.step(&prepared), forces)
             };
