@@ -112,18 +112,14 @@ pub fn static_stiffness(p: &EstimatorParams) -> Axles<f64> {
 /// whose stiffness grows less than the inner one's falls, and roll cambers both. The
 /// regression divides this out of its forces, so that what it learns is the stiffness at the
 /// static load (what `tire_stiffness_front/rear` mean), which the estimator's model then
-/// lowers in a turn by the same ratio. Learnt as it came, the stiffness of the turns it was
-/// learnt in was lowered twice: calibrated cars read μ 0.8 6–8 % high at 6° of steer.
+/// lowers in a turn by the same ratio; learnt as it came, the turns' lower stiffness would be
+/// lowered twice. On the gentle drive of `tests/calibration.rs` (up to 0.28 g) it moves what
+/// is learnt by less than 0.4 %; a drive of harder turns would show more.
 pub fn relative_stiffness(p: &EstimatorParams, ay: f64) -> Axles<f64> {
     let at = |ay: f64| {
         let loads = p.vehicle.axle_loads(0.0);
-        let transfer = if p.lateral_load_transfer {
-            p.vehicle.lateral_transfer(ay)
-        } else {
-            Axles::default()
-        };
         loads
-            .zip(transfer)
+            .zip(p.modelled_transfer(ay))
             .zip(p.vehicle.wheel_cambers(ay))
             .map(|((load, transfer), cambers)| {
                 AxleTerms::cambered(&p.tire, load, transfer, cambers).cornering_stiffness()
