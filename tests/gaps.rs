@@ -214,7 +214,7 @@ fn assert_gaps_recovered(method: Method, cases: u64, within: f64, false_valid_sh
     );
 }
 
-/// Measured (100 cases): recovery median 0.02 s, 90 % 0.08 s, worst 0.57 s. (While the `V_y`
+/// Measured (100 cases): recovery median 0.02 s, 90 % 0.08 s, worst 0.58 s. (While the `V_y`
 /// observer counted a restart's settling as drift, 0.03 and 0.15 s; with the unexplained
 /// share of `FrontEnd::unexplained_share` that settling held the estimate invalid for up to
 /// 1.5 s, so it is no longer counted.) No wrong valid μ,
@@ -227,8 +227,9 @@ fn random_gaps_mid_turn_never_give_a_wrong_valid_mu_and_are_recovered_from() {
 }
 
 /// The MHE baseline, through the same front end (its 0.7 ms a step: 12 cases). Measured:
-/// valid again 0.11–0.13 s after the return, 1 valid step of 11,177 more than 10 % off
-/// (10.25 %, 3.4 s after a gap; none in the same cases without the gap). Before a restart's
+/// valid again 0.11–0.13 s after the return, no valid step of 11,185 more than 10 % off (1 of
+/// 11,177 before each tire had its own slip angle: 10.25 %, 3.4 s after a gap; none in the
+/// same cases without the gap). Before a restart's
 /// `V_y` was as unknown as a turn's, 6 of the 12 cases were valid 10–12 % high 0.1–0.2 s after
 /// the return (24 steps).
 #[test]

@@ -394,7 +394,8 @@ fn a_gap_in_a_turn_at_the_limit_is_recovered_from_on_time_or_in_bursts_turning_e
     }
     for (case, log) in &cases {
         let steps = replayed_steps(log, &dir.path().join("steps.csv"));
-        // Measured: 6.40–7.00 s, and 6.62 s on the capture, since a step takes every frame of
+        // Measured: 6.37–6.99 s, and 6.62 s on the capture (6.40–7.00 before each tire had its
+        // own slip angle), since a step takes every frame of
         // its instant (6.01–7.06 and 6.68 before, when it took the steering and speed of the
         // period before; 6.01–6.98 and 6.62 before a restart's V_y was as unknown as a
         // turn's); before the observer kept its μ
