@@ -37,8 +37,8 @@ fn the_paper_s_ramps_on_its_car_meet_the_paper_s_bar_in_both_directions() {
 }
 
 /// Issue 9's target: every car, with its own parameters, within 2 % on every ramp in both
-/// directions. Measured (seed 1): the worst is the SUV, -1.9 % on the 2° ramp (never valid:
-/// a held, partly converged value) and -1.8 % on the 6° ramp at μ 0.8.
+/// directions. Measured (seed 1): the worst is the SUV, -1.9 % on the 6° ramp at μ 0.8, then
+/// the hatchback, -1.4 % at 120 km/h (never valid there).
 #[test]
 fn every_car_settles_within_two_percent_on_every_ramp_in_both_directions() {
     let mut failures = Vec::new();
@@ -94,9 +94,10 @@ fn mirror_images_agree_on_every_car() {
                 car.mu_steps.left.get(method),
                 car.mu_steps.right.get(method),
             );
-            // Within 2 points, for both methods. With the S-MHE the paper's car is 1.5, the
-            // SUV 1.8 (2.8 on the paper's car while its yaw equation started from the
-            // measured yaw rate); with the MHE the paper's car is 1.9 (2.3 before the V_y
+            // Within 2 points, for both methods. With the S-MHE the paper's car is 1.4, the
+            // SUV 2.0 (1.5 and 1.8 before each tire had its own slip angle; 2.8 on the
+            // paper's car while its yaw equation started from the measured yaw rate); with
+            // the MHE the paper's car is 1.8 (1.9 before the per-tire slips, 2.3 before the V_y
             // observer's adaptive noise, when this bound was 2.5). The MHE's validity comes
             // 0.1-0.2 s later in the right turn after each step. That is the tire's
             // asymmetry (p_Ey3 -0.63: a different curve each way), not the sensor biases:

@@ -112,8 +112,9 @@ pub fn static_stiffness(p: &EstimatorParams) -> Axles<f64> {
 /// whose stiffness grows less than the inner one's falls, and roll cambers both. The
 /// regression divides this out of its forces, so that what it learns is the stiffness at the
 /// static load (what `tire_stiffness_front/rear` mean), which the estimator's model then
-/// lowers in a turn by the same ratio; learnt as it came, the turns' lower stiffness would be
-/// lowered twice. On the gentle drive of `tests/calibration.rs` (up to 0.28 g) it moves what
+/// lowers in a turn by the load transfer and camber again; learnt as it came, the turns'
+/// lower stiffness would be lowered twice. (The model's per-tire slips and longitudinal load
+/// transfer are left out here: second order at the calibration's 0.28 g.) On the gentle drive of `tests/calibration.rs` (up to 0.28 g) it moves what
 /// is learnt by less than 0.4 %; a drive of harder turns would show more.
 pub fn relative_stiffness(p: &EstimatorParams, ay: f64) -> Axles<f64> {
     let at = |ay: f64| {

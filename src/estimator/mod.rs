@@ -269,8 +269,8 @@ pub struct SmheTuning {
     pub yaw_rate_noise: f64,
     /// Model error of the single-track `a_y` (roll, load transfer, …), m/s².
     pub ay_model_error: f64,
-    /// The yaw moment the yaw equation leaves out (aligning torques, the rear tires' and the
-    /// drive's left/right differences), N·m. A step's yaw rate is off by `dt M / I_z`: a moment, not a
+    /// The yaw moment the yaw equation leaves out (aligning torques, left and right tires'
+    /// different forces), N·m. A step's yaw rate is off by `dt M / I_z`: a moment, not a
     /// yaw rate, so that a heavy car's yaw equation is trusted as much as a light one's
     /// (at 0.005 rad/s a step on every car, the SUV's axle split lagged its yaw moment and
     /// its rear read μ 0.3 on a 0.9 road in slaloms; at 0.0025, the paper car's split was

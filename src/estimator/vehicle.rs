@@ -274,9 +274,9 @@ impl VehicleParams {
     /// `yaw_rate` (rad/s), road-wheel angle `steer` (rad) and lateral acceleration `ay`
     /// (m/s², which says which tire is inner). The axle's `α = w/V_x − δ` with `w` the lateral
     /// velocity there; a tire's is `w/(V_x − ω y) − δ`. The inner tire of a turn moves the
-    /// slower and slips the more: on the SUV at 0.65 g the rear tires' slips part by ±2.4 %,
-    /// and the outer, loaded one's smaller slip put the single-track axle 0.7 % above the
-    /// truth's force, μ 1.3 % low.
+    /// slower and slips the more, by `±a_y t / (2 V_x²)` in a steady turn (±1.9 % on the SUV
+    /// at 0.65 g and 60 km/h), and with both at the axle's slip the outer, loaded one's
+    /// smaller slip put the rear axle up to 0.45 % above the truth's force near the limit.
     pub fn tire_slips(&self, vx: f64, yaw_rate: f64, steer: f64, ay: f64) -> Axles<TireSlips> {
         let inner_y = 0.5 * self.track_width * if ay >= 0.0 { 1.0 } else { -1.0 };
         let gain = |y: f64| {
