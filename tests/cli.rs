@@ -134,14 +134,19 @@ fn a_config_whose_output_collides_with_an_input_is_refused() {
     );
 }
 
-#[test]
-fn check_prints_the_resolved_mapping() {
+/// What `frictiond check --config CONFIG` prints, once it has passed the config.
+fn checked(config: &str) -> String {
     let o = frictiond()
-        .args(["check", "--config", "examples/toyota-rav4.toml"])
+        .args(["check", "--config", config])
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let text = String::from_utf8_lossy(&o.stdout);
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+#[test]
+fn check_prints_the_resolved_mapping() {
+    let text = checked("examples/toyota-rav4.toml");
     assert!(text.contains("input steering_wheel_angle: STEER_ANGLE_SENSOR (0x025) signals STEER_ANGLE+STEER_FRACTION"), "{text}");
     assert!(
         text.contains("output: FRICTION_ESTIMATE as 0x3A0"),
@@ -152,12 +157,7 @@ fn check_prints_the_resolved_mapping() {
 /// The optional wheel speeds are part of the mapping too, each wheel's own signal.
 #[test]
 fn check_prints_the_wheel_speeds_wheel_by_wheel() {
-    let o = frictiond()
-        .args(["check", "--config", "examples/frictiond.toml"])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let text = String::from_utf8_lossy(&o.stdout);
+    let text = checked("examples/frictiond.toml");
     for wheel in ["fl", "fr", "rl", "rr"] {
         let line = format!(
             "input wheel_speed_{wheel}: WHEEL_SPEEDS (0x103) signal WHEEL_SPEED_{} unit km/h",

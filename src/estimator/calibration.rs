@@ -98,42 +98,24 @@ impl Calibration {
 /// The axles' cornering stiffness at their static loads and cambers, N/rad (positive): what
 /// the configured tire gives before any calibration.
 pub fn static_stiffness(p: &EstimatorParams) -> Axles<f64> {
-    let loads = p.vehicle.axle_loads(0.0);
-    let cambers = p.vehicle.wheel_cambers(0.0);
-    loads
-        .zip(cambers)
-        .map(|(load, cambers)| AxleTerms::cambered(&p.tire, load, 0.0, cambers))
+    tire_stiffness_at(p, 0.0)
         .zip(p.stiffness_scale)
-        .map(|(terms, scale)| -terms.cornering_stiffness() * scale)
+        .map(|(stiffness, scale)| stiffness * scale)
 }
 
-/// Each axle's cornering stiffness at lateral acceleration `ay` relative to its static one,
-/// as the configured tire has it: the lateral load transfer moves load onto the outer tire,
-/// whose stiffness grows less than the inner one's falls, and roll cambers both. The
-/// regression divides this out of its forces, so that what it learns is the stiffness at the
-/// static load (what `tire_stiffness_front/rear` mean), which the estimator's model then
-/// lowers in a turn by the load transfer and camber again; learnt as it came, the turns'
-/// lower stiffness would be lowered twice. (The model's per-tire slips and longitudinal load
-/// transfer are left out here: second order at the calibration's 0.28 g.) On the gentle drive of `tests/calibration.rs` (up to 0.28 g) it moves what
-/// is learnt by less than 0.4 %; a drive of harder turns would show more.
-pub fn relative_stiffness(p: &EstimatorParams, ay: f64) -> Axles<f64> {
-    let at = |ay: f64| {
-        let loads = p.vehicle.axle_loads(0.0);
-        loads
-            .zip(p.modelled_transfer(ay))
-            .zip(p.vehicle.wheel_cambers(ay))
-            .map(|((load, transfer), cambers)| {
-                AxleTerms::cambered(&p.tire, load, transfer, cambers).cornering_stiffness()
-            })
-    };
-    at(ay).zip(at(0.0)).map(|(turning, straight)| {
-        let ratio = turning / straight;
-        if ratio.is_finite() && ratio > 0.0 {
-            ratio
-        } else {
-            1.0
-        }
-    })
+/// Each axle's cornering stiffness (N/rad, positive) at lateral acceleration `ay` as the
+/// configured tire gives it, uncalibrated: the lateral load transfer the model moves onto the
+/// outer tire, whose stiffness grows less than the inner one's falls, and the roll's cambers.
+/// (The model's per-tire slips and longitudinal load transfer are left out: second order at
+/// the calibration's 0.28 g.)
+fn tire_stiffness_at(p: &EstimatorParams, ay: f64) -> Axles<f64> {
+    p.vehicle
+        .axle_loads(0.0)
+        .zip(p.modelled_transfer(ay))
+        .zip(p.vehicle.wheel_cambers(ay))
+        .map(|((load, transfer), cambers)| {
+            -AxleTerms::cambered(&p.tire, load, transfer, cambers).cornering_stiffness()
+        })
 }
 
 /// One linear-range sample of the regression: the equation of the module doc with its
@@ -298,6 +280,8 @@ pub struct Calibrator {
     previous: Option<f64>,
     filter: SampleFilter,
     regression: StiffnessRegression,
+    /// [`tire_stiffness_at`] driving straight: what a turn's stiffness is taken relative to.
+    straight_stiffness: Axles<f64>,
 }
 
 impl Calibrator {
@@ -309,8 +293,29 @@ impl Calibrator {
             previous: None,
             filter: SampleFilter::default(),
             regression: StiffnessRegression::new(prior, params.vehicle.steering_ratio, tuning),
+            straight_stiffness: tire_stiffness_at(&params, 0.0),
             params,
         }
+    }
+
+    /// Each axle's stiffness at `ay` relative to driving straight, as the configured tire has
+    /// it. The regression divides this out of its forces, so that what it learns is the
+    /// stiffness at the static load (what `tire_stiffness_front/rear` mean), which the
+    /// estimator's model then lowers in a turn by the same load transfer and camber; learnt as
+    /// it came, the turns' lower stiffness would be lowered twice. On the gentle drive of
+    /// `tests/calibration.rs` (up to 0.28 g) it moves what is learnt by less than 0.4 %; a
+    /// drive of harder turns would show more.
+    fn relative_stiffness(&self, ay: f64) -> Axles<f64> {
+        tire_stiffness_at(&self.params, ay)
+            .zip(self.straight_stiffness)
+            .map(|(turning, straight)| {
+                let ratio = turning / straight;
+                if ratio.is_finite() && ratio > 0.0 {
+                    ratio
+                } else {
+                    1.0
+                }
+            })
     }
 
     /// Takes one sample; returns whether it counted. Implausible samples, gaps and low speeds
@@ -331,14 +336,12 @@ impl Calibrator {
         self.offsets
             .observe(&p.offsets, m.t, m.steer, m.yaw_rate, m.ay, dt);
         let m = p.vehicle.level_imu(m.corrected(&self.offsets));
-        match self.filter.step(&p.vehicle, &m, dt) {
-            Some(mut x) => {
-                let relative = relative_stiffness(p, x.ay);
-                x.forces = x.forces.zip(relative).map(|(force, k)| force / k);
-                self.regression.observe(p.vehicle.wheelbase(), &x)
-            }
-            None => false,
-        }
+        let Some(mut x) = self.filter.step(&p.vehicle, &m, dt) else {
+            return false;
+        };
+        let relative = self.relative_stiffness(x.ay);
+        x.forces = x.forces.zip(relative).map(|(force, k)| force / k);
+        self.regression.observe(self.params.vehicle.wheelbase(), &x)
     }
 
     pub fn calibration(&self) -> Option<Calibration> {

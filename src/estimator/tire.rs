@@ -539,16 +539,9 @@ impl AxleTerms {
         )
     }
 
-    /// The axle's force with the tires' combined-slip weights given. κ does not depend on μ
-    /// here, and ∂G/∂α is of order κ²: each tire's derivatives scale by its G.
-    fn force_weighted(&self, alpha: f64, mu: f64, weights: (f64, f64)) -> ForcePoint {
-        let alphas = self.tire_alphas(alpha);
-        let [a, b] = LoadTerms::forces([&self.inner, &self.outer], alphas, [mu; 2]);
-        self.weighted(weights, a, b)
-    }
-
     /// The axle's point from its tires' `a` (inner) and `b` (outer), weighted by `G_yκ`;
-    /// the slopes in slip are the axle's (each tire's slip moves by its map's gain).
+    /// the slopes in slip are the axle's (each tire's slip moves by its map's gain). κ does
+    /// not depend on μ here, and ∂G/∂α is of order κ²: each tire's derivatives scale by its G.
     fn weighted(&self, (g_inner, g_outer): (f64, f64), a: ForcePoint, b: ForcePoint) -> ForcePoint {
         let (k_inner, k_outer) = (self.slips.inner.gain, self.slips.outer.gain);
         ForcePoint {
@@ -589,7 +582,7 @@ impl AxleTerms {
 
     /// The axle's force and its derivatives.
     pub fn force(&self, alpha: f64, mu: f64) -> ForcePoint {
-        self.force_weighted(alpha, mu, self.combined_weights(alpha))
+        self.at_slip(alpha).force(mu)
     }
 
     /// Solves `F_y(α, μ) = fy` for μ in `[lo, hi]`: the inverse tire model (Eq. 28–31) taken to
